@@ -1,0 +1,51 @@
+"""The weights Q, R and the initial-state matrix X of the performance index, eqs (31) and (37).
+
+Two readings of the paper, chosen per config (``design.initial_state``,
+``design.state_weight``):
+
+* ``initial_state: paper`` is q(0) = [1, 0, ..., 0] literally: theta = 1 with
+  every z_i = 0, i.e. a beam bent back to the undeflected line while the hub
+  has turned (z is the *total* displacement, eq 1). ``rigid`` is the arm
+  turned by 1 rad and undeformed (z_i = xi_i): the regulation problem a step
+  of the hub reference poses.
+* ``state_weight: full`` is Q = q_scale I on q = [Z, Z'] literally, which
+  weights total displacements and so the rigid rotation again through every
+  z_i. ``elastic`` weights the hub angle and the deflections relative to the
+  rigid line, w_i = z_i - xi_i theta (and their rates): what one wants small.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .arm_model import ArmModel
+
+
+def elastic_coordinates(model: ArmModel) -> np.ndarray:
+    """E with E q = [theta, z_i - xi_i theta, z'_i - theta, and the same for the rates]."""
+    so = model.second_order
+    m = so.size
+    e = np.eye(m)
+    e[so.displacement_indices, so.hub_index] -= so.node_xi
+    e[so.slope_indices, so.hub_index] -= 1.0
+    return np.kron(np.eye(2), e)
+
+
+def weights(model: ArmModel, q_scale: float, r_scale: float, initial_state: str, state_weight: str):
+    """(Q, R, X) for the single-input arm."""
+    size = 2 * model.second_order.size
+    if state_weight == "full":
+        q = q_scale * np.eye(size)
+    elif state_weight == "elastic":
+        e = elastic_coordinates(model)
+        q = q_scale * e.T @ e
+    else:
+        raise ValueError(f"state_weight must be 'full' or 'elastic', got {state_weight!r}")
+    if initial_state == "paper":
+        q0 = np.zeros(size)
+        q0[model.second_order.hub_index] = 1.0
+    elif initial_state == "rigid":
+        q0 = model.rigid_rotation_state()
+    else:
+        raise ValueError(f"initial_state must be 'paper' or 'rigid', got {initial_state!r}")
+    return q, np.array([[r_scale]]), np.outer(q0, q0)
