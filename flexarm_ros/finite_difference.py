@@ -15,8 +15,12 @@ eqs (15)-(17) expand to. Departures from the printed equations:
   do; eq (15) prints it shifted by one segment. delta ~ 1e-7 here, so this
   only matters for consistency.
 
-Nodal alpha and beta are the mean of the two adjacent segments (one at the
-ends). The tip node carries no distributed mass (eq 22), as in the paper:
+Nodal alpha is the mean of the two adjacent segments' (mass adds up); nodal
+beta is their harmonic mean, because the moment is continuous across a
+width step while the curvature jumps, and the central difference sees the
+mean curvature m (1/beta_l + 1/beta_r) / 2. (The arithmetic mean would let
+the optimiser "stiffen" the beam with a saw-tooth of wide and narrow
+segments, a discretisation artefact.) End nodes take their one segment's. The tip node carries no distributed mass (eq 22), as in the paper:
 the scheme is first-order accurate there.
 
 For large n the tip closure (eqs 21-22) produces a spurious negative or
@@ -31,8 +35,11 @@ from .dimensionless import Constants
 from .discretization import ModelError, SecondOrderSystem, check_widths, segment_properties
 
 
-def _nodal(segment_values: np.ndarray) -> np.ndarray:
-    inner = 0.5 * (segment_values[:-1] + segment_values[1:])
+def _nodal(segment_values: np.ndarray, harmonic: bool = False) -> np.ndarray:
+    if harmonic:
+        inner = 2.0 / (1.0 / segment_values[:-1] + 1.0 / segment_values[1:])
+    else:
+        inner = 0.5 * (segment_values[:-1] + segment_values[1:])
     return np.concatenate(([segment_values[0]], inner, [segment_values[-1]]))
 
 
@@ -42,7 +49,7 @@ def mass_stiffness(widths, consts: Constants) -> SecondOrderSystem:
     if n < 4:
         raise ModelError("finite differences need n >= 4 segments")
     seg = segment_properties(widths, consts.delta0)
-    alpha, beta = _nodal(seg.alpha), _nodal(seg.beta)
+    alpha, beta = _nodal(seg.alpha), _nodal(seg.beta, harmonic=True)
     # alpha*delta of segment s (nodes s-1..s), indexed 1..n; index 0 unused
     ad = np.concatenate(([0.0], seg.alpha_delta))
     size = n + 1  # Z = [theta, z_1, ..., z_n]; z_i sits at index i

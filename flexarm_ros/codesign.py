@@ -1,0 +1,237 @@
+"""Concurrent design of beam shape and controller, section 6 (the outer loop, OLO).
+
+J*(w) = min over K of J(K; A(w), B(w), C) (eqs 41-43) is minimised over the
+segment widths w (relative to nominal) at constant beam volume, sum(w) = n,
+within [min_width_ratio, max_width_ratio].
+
+Two optimisers:
+
+* ``improving_hit_and_run``: the paper's modified IHR (OLO steps 1-11), with
+  two misprints mended. Step 8 as printed keeps the step if J got *larger*;
+  a minimiser keeps it if J got smaller. Step 9 as printed shrinks MUL only
+  "if J_{j+1} > J_j", which after step 8 never happens; what is meant is to
+  shrink the step multiplier after a rejected trial, by
+  TRIM = FACTOR |J_trial - J_j| / J_j (capped at 1/2 so MUL stays positive).
+  Step 6's feasible set is L_j (printed as D_j).
+* ``gradient_descent``: SLSQP on the same set, with the shape gradient from
+  the adjoint: at the optimal gain dJ*/dK = 0, so (envelope theorem)
+  dJ*/dw_k = tr(S P dAc/dw_k), Ac = A - B K C, with P and S of the converged
+  inner solve; dA/dw_k and dB/dw_k are central differences of the model
+  (cheap: no Lyapunov solve).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize as sopt
+
+from . import arm_model, design, performance_index
+from .parameters import ArmConfig
+
+
+@dataclass
+class InnerSolution:
+    widths: np.ndarray
+    model: arm_model.ArmModel
+    result: design.OutputFeedbackResult
+
+    @property
+    def J(self) -> float:
+        return self.result.J
+
+
+@dataclass
+class ShapeObjective:
+    """J*(w) for one config and design settings, warm-started from the last good gain."""
+
+    config: ArmConfig
+    method: str = "bfgs"
+    evaluations: int = 0
+    lyapunov_pairs: int = 0
+    best: InnerSolution | None = None
+    _last_gain: np.ndarray | None = None
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        return tuple(self.config.design.feedback)
+
+    def model(self, widths) -> arm_model.ArmModel:
+        d = self.config.design
+        return arm_model.build(self.config, n=d.n_segments, discretization=d.discretization, widths=widths)
+
+    def weights(self, model: arm_model.ArmModel):
+        d = self.config.design
+        return performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight)
+
+    def solve(self, widths) -> InnerSolution:
+        """The ILO at these widths; raises design.DesignError / ModelError when there is no J."""
+        self.evaluations += 1
+        model = self.model(widths)
+        q, r, x = self.weights(model)
+        result = design.output_feedback_lqr(
+            model.dimensionless.A, model.dimensionless.B, model.output_matrix(self.outputs), q, r, x,
+            K0=self._last_gain, method=self.method,
+        )
+        self.lyapunov_pairs += result.evaluations
+        self._last_gain = result.K
+        solution = InnerSolution(np.asarray(widths, dtype=float), model, result)
+        if self.best is None or solution.J < self.best.J:
+            self.best = solution
+        return solution
+
+    def try_solve(self, widths) -> InnerSolution | None:
+        try:
+            return self.solve(widths)
+        except (design.DesignError, arm_model.ModelError):
+            return None
+
+    def shape_gradient(self, solution: InnerSolution, step: float = 1e-6) -> np.ndarray:
+        """dJ*/dw by the adjoint at the converged gain (see module docstring)."""
+        result = solution.result
+        c = solution.model.output_matrix(self.outputs)
+        sp = result.S @ result.P
+        kc = result.K @ c
+        grad = np.zeros(solution.widths.size)
+        for k in range(solution.widths.size):
+            dw = np.zeros_like(solution.widths)
+            dw[k] = step
+            plus, minus = self.model(solution.widths + dw).dimensionless, self.model(solution.widths - dw).dimensionless
+            d_ac = ((plus.A - minus.A) - (plus.B - minus.B) @ kc) / (2 * step)
+            grad[k] = float(np.sum(sp.T * d_ac))  # tr(S P dAc)
+        return grad
+
+
+@dataclass
+class CodesignResult:
+    optimizer: str
+    widths: np.ndarray
+    solution: InnerSolution
+    uniform: InnerSolution
+    history: list = field(default_factory=list)  # (evaluation, best J so far)
+    evaluations: int = 0
+    lyapunov_pairs: int = 0
+    seconds: float = 0.0
+    seed: int | None = None
+    converged: bool = False
+
+
+def width_bounds(config: ArmConfig) -> tuple[float, float]:
+    return config.beam.min_width_ratio, config.beam.max_width_ratio
+
+
+def _feasible_steps(widths, direction, lo, hi) -> tuple[float, float]:
+    """L_j of step 6: the open interval of s with lo < w + s d < hi."""
+    s_lo, s_hi = -np.inf, np.inf
+    for w, d in zip(widths, direction):
+        if d > 0:
+            s_lo, s_hi = max(s_lo, (lo - w) / d), min(s_hi, (hi - w) / d)
+        elif d < 0:
+            s_lo, s_hi = max(s_lo, (hi - w) / d), min(s_hi, (lo - w) / d)
+    return s_lo, s_hi
+
+
+def volume_preserving_direction(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Steps 4-5: +x on a random half of the segments, -x (the same samples) on the other half."""
+    order = rng.permutation(n)
+    half = n // 2
+    samples = rng.standard_normal(half)
+    direction = np.zeros(n)
+    direction[order[:half]] = samples
+    direction[order[half:2 * half]] = -samples  # odd n: the one left over stays 0
+    return direction
+
+
+def improving_hit_and_run(config: ArmConfig, seed: int = 0, max_evaluations: int = 300, factor: float = 1.0,
+                          mul_tol: float = 1e-6, inner_method: str = "bfgs") -> CodesignResult:
+    """OLO of section 6 (steps 1-11), misprints mended as the module docstring says."""
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    objective = ShapeObjective(config, method=inner_method)
+    n = config.design.n_segments
+    lo, hi = width_bounds(config)
+    current = objective.solve(np.ones(n))  # step 2: the uniform beam
+    uniform = current
+    mul = 1.0  # step 1
+    history = [(objective.evaluations, current.J)]
+    while objective.evaluations < max_evaluations and mul > mul_tol:  # step 10
+        direction = volume_preserving_direction(n, rng)
+        s_lo, s_hi = _feasible_steps(current.widths, direction, lo, hi)
+        if not s_lo < s_hi:
+            continue  # step 6: L_j empty
+        step = rng.uniform(s_lo, s_hi) * mul  # steps 6-7
+        trial = objective.try_solve(current.widths + step * direction)  # step 8
+        if trial is not None and trial.J < current.J:
+            current = trial
+        else:
+            trial_j = trial.J if trial is not None else 2 * current.J
+            trim = min(factor * abs(trial_j - current.J) / current.J, 0.5)  # step 9, as meant
+            mul -= mul * trim
+        objective._last_gain = current.result.K  # warm start from the accepted design
+        history.append((objective.evaluations, current.J))
+    return CodesignResult(
+        optimizer="ihr", widths=current.widths, solution=current, uniform=uniform, history=history,
+        evaluations=objective.evaluations, lyapunov_pairs=objective.lyapunov_pairs,
+        seconds=time.perf_counter() - start, seed=seed, converged=mul <= mul_tol,
+    )
+
+
+def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 1e-9,
+                     inner_method: str = "bfgs") -> CodesignResult:
+    """SLSQP on the constant-volume box with the adjoint shape gradient."""
+    start = time.perf_counter()
+    objective = ShapeObjective(config, method=inner_method)
+    n = config.design.n_segments
+    lo, hi = width_bounds(config)
+    uniform = objective.solve(np.ones(n))
+    scale = uniform.J
+    history = [(objective.evaluations, uniform.J)]
+    cache: dict[bytes, InnerSolution | None] = {uniform.widths.tobytes(): uniform}
+
+    def solution_at(w):
+        key = np.asarray(w, dtype=float).tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = objective.try_solve(np.asarray(w, dtype=float))
+            best = objective.best.J if objective.best is not None else uniform.J
+            history.append((objective.evaluations, best))
+        return cache[key]
+
+    def fun(w):
+        sol = solution_at(w)
+        return np.inf if sol is None else sol.J / scale
+
+    def jac(w):
+        sol = solution_at(w)
+        return np.zeros(n) if sol is None else objective.shape_gradient(sol) / scale
+
+    res = sopt.minimize(
+        fun, np.ones(n), jac=jac, method="SLSQP", bounds=[(lo, hi)] * n,
+        constraints=[{"type": "eq", "fun": lambda w: np.sum(w) - n, "jac": lambda w: np.ones(n)}],
+        options={"maxiter": max_iterations, "ftol": tol},
+    )
+    best = objective.best
+    return CodesignResult(
+        optimizer="gradient", widths=best.widths, solution=best, uniform=uniform, history=history,
+        evaluations=objective.evaluations, lyapunov_pairs=objective.lyapunov_pairs,
+        seconds=time.perf_counter() - start, seed=None, converged=bool(res.success),
+    )
+
+
+OPTIMIZERS = ("uniform", "ihr", "gradient")
+
+
+def codesign(config: ArmConfig, shape: str = "gradient", seed: int = 0, **options) -> CodesignResult:
+    if shape == "ihr":
+        return improving_hit_and_run(config, seed=seed, **options)
+    if shape == "gradient":
+        return gradient_descent(config, **options)
+    if shape == "uniform":
+        start = time.perf_counter()
+        objective = ShapeObjective(config)
+        sol = objective.solve(np.ones(config.design.n_segments))
+        return CodesignResult("uniform", sol.widths, sol, sol, [(1, sol.J)], 1, objective.lyapunov_pairs,
+                              time.perf_counter() - start, None, True)
+    raise ValueError(f"shape must be one of {OPTIMIZERS}, got {shape!r}")
