@@ -1,0 +1,368 @@
+"""Tip-marker vision: render a synthetic camera frame, find the marker, measure the tip deflection.
+
+Geometry
+--------
+A CCD camera is clamped on the hub and looks along the beam. A bright disc marker
+sits at the beam tip, at distance ``d = beam length + tip offset`` (about 1.13 m on
+the rig) from the camera's centre of projection. When the beam bends, the tip
+moves sideways by ``w`` (metres, lateral, in the plane of motion) and the marker
+moves sideways in the image. The camera is a pinhole::
+
+    u = cx + f * w / d          (pixels; the image column grows with +w)
+    v = cy                      (the plane of motion is the image's horizontal)
+
+``f`` is the focal length in pixels, ``(cx, cy)`` the principal point. Pixel
+coordinates follow OpenCV: the centre of pixel (column i, row j) is at (i, j), so
+the default principal point, the image centre, is ((W-1)/2, (H-1)/2). The small
+axial shortening of the beam under deflection (second order in w/L) is ignored.
+
+Sign convention: ``+w`` is the direction of ``point.y`` of the hub frame (x along
+the undeformed beam, z the rotation axis), so a ROS node publishes the
+measurement as ``point.x = d, point.y = +w``. The camera is mounted so that this
+direction is the image's +u (rightward) direction.
+
+Why sub-pixel centroiding
+-------------------------
+With f = 600 px and d = 1.13 m one pixel is about 1.9 mm of tip motion, which
+is coarse next to the deflections the controller damps. The marker (4 mm radius,
+about 2.1 px in the image) covers a dozen pixels whose grey levels, through the
+area each pixel sees of the disc, encode where the disc edge falls inside each
+pixel. The background-subtracted, intensity-weighted centroid of a small window
+around the brightest pixel recovers the centre to a few hundredths of a pixel
+(tens of micrometres at the tip) at the rig's noise level; see
+``bench/bench_tracker.py`` for the measured figures.
+
+No detection
+------------
+:func:`track_marker` returns ``None`` rather than a number whenever it cannot
+stand behind one:
+
+* the brightest candidate does not rise at least ``min_contrast`` grey levels
+  (and ``min_snr`` background noise standard deviations) above the local
+  background: there is no marker in view (covered, unlit, out of the frame);
+* the candidate is a lone bright pixel (a hot pixel, a glint) rather than a blob
+  of about the marker's size;
+* the marker touches the image edge, or comes so close to it that the centroid
+  window does not fit: part of the disc would be cut off and the centroid biased
+  towards the inside of the image;
+* the bright blob spills over the centroid window (something larger than the
+  marker), so the centroid would be truncated.
+
+This module is pure Python (numpy for the arithmetic, OpenCV for the full-frame
+peak search); it does not import ROS. :func:`image_from_buffer` checks the fields
+of a ``sensor_msgs/Image``-like message so that a node can hand its buffer over.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Optional, Union
+
+import cv2
+import numpy as np
+
+from .parameters import Camera
+
+__all__ = [
+    "CameraModel",
+    "ImageError",
+    "TipMeasurement",
+    "image_from_buffer",
+    "render_marker",
+    "track_marker",
+]
+
+BACKGROUND_LEVEL = 20.0  # grey level of the dark background behind the marker
+MARKER_LEVEL = 230.0  # grey level of the lit disc
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Pinhole model of the hub camera looking at the tip marker (pixels, metres)."""
+
+    width_px: int
+    height_px: int
+    focal_length_px: float
+    marker_distance_m: float
+    marker_radius_m: float
+    cx_px: Optional[float] = None  # principal point; None: the image centre
+    cy_px: Optional[float] = None
+
+    def __post_init__(self):
+        for name in ("width_px", "height_px", "focal_length_px", "marker_distance_m", "marker_radius_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"CameraModel.{name} must be a positive finite number, got {value!r}")
+        if self.cx_px is None:
+            object.__setattr__(self, "cx_px", (self.width_px - 1) / 2.0)
+        if self.cy_px is None:
+            object.__setattr__(self, "cy_px", (self.height_px - 1) / 2.0)
+
+    @classmethod
+    def from_config(cls, camera: Camera, marker_distance_m: float, **principal_point) -> "CameraModel":
+        """The model of a config's ``camera`` section, the marker ``marker_distance_m`` from the lens."""
+        return cls(
+            width_px=camera.width_px,
+            height_px=camera.height_px,
+            focal_length_px=camera.focal_length_px,
+            marker_distance_m=marker_distance_m,
+            marker_radius_m=camera.marker_radius_m,
+            **principal_point,
+        )
+
+    @property
+    def metres_per_px(self) -> float:
+        """Tip deflection per pixel of image motion, d / f."""
+        return self.marker_distance_m / self.focal_length_px
+
+    def deflection_to_pixel(self, w_m: float) -> float:
+        """Image column of the marker centre for a tip deflection ``w_m`` (u = cx + f w / d)."""
+        return self.cx_px + w_m / self.metres_per_px
+
+    def pixel_to_deflection(self, u_px: float) -> float:
+        """Tip deflection for a marker centre at image column ``u_px``; inverse of deflection_to_pixel."""
+        return (u_px - self.cx_px) * self.metres_per_px
+
+    @property
+    def marker_radius_px(self) -> float:
+        return self.marker_radius_m / self.metres_per_px
+
+    @property
+    def tracking_margin_px(self) -> int:
+        """Half-size of the tracker's centroid window: the disc plus a one-pixel background ring."""
+        return math.ceil(self.marker_radius_px + 1.5)
+
+    @property
+    def trackable_deflection_m(self) -> tuple[float, float]:
+        """The deflections whose marker :func:`track_marker` reports (the window fits in the image)."""
+        margin = self.tracking_margin_px
+        return (self.pixel_to_deflection(margin), self.pixel_to_deflection(self.width_px - 1 - margin))
+
+
+@dataclass(frozen=True)
+class TipMeasurement:
+    """One marker detection: the tip deflection and where the marker was seen."""
+
+    deflection_m: float  # w, +w = +u = point.y of the hub frame
+    u_px: float  # sub-pixel marker centre, image column
+    v_px: float  # sub-pixel marker centre, image row
+    contrast: float  # peak grey level above the local background: the detection's quality
+
+
+class ImageError(ValueError):
+    """An image buffer that cannot be used; the message names the field at fault."""
+
+
+# --------------------------------------------------------------------------- rendering
+
+_SUPERSAMPLE = 8  # sub-samples per pixel and axis for the disc's area coverage
+_SUB_OFFSETS = (np.arange(_SUPERSAMPLE) + 0.5) / _SUPERSAMPLE - 0.5
+
+# Gaussian noise for a full 640x480 frame costs about 4 ms in numpy, four times the
+# whole frame budget of the 30 fps emulator. So each (rng, frame shape, noise level)
+# gets a bank, drawn once from that rng, of two frames' worth of noisy background
+# (already offset, rounded and clipped to uint8). A frame is a copy of one frame's
+# worth of the bank from a random offset the rng picks: some 300 000 offsets, so the
+# noise under the few dozen marker pixels, which is all the tracker's error depends
+# on, is a fresh draw for every practical purpose, while a frame costs one memcpy.
+# The cache holds its rngs, so an id() cannot be reused while its entry lives.
+_BANK_FRAMES = 2
+_BANK_CACHE_SIZE = 4
+_banks: "OrderedDict[tuple, tuple[np.random.Generator, np.ndarray]]" = OrderedDict()
+
+
+def _noise_bank(shape: tuple[int, int], background: float, noise_std: float, rng: np.random.Generator) -> np.ndarray:
+    key = (id(rng), shape, float(background), float(noise_std))
+    entry = _banks.get(key)
+    if entry is not None:
+        _banks.move_to_end(key)
+        return entry[1]
+    size = _BANK_FRAMES * shape[0] * shape[1]
+    noisy = rng.standard_normal(size, dtype=np.float32)
+    noisy *= noise_std
+    noisy += background
+    bank = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+    _banks[key] = (rng, bank)
+    if len(_banks) > _BANK_CACHE_SIZE:
+        _banks.popitem(last=False)
+    return bank
+
+
+def _background_frame(shape: tuple[int, int], background: float, noise_std: float, rng) -> np.ndarray:
+    if noise_std <= 0:
+        return np.full(shape, np.uint8(round(background)), dtype=np.uint8)
+    if rng is None:
+        raise ValueError("render_marker: noise_std > 0 needs an rng (numpy.random.Generator)")
+    bank = _noise_bank(shape, background, noise_std, rng)
+    pixels = shape[0] * shape[1]
+    offset = int(rng.integers(0, bank.size - pixels + 1))
+    return bank[offset : offset + pixels].reshape(shape).copy()
+
+
+def _disc_coverage(x0: int, x1: int, y0: int, y1: int, u: float, v: float, radius: float) -> np.ndarray:
+    """Fraction of each pixel of columns x0..x1-1, rows y0..y1-1 covered by the disc (u, v, radius).
+
+    Each pixel is split into 8x8 sub-pixels, and each sub-pixel's own coverage is
+    taken from its signed distance to the edge (a linear ramp one sub-pixel wide),
+    so the result is close to the exact area and has no 1/64 steps.
+    """
+    s = _SUPERSAMPLE
+    dx = (np.arange(x0, x1)[:, None] + _SUB_OFFSETS).ravel() - u
+    dy = (np.arange(y0, y1)[:, None] + _SUB_OFFSETS).ravel() - v
+    dist = np.sqrt(dy[:, None] ** 2 + dx[None, :] ** 2)
+    sub = np.clip((radius - dist) * s + 0.5, 0.0, 1.0)
+    return sub.reshape(y1 - y0, s, x1 - x0, s).mean(axis=(1, 3))
+
+
+def render_marker(
+    camera: CameraModel,
+    deflection_m: float,
+    noise_std: float,
+    rng: Optional[np.random.Generator],
+    *,
+    background: float = BACKGROUND_LEVEL,
+    marker: float = MARKER_LEVEL,
+) -> np.ndarray:
+    """A (H, W) uint8 mono8 frame of the marker at tip deflection ``deflection_m``.
+
+    Dark background, bright disc centred at (deflection_to_pixel(w), cy) and
+    anti-aliased by its area coverage, Gaussian noise of ``noise_std`` grey levels,
+    clipped to 0..255. The noise comes from a bank drawn once per rng (see above),
+    so frames from one rng are reproducible for a given seed and call sequence.
+    ``rng`` may be None when ``noise_std`` is 0.
+    """
+    shape = (camera.height_px, camera.width_px)
+    frame = _background_frame(shape, background, noise_std, rng)
+    u = camera.deflection_to_pixel(deflection_m)
+    v = camera.cy_px
+    radius = camera.marker_radius_px
+    x0, x1 = max(math.floor(u - radius) - 1, 0), min(math.ceil(u + radius) + 2, shape[1])
+    y0, y1 = max(math.floor(v - radius) - 1, 0), min(math.ceil(v + radius) + 2, shape[0])
+    if x0 < x1 and y0 < y1:  # some of the disc is in the frame
+        window = frame[y0:y1, x0:x1]
+        lit = window + (marker - background) * _disc_coverage(x0, x1, y0, y1, u, v, radius)
+        window[...] = np.clip(np.rint(lit), 0, 255)
+    return frame
+
+
+# --------------------------------------------------------------------------- tracking
+
+_EROSION_KERNEL = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
+def _peak(image: np.ndarray, col0: int = 0) -> tuple[int, int]:
+    _, _, _, (x, y) = cv2.minMaxLoc(image)
+    return x + col0, y
+
+
+def _candidates(image: np.ndarray, previous_u_px: Optional[float], search_half_width_px: int):
+    """Brightest-pixel candidates, cheapest first: near the last position, whole frame, whole frame eroded."""
+    if previous_u_px is not None and math.isfinite(previous_u_px):
+        centre = int(round(previous_u_px))
+        a, b = max(centre - search_half_width_px, 0), min(centre + search_half_width_px + 1, image.shape[1])
+        if a < b:
+            yield _peak(image[:, a:b], a)
+    yield _peak(image)
+    # a lone hot pixel outshining the marker: a 3x3 cross erosion removes single
+    # pixels but leaves the core of a disc of radius >= 1 px (35 us at 640x480)
+    yield _peak(cv2.erode(image, _EROSION_KERNEL))
+
+
+def _measure(image: np.ndarray, camera: CameraModel, x: int, y: int, min_contrast: float, min_snr: float):
+    """The marker centred near pixel (x, y), or None (see the module docstring for when)."""
+    h = camera.tracking_margin_px
+    rows, cols = image.shape
+    if not (h <= x < cols - h and h <= y < rows - h):
+        return None  # the window, hence the disc, reaches the image edge
+    roi = image[y - h : y + h + 1, x - h : x + h + 1].astype(np.float32)
+    ring = np.concatenate((roi[0], roi[-1], roi[1:-1, 0], roi[1:-1, -1]))
+    background = float(np.median(ring))
+    contrast = float(roi[h, h]) - background
+    if contrast < min_contrast or contrast < min_snr * float(ring.std()):
+        return None
+    signal = roi - background
+    blob = signal > 0.5 * contrast
+    if blob.sum() < max(2, int(0.3 * math.pi * camera.marker_radius_px**2)):
+        return None  # a lone bright pixel, not a disc
+    if blob[0].any() or blob[-1].any() or blob[:, 0].any() or blob[:, -1].any():
+        return None  # larger than the marker: the centroid would be truncated
+    total = float(signal.sum())
+    if total <= 0:
+        return None
+    offsets = np.arange(-h, h + 1, dtype=np.float32)
+    u = x + float(signal.sum(axis=0) @ offsets) / total
+    v = y + float(signal.sum(axis=1) @ offsets) / total
+    return TipMeasurement(deflection_m=camera.pixel_to_deflection(u), u_px=u, v_px=v, contrast=contrast)
+
+
+def track_marker(
+    image: np.ndarray,
+    camera: CameraModel,
+    previous_u_px: Optional[float] = None,
+    *,
+    min_contrast: float = 40.0,
+    min_snr: float = 6.0,
+    search_half_width_px: int = 48,
+) -> Optional[TipMeasurement]:
+    """The marker's sub-pixel centre and the tip deflection it means, or None if no marker is detected.
+
+    The brightest pixel (OpenCV ``minMaxLoc``; first within ``search_half_width_px``
+    columns of ``previous_u_px`` when given, then the whole frame, then the whole
+    frame after a 3x3 erosion that removes hot pixels) seeds a window of
+    ``2 * camera.tracking_margin_px + 1`` pixels square. The median of the window's
+    border ring is the background; the background-subtracted, intensity-weighted
+    centroid of the window is the marker centre. Rejections: see the module docstring.
+    """
+    if image.ndim != 2 or image.dtype != np.uint8:
+        raise ImageError(f"track_marker needs a (H, W) uint8 mono8 image, got shape {image.shape} dtype {image.dtype}")
+    if image.shape != (camera.height_px, camera.width_px):
+        raise ImageError(
+            f"image is {image.shape[1]}x{image.shape[0]} px but the camera model is "
+            f"{camera.width_px}x{camera.height_px} px"
+        )
+    tried = set()
+    for x, y in _candidates(image, previous_u_px, search_half_width_px):
+        if (x, y) in tried:
+            continue
+        tried.add((x, y))
+        found = _measure(image, camera, x, y, min_contrast, min_snr)
+        if found is not None:
+            return found
+    return None
+
+
+# --------------------------------------------------------------------------- ROS buffers
+
+Buffer = Union[bytes, bytearray, memoryview, array.array]  # or any other bytes-like object
+
+
+def image_from_buffer(encoding: str, height: int, width: int, step: int, data: Buffer) -> np.ndarray:
+    """The (H, W) uint8 view of a ``sensor_msgs/Image``-like buffer, checked; no copy is made.
+
+    Only ``mono8`` is accepted. ``step`` is the row length in bytes (>= width; any
+    padding at the row ends is left out of the view) and the buffer must hold
+    exactly ``step * height`` bytes. The view is read-only when ``data`` is.
+    """
+    if encoding != "mono8":
+        raise ImageError(f"unsupported image encoding {encoding!r}: only 'mono8' is accepted")
+    if height <= 0 or width <= 0:
+        raise ImageError(f"zero-size image: height={height}, width={width}")
+    if step < width:
+        raise ImageError(f"step {step} bytes is less than width {width}: a mono8 row needs at least width bytes")
+    try:
+        view = memoryview(data)
+    except TypeError:
+        raise ImageError(f"image data must be a bytes-like buffer, got {type(data).__name__}") from None
+    if not view.c_contiguous:
+        raise ImageError("image data must be a contiguous buffer")
+    expected = step * height
+    if view.nbytes != expected:
+        problem = "truncated" if view.nbytes < expected else "too long"
+        raise ImageError(
+            f"image data {problem}: expected step*height = {step}*{height} = {expected} bytes, got {view.nbytes}"
+        )
+    rows = np.frombuffer(view.cast("B"), dtype=np.uint8).reshape(height, step)
+    return rows[:, :width]
