@@ -1,0 +1,107 @@
+"""A finished design as a file: what the designer writes and the controller's gain comes from.
+
+JSON, written atomically (temporary file in the same directory, fsync,
+rename), so a crash mid-write leaves the previous design intact.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .arm_model import OUTPUTS
+from .codesign import CodesignResult
+from .parameters import ArmConfig
+
+FORMAT = "flexarm_ros/design/1"
+
+
+class DesignFileError(ValueError):
+    pass
+
+
+def _plain(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def write_json_atomic(path: str | Path, data) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(_plain(data), f, indent=2, allow_nan=False)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def record(config: ArmConfig, result: CodesignResult, config_source: str = "") -> dict:
+    """Everything needed to rerun, check and apply a design."""
+    sol = result.solution
+    model = sol.model
+    outputs = tuple(config.design.feedback)
+    gain = sol.result.K.reshape(-1)
+    return {
+        "format": FORMAT,
+        "created_unix_s": time.time(),
+        "config_source": config_source,
+        "config": config.model_dump(mode="json"),
+        "design": config.design.model_dump(mode="json"),
+        "shape_optimizer": result.optimizer,
+        "seed": result.seed,
+        "outputs": list(outputs),
+        "gain": gain,
+        "gain_si": model.gain_to_si(gain, outputs),  # [V/rad, V/m] over (theta, tip)
+        "gain_si_units": ["V/rad", "V/m"],
+        "J": sol.J,
+        "J_uniform": result.uniform.J,
+        "residual": sol.result.residual,
+        "inner_converged": sol.result.converged,
+        "outer_converged": result.converged,
+        "widths": sol.widths,
+        "evaluations": result.evaluations,
+        "lyapunov_pairs": result.lyapunov_pairs,
+        "seconds": result.seconds,
+        "history": result.history,
+        "constants": model.consts.as_dict(),
+        "frequencies_hz": model.frequencies_hz,
+        "closed_loop_abscissa_per_s": sol.result.abscissa / model.consts.c_s,
+    }
+
+
+def load(path: str | Path) -> dict:
+    """A design file, checked enough that its gain can be trusted to be well-formed."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as err:
+        raise DesignFileError(f"{path}: cannot read design ({err.strerror})") from None
+    except json.JSONDecodeError as err:
+        raise DesignFileError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise DesignFileError(f"{path}: not a {FORMAT} design file")
+    gain_si = data.get("gain_si")
+    if (not isinstance(gain_si, list) or len(gain_si) != len(OUTPUTS)
+            or not all(isinstance(g, (int, float)) and math.isfinite(g) for g in gain_si)):
+        raise DesignFileError(f"{path}: gain_si must be {len(OUTPUTS)} finite numbers [V/rad, V/m], got {gain_si!r}")
+    return data
