@@ -106,7 +106,10 @@ def _modal_decomposition(mass: np.ndarray, stiffness: np.ndarray, discretization
         raise ModelError(
             f"the {discretization} model with n={mass.shape[0] - 1 if discretization == 'fd' else (mass.shape[0] - 1) // 2} "
             f"has {int(bad.sum())} spurious mode(s) (eigenvalue {lam[bad][0]:.4g} of Mbar^-1 K): its mass matrix is "
-            "indefinite. Use fewer segments or discretization 'fe'."
+            "indefinite. "
+            + ("Use fewer segments or discretization 'fe'." if discretization == "fd" else
+               "The tip data make the tip's kinetic energy indefinite (kappa < mu zeta^2): take the tip inertia "
+               "about its centroid (tip.inertia_about: centroid).")
         )
     order = np.argsort(lam.real)
     return lam.real[order], vecs.real[:, order]
@@ -126,8 +129,10 @@ def build(config: ArmConfig, n: int | None = None, discretization: str | None = 
     hub[so.hub_index] = 1.0
     mbar = so.mass + consts.k0 * np.outer(hub, hub)  # eq (29)
     lam, phi = _modal_decomposition(mbar, so.stiffness, discretization)
-    if np.sum(lam < 1e-9 * lam[-1]) != 1:
-        raise ModelError(f"expected exactly one rigid-body mode, found {int(np.sum(lam < 1e-9 * lam[-1]))}")
+    # One rigid rotation: lambda_0 ~ 0 next to the first flexible lambda_1 (lambda_max grows like n^4, so
+    # comparing with it would call a soft flexible mode rigid at large n).
+    if not (lam.size > 1 and abs(lam[0]) < 1e-6 * lam[1]):
+        raise ModelError(f"expected exactly one rigid-body mode; lowest eigenvalues of Mbar^-1 K are {lam[:2].tolist()}")
     omega = np.sqrt(np.clip(lam, 0.0, None))
     omega[0] = 0.0
     stiffness_term = np.linalg.solve(mbar, so.stiffness)  # Mbar^-1 K

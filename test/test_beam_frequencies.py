@@ -217,12 +217,6 @@ def test_given_the_paper_tip_inertia_taken_about_its_centroid_then_fe_and_fd_bui
         assert arm_model.build(config, 22, discretization).frequencies[0] > 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ModelError,
-    reason="arm_model counts rigid modes as eigenvalues below 1e-9 * the largest one; FE's largest grows "
-    "like n^4 (4e10 at n = 64) and swallows the first flexible mode (omega^2 = 38)",
-)
 def test_given_the_rig_when_fe_uses_64_elements_then_build_succeeds():
     arm_model.build(preset("rig"), 64, "fe")
 
