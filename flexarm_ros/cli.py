@@ -1,0 +1,204 @@
+"""The ``flexarm`` command: model, design, reproduce, rig, demo.
+
+``model --json`` and ``design --json`` print one JSON object each: a contract
+other tools script against (see README). Bad arguments or configs exit
+non-zero with one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from . import arm_model, codesign, design, design_record, performance_index
+from .discretization import ModelError
+from .parameters import ConfigError, resolve_config
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, not argparse's usage block
+        raise UsageError(message)
+
+
+def _widths(text: str) -> np.ndarray:
+    try:
+        return np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"widths must be comma-separated numbers, got {text!r}") from None
+
+
+def _feedback(text: str) -> tuple[str, ...]:
+    outputs = tuple(t.strip() for t in text.split(","))
+    if not outputs or any(o not in arm_model.OUTPUTS for o in outputs) or len(set(outputs)) != len(outputs):
+        raise argparse.ArgumentTypeError(f"feedback must be 'theta' or 'theta,tip', got {text!r}")
+    return outputs
+
+
+def _config(args):
+    config = resolve_config(args.config)
+    changes = {}
+    if getattr(args, "n", None) is not None:
+        changes["n_segments"] = args.n
+    if getattr(args, "discretization", None):
+        changes["discretization"] = args.discretization
+    if getattr(args, "feedback", None):
+        changes["feedback"] = args.feedback
+    if getattr(args, "q_scale", None) is not None:
+        changes["q_scale"] = args.q_scale
+    return config.with_design(**changes) if changes else config
+
+
+def _print(obj, as_json: bool):
+    if as_json:
+        print(json.dumps(design_record._plain(obj)))
+    else:
+        for key, value in obj.items():
+            if key not in ("A", "B", "C", "Q", "R", "X", "history"):
+                print(f"{key}: {design_record._plain(value)}")
+
+
+def cmd_model(args) -> int:
+    config = _config(args)
+    d = config.design
+    model = arm_model.build(config, n=d.n_segments, discretization=d.discretization, widths=args.widths)
+    consts = model.consts.as_dict()
+    out = {
+        "n": model.n,
+        "discretization": model.discretization,
+        "constants": consts,
+        "frequencies": model.frequencies,
+        "frequencies_hz": model.frequencies_hz,
+        "A": model.dimensionless.A,
+        "B": model.dimensionless.B,
+        "C": model.dimensionless.C,
+    }
+    _print(out, args.json)
+    return 0
+
+
+def cmd_design(args) -> int:
+    config = _config(args)
+    result = codesign.codesign(config, shape=args.shape, seed=args.seed)
+    rec = design_record.record(config, result, config_source=args.config)
+    if args.out:
+        design_record.write_json_atomic(args.out, rec)
+    model = result.solution.model
+    q, r, x = performance_index.weights(model, config.design.q_scale, config.design.r_scale,
+                                        config.design.initial_state, config.design.state_weight)
+    out = {
+        "J": rec["J"],
+        "J_uniform": rec["J_uniform"],
+        "outputs": rec["outputs"],
+        "gain": rec["gain"],
+        "gain_si": rec["gain_si"],
+        "gain_si_units": rec["gain_si_units"],
+        "widths": rec["widths"],
+        "evaluations": rec["evaluations"],
+        "seconds": rec["seconds"],
+        "residual": rec["residual"],
+        "shape": args.shape,
+        "seed": args.seed,
+        "A": model.dimensionless.A,
+        "B": model.dimensionless.B,
+        "C": model.output_matrix(config.design.feedback),
+        "Q": q,
+        "R": r,
+        "X": x,
+    }
+    if args.out:
+        out["design_file"] = args.out
+    _print(out, args.json)
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from . import reproduction
+
+    reproduction.main(out_dir=args.out)
+    return 0
+
+
+def cmd_rig(args) -> int:
+    from . import rig
+
+    summary = rig.run(args.config, step_rad=args.step, duration_s=args.duration, out_dir=args.out,
+                      install_dir=args.install_dir, control_rate_hz=args.rate, design_file=args.design_file)
+    _print(summary, args.json)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from . import rig
+
+    rig.demo(out_dir=args.out, config=args.config)
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="flexarm", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def common(sp, design_options: bool):
+        sp.add_argument("--config", default="rig", help="config file, or preset name (rig, paper)")
+        sp.add_argument("--n", type=int, help="number of beam segments")
+        sp.add_argument("--discretization", choices=sorted(arm_model.DISCRETIZATIONS))
+        sp.add_argument("--json", action="store_true", help="print one JSON object")
+        if design_options:
+            sp.add_argument("--feedback", type=_feedback, help="theta or theta,tip")
+            sp.add_argument("--q-scale", type=float, dest="q_scale", help="Q = q_scale * weight")
+
+    m = sub.add_parser("model", help="the state-space model and its natural frequencies")
+    common(m, design_options=False)
+    m.add_argument("--widths", type=_widths, help="segment widths relative to nominal, hub first")
+    m.set_defaults(run=cmd_model)
+
+    d = sub.add_parser("design", help="co-design beam shape and output-feedback gain")
+    common(d, design_options=True)
+    d.add_argument("--shape", choices=codesign.OPTIMIZERS, default="gradient")
+    d.add_argument("--seed", type=int, default=0, help="seed of the IHR search")
+    d.add_argument("--out", help="write the design record (JSON, atomically) here")
+    d.set_defaults(run=cmd_design)
+
+    r = sub.add_parser("reproduce", help="regenerate docs/reproduction.md and its figures")
+    r.add_argument("--out", default="docs")
+    r.set_defaults(run=cmd_reproduce)
+
+    g = sub.add_parser("rig", help="run the emulated rig as separate processes and report a hub step")
+    g.add_argument("--config", default="rig")
+    g.add_argument("--step", type=float, default=0.5, help="hub step [rad]")
+    g.add_argument("--duration", type=float, default=12.0, help="record length [s]")
+    g.add_argument("--rate", type=float, default=200.0, help="encoder/control rate [Hz]")
+    g.add_argument("--out", default="results/rig")
+    g.add_argument("--design-file", dest="design_file", help="use this design record instead of designing")
+    g.add_argument("--install-dir", dest="install_dir", help="colcon install dir whose executables to run")
+    g.add_argument("--json", action="store_true")
+    g.set_defaults(run=cmd_rig)
+
+    e = sub.add_parser("demo", help="the main job: design, run the emulated closed loop, report")
+    e.add_argument("--config", default="rig")
+    e.add_argument("--out", default="results/demo")
+    e.set_defaults(run=cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    try:
+        args = parser().parse_args(argv)
+        return args.run(args)
+    except UsageError as err:
+        print(f"flexarm: usage error: {err} (see flexarm --help)", file=sys.stderr)
+        return 2
+    except (ConfigError, ModelError, design.DesignError, design_record.DesignFileError, ValueError) as err:
+        print(f"flexarm: error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
