@@ -1,0 +1,330 @@
+"""Static output-feedback LQR (inner loop, eqs 30-40) and shape co-design (outer loop, section 6).
+
+Specifications in Given/When/Then form, each checked against an independent
+truth: a cost derived by hand, the Riccati equation, finite differences, a
+time-domain simulation of the closed loop. Never against the code's own
+earlier output.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.integrate import solve_ivp
+
+from flexarm_ros import codesign, design
+from flexarm_ros.parameters import preset
+
+METHODS = design.METHODS
+
+
+# --------------------------------------------------------------------------- hand-derived problem
+
+Q1, Q2, R1 = 2.0, 2.0, 1.0
+
+
+def velocity_feedback_problem():
+    """Unit mass-spring, force input, only the velocity measured: u = -k x2.
+
+    A = [[0, 1], [-1, 0]], B = [0, 1]^T, C = [0, 1], Q = diag(q1, q2), R = r, X = I.
+    The closed loop Ac = [[0, 1], [-1, -k]] is stable iff k > 0, and with
+    Qbar = diag(a, b), a = q1, b = q2 + r k^2, the Lyapunov equation
+    Ac^T P + P Ac + Qbar = 0 solved entry by entry gives
+
+        (1,1): -2 p12 + a = 0                -> p12 = a / 2
+        (2,2): 2 (p12 - k p22) + b = 0       -> p22 = (a + b) / (2 k)
+        (1,2): -p22 + p11 - k p12 = 0        -> p11 = (a + b) / (2 k) + k a / 2
+
+    so J(k) = 1/2 tr(P) = 1/2 [(q1 + q2) / k + (r + q1 / 2) k],
+    dJ/dk = 1/2 [-(q1 + q2) / k^2 + r + q1 / 2] = 0 at
+
+        k* = sqrt((q1 + q2) / (r + q1 / 2)),   J* = sqrt((q1 + q2) (r + q1 / 2)).
+
+    With q1 = q2 = 2, r = 1: k* = sqrt(2), J* = 2 sqrt(2). The open loop (k = 0)
+    is undamped, so the solver must find a stabilising gain by itself. Output
+    feedback proper: the position is not measured.
+    """
+    A = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    C = np.array([[0.0, 1.0]])
+    return A, B, C, np.diag([Q1, Q2]), np.array([[R1]]), np.eye(2)
+
+
+def hand_cost(k):
+    return 0.5 * ((Q1 + Q2) / k + (R1 + Q1 / 2) * k)
+
+
+def hand_cost_slope(k):
+    return 0.5 * (-(Q1 + Q2) / k**2 + R1 + Q1 / 2)
+
+
+K_STAR = math.sqrt((Q1 + Q2) / (R1 + Q1 / 2))
+J_STAR = math.sqrt((Q1 + Q2) * (R1 + Q1 / 2))
+
+
+def well_conditioned_problem(n=4, outputs=2, seed=3):
+    """A random stable plant with moderate spread of eigenvalues, two inputs, fewer outputs than states."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n)) - 3.0 * np.eye(n)
+    B = rng.standard_normal((n, 2))
+    C = rng.standard_normal((outputs, n))
+    L = rng.standard_normal((n, n))
+    return A, B, C, np.eye(n), np.diag([1.0, 2.0]), L @ L.T + np.eye(n)
+
+
+def rig(n, **changes):
+    return preset("rig").with_design(n_segments=n, **changes)
+
+
+def rig_problem(n, feedback=("theta", "tip")):
+    objective = codesign.ShapeObjective(rig(n, feedback=feedback))
+    model = objective.model(np.ones(n))
+    q, r, x = objective.weights(model)
+    return model.dimensionless.A, model.dimensionless.B, model.output_matrix(objective.outputs), q, r, x
+
+
+# --------------------------------------------------------------------------- the cost and its gradient
+
+
+def test_cost_and_gradient_equal_the_hand_derived_closed_form():
+    """Given the velocity-feedback oscillator, when J and dJ/dK are evaluated at several stabilising k,
+    then they equal 1/2 [(q1+q2)/k + (r+q1/2) k] and its derivative."""
+    problem = design.Problem.of(*velocity_feedback_problem())
+    for k in (0.3, 1.0, K_STAR, 2.5, 7.0):
+        ev = design.evaluate(problem, [[k]])
+        assert ev.J == pytest.approx(hand_cost(k), rel=1e-12)
+        assert ev.gradient[0, 0] == pytest.approx(hand_cost_slope(k), rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_both_methods_reach_the_hand_derived_optimum(method):
+    """Given the velocity-feedback oscillator (open loop undamped, no K0),
+    when the optimal output feedback is designed, then k = sqrt(2) and J = 2 sqrt(2)."""
+    result = design.output_feedback_lqr(*velocity_feedback_problem(), method=method)
+    assert result.converged
+    assert result.K[0, 0] == pytest.approx(K_STAR, rel=1e-6)
+    assert result.J == pytest.approx(J_STAR, rel=1e-10)
+    assert result.abscissa < 0
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_full_state_feedback_optimum_is_the_riccati_gain(method):
+    """Given C = I and an open-loop unstable plant, started from a stabilising but non-optimal gain
+    (the Riccati gain of other weights), when the output-feedback optimum is designed,
+    then K = R^-1 B^T P_are and J = 1/2 tr(P_are X) (J has the 1/2 of eq 31; P_are the ARE of the
+    undivided cost), whatever the positive-definite X."""
+    A, B, _, Q, R, X = well_conditioned_problem()
+    A = A + 4.0 * np.eye(4)  # unstable: the zero gain does not stabilise
+    p_are = sla.solve_continuous_are(A, B, Q, R)
+    k_are = np.linalg.solve(R, B.T @ p_are)
+    k0 = B.T @ sla.solve_continuous_are(A, B, 10.0 * np.eye(4), np.eye(2))
+    result = design.output_feedback_lqr(A, B, np.eye(4), Q, R, X, K0=k0, method=method)
+    assert result.converged
+    np.testing.assert_allclose(result.K, k_are, rtol=1e-5, atol=1e-6 * np.abs(k_are).max())
+    assert result.J == pytest.approx(0.5 * np.trace(p_are @ X), rel=1e-9)
+    np.testing.assert_allclose(result.P, p_are, rtol=1e-5, atol=1e-7 * np.abs(p_are).max())
+
+
+def test_analytic_gradient_matches_central_differences():
+    """Given a well-conditioned 4-state, 2-input, 2-output plant, when dJ/dK is evaluated,
+    then every entry matches a central difference of J to 1e-7 relative."""
+    A, B, C, Q, R, X = well_conditioned_problem()
+    problem = design.Problem.of(A, B, C, Q, R, X)
+    K = np.array([[0.3, -0.2], [0.1, 0.4]])
+    ev = design.evaluate(problem, K)
+    h = 1e-5
+    numeric = np.zeros_like(K)
+    for idx in np.ndindex(K.shape):
+        e = np.zeros_like(K)
+        e[idx] = h
+        numeric[idx] = (design.evaluate(problem, K + e).J - design.evaluate(problem, K - e).J) / (2 * h)
+    np.testing.assert_allclose(ev.gradient, numeric, rtol=1e-7, atol=1e-9 * np.abs(numeric).max())
+
+
+def test_cost_equals_the_integral_of_a_simulated_closed_loop():
+    """Given a gain on the 2-state oscillator and another on a 4-state plant, when the closed loop is
+    simulated from q(0) (X = q0 q0^T) and 1/2 (q'Qq + u'Ru) is integrated alongside,
+    then the integral equals J = 1/2 tr(P X) (eqs 31, 37)."""
+    cases = []
+    A, B, C, Q, R, _ = velocity_feedback_problem()
+    cases.append((A, B, C, Q, R, np.array([1.0, -0.5]), np.array([[0.8]]), 60.0))
+    A, B, C, Q, R, _ = well_conditioned_problem()
+    cases.append((A, B, C, Q, R, np.array([1.0, 0.0, -2.0, 0.5]), np.array([[0.3, -0.2], [0.1, 0.4]]), 40.0))
+    for A, B, C, Q, R, q0, K, horizon in cases:
+        ac = A - B @ K @ C
+
+        def rhs(_t, s):
+            q = s[:-1]
+            u = -K @ (C @ q)
+            return np.concatenate((ac @ q, [0.5 * (q @ Q @ q + u @ R @ u)]))
+
+        sim = solve_ivp(rhs, (0.0, horizon), np.concatenate((q0, [0.0])), method="DOP853", rtol=1e-11, atol=1e-13)
+        assert sim.success and np.linalg.norm(sim.y[:-1, -1]) < 1e-8 * np.linalg.norm(q0)
+        ev = design.evaluate(design.Problem.of(A, B, C, Q, R, np.outer(q0, q0)), K)
+        assert ev.J == pytest.approx(sim.y[-1, -1], rel=1e-8)
+
+
+# --------------------------------------------------------------------------- the rig
+
+
+def test_both_inner_methods_agree_on_the_rig():
+    """Given the rig at n = 12 (26 states) with theta and tip fed back, when both inner-loop methods
+    design the gain from a cold start, then their J agree to 1e-6 relative, both satisfy eq (40),
+    and each gain is the other's: J is flat about the optimum."""
+    results = {m: design.output_feedback_lqr(*rig_problem(12), method=m) for m in METHODS}
+    for r in results.values():
+        assert r.converged and r.abscissa < 0
+        assert r.residual < 1e-4
+    j_mc, j_bfgs = (results[m].J for m in METHODS)
+    assert j_mc == pytest.approx(j_bfgs, rel=1e-6)
+    np.testing.assert_allclose(results["moerder-calise"].K, results["bfgs"].K, rtol=1e-3)
+
+
+def test_shape_gradient_matches_differences_of_the_reoptimised_cost():
+    """Given the rig at n = 6 and a non-uniform shape, when the adjoint shape gradient is taken at the
+    converged gain, then it matches central differences of J*(w), the inner loop re-solved at each
+    perturbed shape (envelope theorem: dJ*/dw = partial J / partial w at the optimal K)."""
+    objective = codesign.ShapeObjective(rig(6))
+    widths = np.array([1.3, 1.15, 1.0, 0.95, 0.85, 0.75])
+    solution = objective.solve(widths)
+    assert solution.result.converged
+    analytic = objective.shape_gradient(solution)
+
+    h = 1e-4
+    numeric = np.zeros(widths.size)
+    for k in range(widths.size):
+        dw = np.zeros(widths.size)
+        dw[k] = h
+        j_plus = objective.solve(widths + dw).J
+        j_minus = objective.solve(widths - dw).J
+        numeric[k] = (j_plus - j_minus) / (2 * h)
+    scale = np.linalg.norm(numeric)
+    assert scale > 0
+    assert np.linalg.norm(analytic - numeric) / scale < 3e-4
+    assert np.all(np.abs(analytic - numeric) < 3e-4 * scale)
+
+
+# --------------------------------------------------------------------------- the outer loop
+
+
+@pytest.fixture(scope="module")
+def outer_runs():
+    config = rig(6)
+    ihr = codesign.improving_hit_and_run(config, seed=7, max_evaluations=80)
+    ihr_again = codesign.improving_hit_and_run(config, seed=7, max_evaluations=80)
+    gradient = codesign.gradient_descent(config, max_iterations=40)
+    return config, ihr, ihr_again, gradient
+
+
+def test_outer_loops_keep_the_volume_and_the_width_bounds(outer_runs):
+    """Given the rig at n = 6, when IHR and the gradient method reshape the beam,
+    then sum(widths) = n and every width stays in [min_width_ratio, max_width_ratio]."""
+    config, ihr, _, gradient = outer_runs
+    lo, hi = codesign.width_bounds(config)
+    for run in (ihr, gradient):
+        assert np.sum(run.widths) == pytest.approx(6.0, rel=1e-9)
+        assert np.all(run.widths >= lo - 1e-9) and np.all(run.widths <= hi + 1e-9)
+        assert run.solution.J <= run.uniform.J
+        assert np.all(np.diff([j for _, j in run.history]) <= 0)  # best-so-far never worsens
+
+
+def test_gradient_reaches_as_low_a_cost_as_ihr_with_far_fewer_evaluations(outer_runs):
+    """Given the same rig, when both outer loops run, then the gradient method's J is no higher than
+    IHR's (to rounding), with at most a third of IHR's inner solves, and both improve on the uniform beam."""
+    _, ihr, _, gradient = outer_runs
+    assert ihr.solution.J < ihr.uniform.J
+    assert gradient.solution.J <= ihr.solution.J * (1 + 1e-9)
+    assert 3 * gradient.evaluations <= ihr.evaluations
+
+
+def test_ihr_with_the_same_seed_is_reproducible(outer_runs):
+    """Given two IHR runs with seed 7, then they visit the same history and end at the same shape and J."""
+    _, ihr, ihr_again, _ = outer_runs
+    np.testing.assert_array_equal(ihr.widths, ihr_again.widths)
+    assert ihr.solution.J == ihr_again.solution.J
+    assert ihr.history == ihr_again.history
+
+
+# --------------------------------------------------------------------------- bad inputs
+
+
+def test_a_plant_no_output_feedback_can_stabilise_is_refused_with_a_reason():
+    """Given an unstable mode the input does not reach, when a gain is designed,
+    then DesignError says no stabilising gain was found."""
+    A = np.diag([1.0, -1.0])
+    B = np.array([[0.0], [1.0]])
+    C = np.eye(2)
+    with pytest.raises(design.DesignError, match="no stabilising output-feedback gain"):
+        design.output_feedback_lqr(A, B, C, np.eye(2), np.eye(1), np.eye(2))
+
+
+@pytest.mark.parametrize("name, index, bad", [
+    ("A", 0, np.zeros((2, 3))),
+    ("B", 1, np.zeros((3, 1))),
+    ("C", 2, np.zeros((1, 3))),
+    ("Q", 3, np.eye(3)),
+    ("R", 4, np.eye(2)),
+    ("X", 5, np.eye(3)),
+])
+def test_a_wrongly_shaped_matrix_is_named(name, index, bad):
+    """Given one matrix of the wrong shape, when a gain is designed, then ValueError names that matrix."""
+    args = list(velocity_feedback_problem())
+    args[index] = bad
+    with pytest.raises(ValueError, match=rf"^{name} has shape"):
+        design.output_feedback_lqr(*args)
+
+
+def test_an_asymmetric_weight_and_an_indefinite_r_are_refused():
+    args = list(velocity_feedback_problem())
+    with pytest.raises(ValueError, match="Q must be symmetric"):
+        design.output_feedback_lqr(args[0], args[1], args[2], np.array([[1.0, 1.0], [0.0, 1.0]]), *args[4:])
+    with pytest.raises(ValueError, match="R must be positive definite"):
+        design.output_feedback_lqr(*args[:4], np.array([[-1.0]]), args[5])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_destabilising_initial_gain_is_replaced_by_a_stabilising_one(method):
+    """Given K0 = -1 (negative damping: the closed loop grows), when the gain is designed,
+    then a stabilising gain is found first and the optimum k* is still reached."""
+    problem = design.Problem.of(*velocity_feedback_problem())
+    assert design.spectral_abscissa(problem, [[-1.0]]) > 0
+    start = design.stabilizing_gain(problem, [[-1.0]])
+    assert design.spectral_abscissa(problem, start) < -problem.stability_margin
+    result = design.output_feedback_lqr(*velocity_feedback_problem(), K0=[[-1.0]], method=method)
+    assert result.K[0, 0] == pytest.approx(K_STAR, rel=1e-6)
+
+
+def test_a_gain_that_leaves_the_loop_unstable_has_no_cost():
+    problem = design.Problem.of(*velocity_feedback_problem())
+    for k in (-0.5, 0.0):  # growing, and undamped
+        with pytest.raises(design.UnstableGain):
+            design.evaluate(problem, [[k]])
+
+
+def test_a_nearly_undamped_closed_loop_is_rejected():
+    """Given the paper's arm (no structural damping: flexible poles at -1e-8 .. -1e-4 with the hub
+    fed back), when a theta-feedback gain is designed, then DesignError: no J is offered whose
+    Lyapunov solution cannot be trusted."""
+    config = preset("paper")
+    assert config.beam.structural_damping_ratio == 0.0 and config.design.feedback == ("theta",)
+    objective = codesign.ShapeObjective(config)
+    with pytest.raises(design.DesignError):
+        objective.solve(np.ones(config.design.n_segments))
+    assert objective.try_solve(np.ones(config.design.n_segments)) is None
+
+
+def test_a_cost_failing_its_cross_check_is_a_numerical_error():
+    """Given a damped oscillator whose damping sits just beyond the stability margin (J ~ 1/damping,
+    P ill-conditioned), when J is evaluated, then it is refused with NumericalError or UnstableGain,
+    never returned."""
+    omega = 1e4  # stiff enough that damping 1e-12 is inside rounding of the Schur form
+    A = np.array([[0.0, 1.0], [-omega**2, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    C = np.array([[0.0, 1.0]])
+    problem = design.Problem.of(A, B, C, np.eye(2), np.eye(1), np.eye(2))
+    k = 4.0 * problem.stability_margin  # abscissa -k/2: just left of the margin
+    with pytest.raises((design.NumericalError, design.UnstableGain)):
+        design.evaluate(problem, [[k]])
