@@ -1,0 +1,328 @@
+#!/usr/bin/env python3
+"""Benchmark: sensor-to-command latency across processes, the real controller against a bare rclpy echo node.
+
+This process is the probe. It publishes sensor_msgs/JointState encoder samples on
+hub/joint_states at the rate (absolute deadlines), feeds tip/deflection (w = 0) at
+100 Hz and, for the controller, a valid gain latched on controller/gain; it times each
+sample from its publication to the arrival of the motor/voltage that answers it
+(the sample's index is coded in the angle, so every command names its sample).
+Targets, in turn and alone on the CPU, in one run:
+
+* ``controller``: the real node process (``flexarm_ros.nodes.controller``, or the colcon
+  install's executable with --install-dir);
+* ``echo``: a bare rclpy node (this file with --echo) that subscribes JointState and
+  publishes Float64 on motor/voltage immediately, spun the way the nodes are: the floor.
+
+Reported per target and rate: median, p95, p99 and max latency, achieved rate and the
+jitter of command inter-arrival (std, p99). Targets: the controller adds < 0.1 ms to the
+echo's median and holds >= 95 % of 500 Hz.
+Not a test: it measures. Usage: bench/bench_latency.py [--seconds 8] [--rates 200 500] [--markdown]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import shlex
+import sys
+import threading
+import time
+from importlib import metadata
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
+
+import numpy as np  # noqa: E402
+
+from flexarm_ros import rig  # noqa: E402
+
+CODE_STEP_RAD = 1e-3  # sample k is sent at theta = (k % CODES + 1) * CODE_STEP_RAD
+CODES = 1000  # 2 s of samples at 500 Hz: far longer than any latency, so a command names its sample uniquely
+GAIN = (1.0, 0.0)  # K_theta V/rad, K_w V/m -> v = -theta: a valid gain (the rig's model is stable under it)
+GAIN_WITH_TIP = (1.0, -1.0)  # K_w != 0 so the controller also needs (and checks) tip/deflection; w = 0 is fed
+
+
+# --------------------------------------------------------------------------- the echo node (a child process)
+
+def echo_main() -> int:
+    """Subscribe hub/joint_states, publish Float64(-theta) on motor/voltage at once; the nodes' QoS and spin."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+    from rclpy.signals import SignalHandlerOptions
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    context = rclpy.Context()
+    rclpy.init(args=sys.argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = rclpy.create_node("echo", context=context)
+    pub = node.create_publisher(Float64, "motor/voltage", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                                                     durability=DurabilityPolicy.VOLATILE))
+    out = Float64()
+
+    def on_sample(msg):
+        out.data = -msg.position[0]
+        pub.publish(out)
+
+    node.create_subscription(JointState, "hub/joint_states", on_sample, qos_profile_sensor_data)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    while not stop.is_set() and context.ok():
+        executor.spin_once(timeout_sec=0.1)
+    node.destroy_node()
+    context.try_shutdown()
+    return 0
+
+
+# --------------------------------------------------------------------------- the probe (this process)
+
+class Probe:
+    def __init__(self, domain_id: int):
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from geometry_msgs.msg import PointStamped
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64, Float64MultiArray  # noqa: F401
+
+        import rclpy
+
+        self.context = rig.open_context(domain_id)
+        self.node = rclpy.create_node("latency_probe", context=self.context)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.sample_pub = self.node.create_publisher(JointState, "hub/joint_states", qos_profile_sensor_data)
+        self.tip_pub = self.node.create_publisher(PointStamped, "tip/deflection", qos_profile_sensor_data)
+        self.gain_pub = self.node.create_publisher(Float64MultiArray, "controller/gain", latched)
+        self.node.create_subscription(Float64, "motor/voltage", self._on_command,
+                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.node.create_timer(0.01, self._feed_tip)
+        self._JointState, self._PointStamped = JointState, PointStamped
+        self.lock = threading.Lock()
+        self.received: list[tuple[int, float]] = []  # (perf_counter_ns, data)
+        self.spinner = rig.SpinThread(self.node, self.context)
+
+    def _feed_tip(self):
+        msg = self._PointStamped()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.header.frame_id = "hub"
+        self.tip_pub.publish(msg)
+
+    def _on_command(self, msg):
+        now = time.perf_counter_ns()
+        with self.lock:
+            self.received.append((now, msg.data))
+
+    def publish_gain(self, gain):
+        from flexarm_ros.nodes.common import gain_to_msg
+
+        self.gain_pub.publish(gain_to_msg(gain))
+
+    def run(self, rate_hz: float, seconds: float, scale: float, warmup_s: float = 1.0) -> dict:
+        """Publish samples for warmup + seconds; latencies of the samples sent after the warm-up."""
+        n = int(round((warmup_s + seconds) * rate_hz))
+        first = int(round(warmup_s * rate_hz))
+        sent = np.zeros(n, dtype=np.int64)
+        msg = self._JointState(name=["hub"], position=[0.0])
+        period_ns = int(1e9 / rate_hz)
+        clock = self.node.get_clock()
+        with self.lock:
+            self.received = []
+        start = time.perf_counter_ns() + 20_000_000
+        for k in range(n):
+            deadline = start + k * period_ns
+            delay = (deadline - time.perf_counter_ns()) * 1e-9
+            if delay > 0:
+                time.sleep(delay)
+            msg.position[0] = (k % CODES + 1) * CODE_STEP_RAD
+            msg.header.stamp = clock.now().to_msg()
+            sent[k] = time.perf_counter_ns()
+            self.sample_pub.publish(msg)
+        time.sleep(0.2)  # the last answers
+        with self.lock:
+            received = list(self.received)
+        return analyse(sent, received, first, scale, rate_hz, seconds)
+
+    def close(self):
+        self.spinner.close()
+
+
+def analyse(sent: np.ndarray, received, first: int, scale: float, rate_hz: float, seconds: float) -> dict:
+    """Match each command to the latest sample with its code sent before it; latency and arrival statistics."""
+    codes = np.arange(sent.size) % CODES
+    lat_ms, arrivals = [], []
+    for t_ns, data in received:
+        if data == 0.0:
+            continue  # a safe-state 0 V, not an answer to a sample
+        code = int(round(-data / scale / CODE_STEP_RAD)) - 1
+        if not 0 <= code < CODES:
+            continue
+        candidates = np.flatnonzero((codes == code) & (sent <= t_ns) & (sent > 0))
+        if candidates.size == 0 or candidates[-1] < first:
+            continue
+        lat_ms.append((t_ns - sent[candidates[-1]]) * 1e-6)
+        arrivals.append(t_ns)
+    expected = sent.size - first
+    if not lat_ms:
+        return {"answered": 0, "expected": expected}
+    lat = np.asarray(lat_ms)
+    gaps = np.diff(np.asarray(arrivals)) * 1e-6
+    send_gaps = np.diff(sent[first:]) * 1e-6
+    return {
+        "answered": len(lat), "expected": expected,
+        "median_ms": float(np.median(lat)), "p95_ms": float(np.percentile(lat, 95)),
+        "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max()),
+        "rate_hz": len(lat) / seconds, "rate_fraction": len(lat) / expected,
+        "jitter_std_ms": float(np.std(gaps)) if gaps.size else math.nan,
+        "jitter_p99_ms": float(np.percentile(np.abs(gaps - 1e3 / rate_hz), 99)) if gaps.size else math.nan,
+        "send_jitter_std_ms": float(np.std(send_gaps)),
+    }
+
+
+def target_command(target: str, install_dir, config: str) -> list[str]:
+    if target == "echo":
+        return [sys.executable, str(Path(__file__).resolve()), "--echo"]
+    return rig.node_command("controller", install_dir, {"config_file": config})
+
+
+def wait_answering(probe: Probe, child, timeout_s: float = 30.0):
+    """Until the target answers samples (the controller also needs its gain and a fresh tip deflection)."""
+    deadline = time.monotonic() + timeout_s
+    msg = probe._JointState(name=["hub"], position=[CODE_STEP_RAD])
+    while time.monotonic() < deadline:
+        if child.popen.poll() is not None:
+            raise rig.RigError(f"{child.name} exited {child.popen.returncode}:\n{child.log_tail()}")
+        with probe.lock:
+            probe.received = []
+        for _ in range(10):
+            msg.header.stamp = probe.node.get_clock().now().to_msg()
+            probe.sample_pub.publish(msg)
+            time.sleep(0.005)
+        time.sleep(0.05)
+        with probe.lock:
+            if any(d != 0.0 for _, d in probe.received):
+                return
+    raise rig.RigError(f"{child.name} did not answer within {timeout_s} s; log {child.log_path}")
+
+
+def versions() -> str:
+    def v(dist):
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "?"
+
+    import os
+
+    return (f"Python {platform.python_version()}, rclpy {v('rclpy')}, rmw_fastrtps_cpp {v('ros-rmw-fastrtps-cpp')}, "
+            f"Fast DDS {v('ros-fastrtps')}, numpy {v('numpy')}; {platform.system()} {platform.release()} "
+            f"{platform.machine()}, {os.cpu_count()} CPUs; RMW_IMPLEMENTATION={os.environ.get('RMW_IMPLEMENTATION', '(default)')}")
+
+
+def table(rows) -> str:
+    head = ("| rate | target | median ms | p95 ms | p99 ms | max ms | achieved Hz | answered | jitter std ms | "
+            "jitter p99 ms |\n|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    lines = [head]
+    for rate, target, r in rows:
+        if not r.get("answered"):
+            lines.append(f"| {rate:g} | {target} | no answers | | | | | 0/{r.get('expected')} | | |")
+            continue
+        lines.append(f"| {rate:g} | {target} | {r['median_ms']:.3f} | {r['p95_ms']:.3f} | {r['p99_ms']:.3f} | "
+                     f"{r['max_ms']:.2f} | {r['rate_hz']:.1f} | {100 * r['rate_fraction']:.1f} % | "
+                     f"{r['jitter_std_ms']:.3f} | {r['jitter_p99_ms']:.3f} |")
+    return "\n".join(lines)
+
+
+def verdict(rows) -> list[str]:
+    by = {(rate, target): r for rate, target, r in rows}
+    out = []
+    for rate in sorted({rate for rate, _, _ in rows}):
+        c, e = by.get((rate, "controller"), {}), by.get((rate, "echo"), {})
+        if c.get("answered") and e.get("answered"):
+            added = c["median_ms"] - e["median_ms"]
+            out.append(f"{rate:g} Hz: the controller adds {added * 1e3:+.0f} us to the echo's median "
+                       f"(target < 100 us: {'met' if added < 0.1 else 'NOT met'}); holds "
+                       f"{100 * c['rate_fraction']:.1f} % of the rate"
+                       + (f" (target >= 95 % at 500 Hz: {'met' if c['rate_fraction'] >= 0.95 else 'NOT met'})"
+                          if rate == 500 else ""))
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--seconds", type=float, default=8.0, help="measured seconds per target and rate")
+    p.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0])
+    p.add_argument("--install-dir", help="colcon install dir whose controller executable to run")
+    p.add_argument("--config", default="rig")
+    p.add_argument("--tip-feedback", action="store_true", help="give the controller K_w != 0 (tip checked too)")
+    p.add_argument("--markdown", help="append the section to this markdown file (e.g. docs/benchmarks.md)")
+    p.add_argument("--out", default="results/bench", help="logs of the target processes")
+    args, _ros = p.parse_known_args(argv)
+    if args.echo:
+        return echo_main()
+
+    command = "bench/bench_latency.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    print(f"$ {command}\n{versions()}", flush=True)
+    started = time.monotonic()
+    domain = rig.choose_domain_id()
+    env = rig.ros_environment(domain, args.install_dir)
+    shm = rig.ShmGuard()
+    probe = Probe(domain)
+    gain = GAIN_WITH_TIP if args.tip_feedback else GAIN
+    rows = []
+    try:
+        probe.publish_gain(gain)
+        for rate in args.rates:
+            for target in ("echo", "controller"):
+                child = rig.start_process(f"{target}_{rate:g}hz", target_command(target, args.install_dir, args.config),
+                                          env, Path(args.out) / "logs")
+                try:
+                    wait_answering(probe, child)
+                    result = probe.run(rate, args.seconds, scale=gain[0] if target == "controller" else 1.0)
+                finally:
+                    rig.stop_processes([child])
+                rows.append((rate, target, result))
+                print(f"  {rate:g} Hz {target:10s}: median {result.get('median_ms', math.nan):.3f} ms, "
+                      f"{result.get('answered')}/{result.get('expected')} answered", flush=True)
+    finally:
+        probe.close()
+        cleanup = shm.cleanup()
+    text = table(rows)
+    notes = verdict(rows)
+    elapsed = time.monotonic() - started
+    print(text)
+    print("\n".join(notes))
+    print(f"ROS domain {domain} (localhost discovery); {elapsed:.0f} s; shm files left by the run: "
+          f"{len(cleanup['left_by_run'])}, removed {len(cleanup['removed'])}, remaining {cleanup['remaining']}")
+    if args.markdown:
+        append_section(Path(args.markdown), command, text, notes, args, elapsed)
+    return 0
+
+
+SECTION = "## Latency and rate"
+
+
+def append_section(path: Path, command: str, text: str, notes, args, elapsed: float):
+    """Write this benchmark's section of ``path``, replacing only an earlier one of the same heading."""
+    body = (f"{SECTION}\n\n`{command}` ({time.strftime('%Y-%m-%d')}; {versions()}; {elapsed:.0f} s)\n\n"
+            f"Cross-process sensor-to-command latency: the probe times each JointState sample from publication "
+            f"to the motor/voltage that answers it, for the controller process and for a bare rclpy echo node "
+            f"(the floor: one DDS hop each way plus rclpy's spin), {args.seconds:g} s per target and rate, "
+            f"targets run one at a time. Jitter = command inter-arrival: std, and p99 of |gap - period|.\n\n"
+            f"{text}\n\n" + "\n".join(f"- {n}" for n in notes) + "\n")
+    old = path.read_text() if path.exists() else ""
+    if SECTION in old:
+        head, _, rest = old.partition(SECTION)
+        nxt = rest.find("\n## ")
+        new = head + body + (rest[nxt + 1:] if nxt >= 0 else "")
+    else:
+        new = old + ("\n" if old and not old.endswith("\n\n") else "") + body
+    path.write_text(new)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
