@@ -1,0 +1,215 @@
+"""What the rig's nodes share: the contract's QoS, parameter declaration, diagnostics, the gain message, main().
+
+Nothing here does science; it wires ROS to the library modules (docs/interface.md is the contract).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+from typing import Callable, Optional
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from ..arm_model import OUTPUTS, StateSpace
+from ..parameters import ArmConfig, resolve_config
+
+# --------------------------------------------------------------------------- QoS of the contract
+
+SENSOR_QOS = qos_profile_sensor_data  # best effort, volatile, keep last 5
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DIAGNOSTICS_QOS = 10  # default profile
+
+RIG_PRESET = "rig"
+
+
+def load_config(config_file: str) -> ArmConfig:
+    """The config a node's ``config_file`` parameter names: '' is the rig preset (raises ConfigError)."""
+    return resolve_config(config_file or RIG_PRESET)
+
+
+def marker_distance_m(config: ArmConfig) -> float:
+    """Camera (on the hub) to tip marker: beam length plus tip offset."""
+    return config.beam.length_m + config.tip.offset_m
+
+
+def stamp_ns(stamp) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+def declare(node, name: str, default, description: str, read_only: bool = False, range=None):
+    """Declare ``name`` with a descriptor (description, read-only, range) and return its value.
+
+    ``range=(lo, hi)`` becomes an IntegerRange for int defaults and a FloatingPointRange
+    for float defaults, so rclpy itself refuses out-of-range values with a reason.
+    """
+    descriptor = ParameterDescriptor(name=name, description=description, read_only=read_only)
+    if range is not None:
+        lo, hi = range
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            raise TypeError(f"parameter {name}: a range needs a numeric default, got {default!r}")
+        if isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return node.declare_parameter(name, default, descriptor).value
+
+
+# --------------------------------------------------------------------------- diagnostics
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+class Diagnostics:
+    """One DiagnosticStatus ``flexarm/<node>`` on /diagnostics, every ``period_s`` and on demand.
+
+    ``report()`` returns (level, message, {key: value}); values are sent as strings.
+    """
+
+    def __init__(self, node, report: Callable[[], tuple[int, str, dict]], period_s: float = 1.0):
+        self._node = node
+        self._report = report
+        self._name = f"flexarm/{node.get_name()}"
+        self._hardware_id = node.get_fully_qualified_name()
+        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._timer = node.create_timer(period_s, self.publish)
+
+    def publish(self) -> DiagnosticStatus:
+        level, message, values = self._report()
+        status = DiagnosticStatus(level=level, name=self._name, message=message, hardware_id=self._hardware_id)
+        status.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        self._pub.publish(array)
+        return status
+
+    def destroy(self):
+        self._node.destroy_timer(self._timer)
+        self._node.destroy_publisher(self._pub)
+
+
+def _text(value) -> str:
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else f"{value:.6g}"
+    return str(value)
+
+
+# --------------------------------------------------------------------------- the gain message
+
+GAIN_LAYOUT = (("input", 1), ("output", len(OUTPUTS)))  # data = [K_theta V/rad, K_w V/m]
+
+
+class GainError(ValueError):
+    """A gain message or value that must not reach the motor; the message names the problem."""
+
+
+def gain_to_msg(gain_si) -> Float64MultiArray:
+    gain = np.asarray(gain_si, dtype=float).reshape(-1)
+    if gain.size != len(OUTPUTS):
+        raise GainError(f"gain must have {len(OUTPUTS)} entries [V/rad, V/m], got {gain.size}")
+    msg = Float64MultiArray()
+    msg.layout.dim = [
+        MultiArrayDimension(label="input", size=1, stride=len(OUTPUTS)),
+        MultiArrayDimension(label="output", size=len(OUTPUTS), stride=len(OUTPUTS)),
+    ]
+    msg.layout.data_offset = 0
+    msg.data = [float(g) for g in gain]
+    return msg
+
+
+def gain_from_msg(msg: Float64MultiArray) -> np.ndarray:
+    """[K_theta, K_w] of a contract gain message; GainError naming what is wrong otherwise."""
+    dims = msg.layout.dim
+    got = [(d.label, d.size) for d in dims]
+    if got != list(GAIN_LAYOUT):
+        raise GainError(f"layout dims must be {list(GAIN_LAYOUT)} (label, size), got {got}")
+    expected_strides = (len(OUTPUTS), len(OUTPUTS))
+    for d, stride in zip(dims, expected_strides):
+        if d.stride not in (0, stride):
+            raise GainError(f"layout dim {d.label!r} has stride {d.stride}, expected {stride} (or 0)")
+    if msg.layout.data_offset != 0:
+        raise GainError(f"layout data_offset must be 0, got {msg.layout.data_offset}")
+    if len(msg.data) != len(OUTPUTS):
+        raise GainError(f"data must hold {len(OUTPUTS)} numbers [K_theta V/rad, K_w V/m], got {len(msg.data)}")
+    return check_finite_gain(msg.data)
+
+
+def check_finite_gain(values) -> np.ndarray:
+    gain = np.array(values, dtype=float).reshape(-1)
+    if gain.size != len(OUTPUTS):
+        raise GainError(f"gain must have {len(OUTPUTS)} entries [V/rad, V/m], got {gain.size}")
+    if not np.all(np.isfinite(gain)):
+        raise GainError(f"gain has non-finite entries {gain.tolist()}")
+    return gain
+
+
+def closed_loop_abscissa(ss: StateSpace, gain_si) -> float:
+    """max Re eig(A - B K C) of the physical model under v = -K y (1/s); < 0 iff the loop is stable."""
+    k = np.asarray(gain_si, dtype=float).reshape(1, -1)
+    return float(np.max(np.linalg.eigvals(ss.A - ss.B @ k @ ss.C).real))
+
+
+def check_stabilising(ss: StateSpace, gain_si) -> np.ndarray:
+    """The finite gain if it stabilises the model, else GainError with the closed-loop abscissa."""
+    gain = check_finite_gain(gain_si)
+    abscissa = closed_loop_abscissa(ss, gain)
+    if not abscissa < 0:
+        raise GainError(
+            f"gain {gain.tolist()} does not stabilise the rig model: max Re eig(A - B K C) = {abscissa:.4g} 1/s >= 0"
+        )
+    return gain
+
+
+# --------------------------------------------------------------------------- main()
+
+
+def run(factory: Callable[..., "rclpy.node.Node"], args=None) -> int:
+    """Create the node in a context of its own, spin it until SIGINT/SIGTERM, then shut down cleanly.
+
+    rclpy's own signal handlers are off, so the context is still up when the
+    signal arrives: the node's ``on_exit()`` (if it has one, e.g. the last 0 V)
+    can still publish before the node is destroyed.
+    """
+    context = rclpy.Context()
+    rclpy.init(args=args if args is not None else sys.argv, context=context,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    code = 0
+    try:
+        node = factory(context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except Exception as err:  # noqa: BLE001 - the process boundary: say what failed, exit non-zero
+        name = getattr(factory, "__name__", "node")
+        rclpy.logging.get_logger(name).fatal(f"{type(err).__name__}: {err}")
+        code = 1
+    finally:
+        if node is not None:
+            on_exit: Optional[Callable] = getattr(node, "on_exit", None)
+            if on_exit is not None and context.ok():
+                on_exit()
+            node.destroy_node()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        context.try_shutdown()
+    return code
