@@ -1,0 +1,66 @@
+"""The internal-consistency claims docs/reproduction.md rests on, computed (physics and maths, no snapshots)."""
+
+import numpy as np
+import pytest
+
+from flexarm_ros import arm_model, codesign, design, dimensionless, reproduction
+from flexarm_ros.discretization import ModelError
+from flexarm_ros.parameters import preset
+
+
+@pytest.fixture(scope="module")
+def rig4():
+    return preset("rig").with_design(n_segments=4, feedback=("theta", "tip"))
+
+
+def test_table1_constants_differ_from_the_printed_ones():
+    for derived in reproduction.table1_constants().values():
+        for key, printed in reproduction.PRINTED_CONSTANTS.items():
+            assert abs(derived[key] - printed) > 0.05 * printed, key
+
+
+def test_printed_kappa_makes_the_tip_kinetic_energy_indefinite():
+    c = dimensionless.constants(preset("paper"))
+    assert c.kappa < c.mu * c.zeta**2
+
+
+@pytest.mark.parametrize("discretization, first_refused", [("fd", 22), ("fe", 5)])
+def test_paper_preset_spurious_mode_limits(discretization, first_refused):
+    paper = preset("paper")
+    arm_model.build(paper, n=first_refused - 1, discretization=discretization)
+    with pytest.raises(ModelError, match="spurious"):
+        arm_model.build(paper, n=first_refused, discretization=discretization)
+
+
+def test_reflected_motor_inertia_swamps_the_arm_on_the_paper_but_not_on_the_rig():
+    paper, rig = preset("paper"), preset("rig")
+    assert reproduction.reflected_motor_inertia(paper) == pytest.approx(0.2 * 47**2, rel=1e-9)
+    assert 0.4 < reproduction.arm_inertia_about_hub(rig) < 0.5
+    assert reproduction.reflected_motor_inertia(paper) > 500 * reproduction.arm_inertia_about_hub(paper)
+    assert reproduction.reflected_motor_inertia(rig) < 0.1 * reproduction.arm_inertia_about_hub(rig)
+
+
+def test_undamped_paper_plant_is_refused():
+    assert "DesignError" in reproduction.as_printed_refusal(preset("paper"))
+
+
+def test_doubling_q_at_most_doubles_the_cost_at_a_fixed_gain(rig4):
+    k = design.stabilizing_gain(reproduction.lqr_problem(rig4), np.array([[3.0, -10.0]]))
+    j1 = reproduction.cost_at_gain(rig4.with_design(q_scale=50.0), k)
+    j2 = reproduction.cost_at_gain(rig4.with_design(q_scale=100.0), k)
+    assert j1 < j2 <= 2 * j1
+
+
+def test_optimal_cost_lies_between_one_and_two_times_when_q_doubles(rig4):
+    j50 = reproduction.optimal_cost(rig4.with_design(q_scale=50.0)).J
+    j100 = reproduction.optimal_cost(rig4.with_design(q_scale=100.0)).J
+    assert j50 <= j100 <= 2 * j50
+    # the printed Tables 2 and 4 violate it
+    printed_100, printed_50 = reproduction.PAPER[reproduction.THETA, 4, 100.0][0], reproduction.PAPER[reproduction.THETA, 4, 50.0][0]
+    assert printed_100 > 2 * printed_50
+
+
+def test_codesigned_cost_also_at_most_doubles(rig4):
+    j = {q: codesign.codesign(rig4.with_design(q_scale=q), shape="gradient").solution.J for q in (50.0, 100.0)}
+    assert j[50.0] <= j[100.0] * (1 + 1e-9) and j[100.0] <= 2 * j[50.0]
+
