@@ -648,6 +648,10 @@ def main(out_dir: str | Path = "docs") -> Path:
         add(f"![Optimal shapes, reading {reading}]({name})\n")
         add(f"*Figs 1-8 analogues, reading {reading}: the beam seen from above (relative half-width ±w/2B) "
             "from hub (ξ = 0) to tip; solid optimal, dashed uniform.*\n")
+        add(f"Reading {reading}, n = 12, Q = 100 I: the {{θ}} shape is "
+            f"{_trend(paper_results[reading, THETA, 12, 100.0].best.widths)}, the {{θ, w}} shape "
+            f"{_trend(paper_results[reading, BOTH, 12, 100.0].best.widths)}. The paper: {{θ}} shapes larger at the hub "
+            "and smaller at the tip, {θ, w} shapes smaller at both ends.\n")
 
     # step responses, (theta, w), n = 4, Q = 100
     rate_paper = 100.0
