@@ -14,6 +14,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
@@ -23,6 +24,7 @@ from flexarm_ros.nodes.controller import Controller
 from flexarm_ros.parameters import preset
 
 ROOT = Path(__file__).resolve().parent.parent
+DEEP_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)  # a probe that loses no sample
 RIG = preset("rig")
 MODEL = arm_model.build(RIG)
 GOOD_GAIN = [2.0, -4.0]  # V/rad, V/m
@@ -100,8 +102,8 @@ class ControllerBench:
         self.tip = p.create_publisher(PointStamped, "tip/deflection", common.SENSOR_QOS)
         self.setpoint = p.create_publisher(Float64, "controller/setpoint", common.LATCHED_QOS)
         self.gain = p.create_publisher(Float64MultiArray, "controller/gain", common.LATCHED_QOS)
-        rig.spin_until(lambda: self.encoder.get_subscription_count() and self.volts is not None
-                       and self.gain.get_subscription_count(), 3.0)
+        if parameters.get("autostart", True):
+            rig.spin_until(lambda: self.encoder.get_subscription_count() and self.gain.get_subscription_count(), 3.0)
 
     def send_gain(self, msg_or_values):
         msg = msg_or_values if isinstance(msg_or_values, Float64MultiArray) else common.gain_to_msg(msg_or_values)
@@ -193,6 +195,7 @@ def test_given_non_finite_samples_then_they_are_ignored_counted_and_go_stale(rig
     assert all(v == 0.0 for v in bench.send_encoder(math.nan))  # no command computed from it
     bench.send_tip(math.inf)
     bench.send_encoder(-math.inf)
+    assert rig.spin_until(lambda: bench.node._ignored_encoder == 2, 1.0)
     report = bench.report()
     assert (report["ignored_encoder_samples"], report["ignored_tip_samples"]) == ("2", "1")
     rig.spin_for(0.12)
@@ -285,3 +288,262 @@ def test_given_a_running_loop_then_diagnostics_report_rate_and_latency(rig):
     keys = {"state", "reason", "gain_v_per_rad", "gain_v_per_m", "control_rate_hz", "latency_median_ms",
             "latency_p95_ms", "commands", "rejected_gains"}
     assert keys <= set(report)
+
+
+# --------------------------------------------------------------------------- plant
+
+
+def test_given_a_constant_voltage_then_the_plant_follows_the_exact_physics_and_plays_its_sensors(rig):
+    from flexarm_ros.nodes.plant import Plant
+
+    # a long command timeout: this process's single executor may starve the probe's command timer
+    plant = rig.add(Plant(context=rig.context, parameter_overrides=[Parameter("command_timeout_s", value=10.0)]))
+    truth = rig.listen(JointState, "plant/ground_truth", DEEP_QOS)
+    encoder = rig.listen(JointState, "hub/joint_states", DEEP_QOS)
+    images = rig.listen(Image, "camera/image_raw")
+    infos = rig.listen(CameraInfo, "camera/camera_info")
+    volts = rig.probe.create_publisher(Float64, "motor/voltage", common.COMMAND_QOS)
+    rig.spin_until(lambda: len(truth) > 20 and volts.get_subscription_count(), 3.0)
+    assert all(m.position.tolist() == [0.0, 0.0] for _, m in truth)  # at rest before any command
+    stalls = plant._stalls
+    volts.publish(Float64(data=2.0))
+    rig.spin_for(1.2)
+
+    def seconds(msg):
+        return common.stamp_ns(msg.header.stamp) * 1e-9
+
+    at_rest = [m for _, m in truth if not any(m.velocity)]
+    moving = [m for _, m in truth if any(m.velocity)]
+    assert plant._stalls == stalls, "a stall of > 0.1 s: the emulated arm lags real time, the comparison below fails"
+    # the input held since the last sample at rest, so the state is the exact ZOH solution from there
+    t0, last = seconds(at_rest[-1]), moving[-1]
+    ss = MODEL.physical
+    ad, bd = simulation.zoh(ss.A, ss.B, seconds(last) - t0)
+    x = bd[:, 0] * 2.0
+    m = ss.A.shape[0] // 2
+    np.testing.assert_allclose(last.position, ss.C @ x, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(last.velocity, ss.C[:, :m] @ x[m:], rtol=1e-6, atol=1e-9)
+    # ... and the hub turns at about the motor's steady speed r K_m V / (R B_m + K_m K_b) (beam sways around it)
+    motor = RIG.motor
+    steady = motor.gear_ratio * motor.torque_constant_n_m_per_a * 2.0 / (
+        motor.resistance_ohm * motor.friction_n_m_s_per_rad + motor.torque_constant_n_m_per_a * motor.back_emf_v_s_per_rad)
+    late = [msg.velocity[0] for msg in moving if seconds(msg) > seconds(last) - 0.5]
+    assert np.mean(late) == pytest.approx(steady, rel=0.2)
+
+    # the encoder: every step, quantised to 4096 counts, within half a count of the truth at the same stamp
+    count = 2 * math.pi / RIG.encoder.counts_per_rev
+    by_stamp = {seconds(msg): msg.position[0] for _, msg in truth}
+    samples = [(seconds(msg), msg.position[0]) for _, msg in encoder]
+    assert len(samples) > 0.8 * len(truth)
+    for t, theta in samples[-50:]:
+        assert theta / count == pytest.approx(round(theta / count), abs=1e-9)
+        assert abs(theta - by_stamp[t]) <= count / 2 + 1e-12
+
+    # the camera: ~30 Hz, capture stamps, published after the 10 ms latency, marker at the true deflection
+    span = seconds(images[-1][1]) - seconds(images[0][1])
+    assert (len(images) - 1) / span == pytest.approx(RIG.camera.rate_hz, rel=0.15)
+    frame = images[-1][1]
+    assert (frame.encoding, frame.width, frame.height, frame.step) == ("mono8", 640, 480, 640)
+    info = infos[-1][1]
+    f, cx, cy = RIG.camera.focal_length_px, 319.5, 239.5
+    assert info.k.tolist() == [f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0]
+    camera = vision.CameraModel.from_config(RIG.camera, common.marker_distance_m(RIG))
+    seen = vision.track_marker(vision.image_from_buffer("mono8", 480, 640, 640, frame.data), camera)
+    assert seen is not None
+    tip_at = {seconds(msg): msg.position[1] for _, msg in truth}
+    assert seen.deflection_m == pytest.approx(tip_at[seconds(frame)], abs=2e-4)
+
+    # fault injection at run time: encoder dropout stops the encoder, not the physics
+    assert plant.set_parameters([Parameter("encoder_dropout", value=True)])[0].successful
+    rig.spin_for(0.05)
+    n_encoder, n_truth = len(encoder), len(truth)
+    rig.spin_for(0.2)
+    assert len(encoder) == n_encoder and len(truth) > n_truth + 5
+    print(f"plant in process: {plant._steps} steps, {plant._stalls} stalls, longest {plant._longest_step_s:.4f} s")
+
+
+def test_given_a_frozen_encoder_fault_then_the_plant_repeats_the_last_value_with_fresh_stamps(rig):
+    from flexarm_ros.nodes.plant import Plant
+
+    plant = rig.add(Plant(context=rig.context, parameter_overrides=[
+        Parameter("initial_angle_rad", value=0.3), Parameter("encoder_frozen", value=True)]))
+    encoder = rig.listen(JointState, "hub/joint_states", DEEP_QOS)
+    truth = rig.listen(JointState, "plant/ground_truth", DEEP_QOS)
+    volts = rig.probe.create_publisher(Float64, "motor/voltage", common.COMMAND_QOS)
+    rig.spin_until(lambda: len(encoder) > 5 and volts.get_subscription_count(), 3.0)
+    assert truth[-1][1].position[0] == pytest.approx(0.3)  # starts at rest at initial_angle_rad
+    commands = rig.probe.create_timer(0.02, lambda: volts.publish(Float64(data=5.0)))
+    rig.spin_for(0.4)
+    assert abs(truth[-1][1].position[0] - 0.3) > 0.05  # the arm moves...
+    assert len({m.position[0] for _, m in encoder}) == 1  # ... the frozen encoder does not
+    rig.probe.destroy_timer(commands)  # commands stop: 0 V after command_timeout_s 0.1
+    assert plant._input_v(plant.get_clock().now().nanoseconds) == 5.0
+    rig.spin_for(0.15)
+    assert plant._input_v(plant.get_clock().now().nanoseconds) == 0.0
+    assert common.stamp_ns(encoder[-1][1].header.stamp) > common.stamp_ns(encoder[0][1].header.stamp)
+    assert plant.set_parameters([Parameter("added_latency_s", value=5.0)])[0].successful is False
+
+
+# --------------------------------------------------------------------------- tip tracker
+
+
+def _image(frame, encoding="mono8", truncate=0):
+    msg = Image(height=frame.shape[0], width=frame.shape[1], encoding=encoding, step=frame.shape[1])
+    msg.data = frame.tobytes()[: frame.size - truncate]
+    return msg
+
+
+def test_given_rendered_frames_then_the_tracker_publishes_the_deflection_and_nothing_for_bad_images(rig):
+    from flexarm_ros.nodes.tip_tracker import TipTracker
+
+    tracker = rig.add(TipTracker(context=rig.context))
+    tips = rig.listen(PointStamped, "tip/deflection")
+    images = rig.probe.create_publisher(Image, "camera/image_raw", common.SENSOR_QOS)
+    rig.spin_until(lambda: images.get_subscription_count(), 3.0)
+    rig.spin_for(0.1)
+    camera = vision.CameraModel.from_config(RIG.camera, common.marker_distance_m(RIG))
+    rng = np.random.default_rng(5)
+    w = 0.0123
+    good = _image(vision.render_marker(camera, w, RIG.camera.noise_std, rng))
+    good.header.stamp.sec, good.header.stamp.nanosec = 12, 345
+    images.publish(good)
+    assert rig.spin_until(lambda: tips, 2.0)
+    tip = tips[-1][1]
+    assert tip.header.frame_id == "hub" and (tip.header.stamp.sec, tip.header.stamp.nanosec) == (12, 345)
+    assert tip.point.y == pytest.approx(w, abs=1e-4)  # sub-pixel: 1 px is 1.9 mm here
+
+    bad = [_image(vision.render_marker(camera, w, 0.0, None), truncate=640),
+           _image(vision.render_marker(camera, w, 0.0, None), encoding="rgb8"),
+           _image(np.full((480, 640), 20, dtype=np.uint8))]  # no marker
+    for msg in bad:
+        images.publish(msg)
+    rig.spin_for(0.3)
+    assert len(tips) == 1  # never a made-up value
+    values = {kv.key: kv.value for kv in tracker._diagnostics.publish().values}
+    assert (values["bad_images"], values["no_detection"], values["published"]) == ("2", "1", "1")
+    assert "no marker" in values["last_problem"]
+
+
+def test_given_camera_info_then_the_tracker_uses_its_focal_length(rig):
+    from flexarm_ros.nodes.tip_tracker import TipTracker
+
+    rig.add(TipTracker(context=rig.context))
+    tips = rig.listen(PointStamped, "tip/deflection")
+    images = rig.probe.create_publisher(Image, "camera/image_raw", common.SENSOR_QOS)
+    infos = rig.probe.create_publisher(CameraInfo, "camera/camera_info", common.SENSOR_QOS)
+    rig.spin_until(lambda: images.get_subscription_count() and infos.get_subscription_count(), 3.0)
+    rig.spin_for(0.1)
+    f, cx = 800.0, 300.0
+    camera = vision.CameraModel(640, 480, f, common.marker_distance_m(RIG), RIG.camera.marker_radius_m, cx, 239.5)
+    infos.publish(CameraInfo(width=640, height=480, k=[f, 0.0, cx, 0.0, f, 239.5, 0.0, 0.0, 1.0]))
+    rig.spin_for(0.1)
+    images.publish(_image(vision.render_marker(camera, -0.02, 0.0, None)))
+    assert rig.spin_until(lambda: tips, 2.0)
+    assert tips[-1][1].point.y == pytest.approx(-0.02, abs=1e-4)
+
+
+# --------------------------------------------------------------------------- designer
+
+
+def _redesign(rig, node):
+    from std_srvs.srv import Trigger
+
+    client = rig.probe.create_client(Trigger, "designer/redesign")
+    assert rig.spin_until(client.service_is_ready, 3.0)
+    future = client.call_async(Trigger.Request())
+    assert rig.spin_until(future.done, 10.0)
+    return future.result()
+
+
+def _late_gain(rig):
+    """What a subscriber that joins now receives on controller/gain."""
+    got = []
+    sub = rig.probe.create_subscription(Float64MultiArray, "controller/gain", got.append, common.LATCHED_QOS)
+    rig.spin_until(lambda: got, 3.0)
+    rig.probe.destroy_subscription(sub)
+    return [common.gain_from_msg(m).tolist() for m in got]
+
+
+def test_given_the_designer_then_a_late_subscriber_gets_the_designed_gain_and_a_failed_redesign_keeps_it(rig, tmp_path):
+    from flexarm_ros.nodes.designer import Designer
+
+    path = tmp_path / "design.json"
+    designer = rig.add(Designer(context=rig.context, parameter_overrides=[Parameter("design_file", value=str(path))]))
+    rig.spin_for(0.2)
+    record = design_record.load(path)  # written atomically before the gain went out
+    assert _late_gain(rig) == [pytest.approx(record["gain_si"])]
+    assert common.closed_loop_abscissa(MODEL.physical, record["gain_si"]) < 0
+
+    assert designer.set_parameters([Parameter("load_design", value=str(tmp_path / "missing.json"))])[0].successful
+    response = _redesign(rig, designer)
+    assert not response.success and "cannot read design" in response.message
+    assert _late_gain(rig) == [pytest.approx(record["gain_si"])]
+
+    refused = designer.set_parameters([Parameter("shape", value="random")])[0]
+    assert not refused.successful and "shape must be one of" in refused.reason
+    designer.set_parameters([Parameter("load_design", value=""), Parameter("shape", value="uniform"),
+                             Parameter("feedback", value="theta")])
+    response = _redesign(rig, designer)
+    assert response.success, response.message
+    k_theta, k_w = _late_gain(rig)[0]
+    assert k_w == 0.0 and k_theta > 0 and design_record.load(path)["shape_optimizer"] == "uniform"
+
+
+def test_given_an_invalid_design_file_to_load_then_the_designer_publishes_nothing(rig, tmp_path):
+    from flexarm_ros.nodes.designer import Designer
+
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "flexarm_ros/design/1", "gain_si": [1.0, "x"]}')
+    designer = rig.add(Designer(context=rig.context, parameter_overrides=[Parameter("load_design", value=str(bad))]))
+    got = rig.listen(Float64MultiArray, "controller/gain", common.LATCHED_QOS)
+    rig.spin_for(0.5)
+    assert got == []
+    status = designer._diagnostics.publish()
+    assert status.level == common.ERROR and "gain_si must be" in status.message
+
+
+# --------------------------------------------------------------------------- launch and parameters files
+
+
+def _console_scripts():
+    return dict(re.findall(r'"(\w+) = flexarm_ros\.nodes\.(\w+):main"', (ROOT / "setup.py").read_text()))
+
+
+def test_given_the_launch_file_then_it_parses_and_names_the_four_executables_and_an_existing_params_file():
+    tree = ast.parse((ROOT / "launch" / "rig.launch.py").read_text())
+    strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+    names = {"designer", "controller", "plant", "tip_tracker"}
+    assert names <= strings and names <= set(_console_scripts())
+    assert {"flexarm_ros", "rig_params.yaml", "config"} <= strings
+    assert (ROOT / "config" / "rig_params.yaml").is_file()
+    assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
+
+
+def test_given_the_rig_params_file_then_it_lists_every_node_parameter_at_its_default(tmp_path, monkeypatch):
+    import yaml
+
+    from flexarm_ros.nodes.designer import Designer
+    from flexarm_ros.nodes.plant import Plant
+    from flexarm_ros.nodes.tip_tracker import TipTracker
+
+    monkeypatch.chdir(tmp_path)  # the designer writes flexarm_design.json here
+    params_file = ROOT / "config" / "rig_params.yaml"
+    listed = yaml.safe_load(params_file.read_text())
+    for node_type in (Controller, Plant, TipTracker, Designer):
+        for args in ([], ["--ros-args", "--params-file", str(params_file)]):
+            context = rclpy.Context()
+            rclpy.init(args=args, context=context)
+            try:
+                node = node_type(context=context)
+                node_name = node.get_name()
+                declared = {name: p.value for name, p in node._parameters.items()
+                            if name not in ("use_sim_time", "start_type_description_service")}
+                node.destroy_node()
+            finally:
+                context.try_shutdown()
+            file_values = listed[node_name]["ros__parameters"]
+            assert set(declared) == set(file_values), node_name
+            for name, value in file_values.items():
+                same = value == declared[name] or (isinstance(value, float) and math.isnan(value)
+                                                   and math.isnan(declared[name]))
+                assert same or value == pytest.approx(declared[name]), (node_name, name, value, declared[name])

@@ -21,7 +21,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..arm_model import OUTPUTS, StateSpace
-from ..parameters import ArmConfig, resolve_config
+from ..parameters import ArmConfig, ConfigError, resolve_config  # noqa: F401 - ConfigError re-exported
 
 # --------------------------------------------------------------------------- QoS of the contract
 
@@ -176,6 +176,41 @@ def check_stabilising(ss: StateSpace, gain_si) -> np.ndarray:
     return gain
 
 
+# --------------------------------------------------------------------------- BLAS threads
+
+_BLAS_THREAD_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads")
+
+
+def single_threaded_blas() -> int:
+    """Make every loaded OpenBLAS single-threaded (numpy and scipy each bundle one); how many were set.
+
+    The nodes' matrices are tiny (tens of states), where BLAS threads buy nothing, and on
+    a loaded two-core machine waking them costs milliseconds per call: a 27-state expm
+    took 10-20 ms instead of 35 us, starving the 500 Hz emulator. Linux only (reads
+    /proc/self/maps); elsewhere a no-op. Affects the whole process.
+    """
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = {line.split()[-1] for line in maps if "openblas" in line.lower() and "/" in line}
+    except OSError:
+        return 0
+    done = 0
+    for path in sorted(paths):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _BLAS_THREAD_SETTERS:
+            setter = getattr(lib, name, None)
+            if setter is not None:
+                setter(ctypes.c_int(1))
+                done += 1
+                break
+    return done
+
+
 # --------------------------------------------------------------------------- main()
 
 
@@ -186,6 +221,7 @@ def run(factory: Callable[..., "rclpy.node.Node"], args=None) -> int:
     signal arrives: the node's ``on_exit()`` (if it has one, e.g. the last 0 V)
     can still publish before the node is destroyed.
     """
+    single_threaded_blas()
     context = rclpy.Context()
     rclpy.init(args=args if args is not None else sys.argv, context=context,
                signal_handler_options=SignalHandlerOptions.NO)

@@ -1,0 +1,52 @@
+# ROS parameters of the four rig nodes, at their defaults for the rig preset (config/rig.yaml).
+# Used by launch/rig.launch.py; pass to one node with --ros-args --params-file config/rig_params.yaml.
+# Floats are written with a decimal point: rclpy refuses an integer for a double parameter.
+designer:
+  ros__parameters:
+    config_file: ""                     # '' = rig preset
+    n_segments: 12
+    discretization: fd                  # fd | fe
+    feedback: "theta,tip"               # theta | theta,tip
+    q_scale: 100.0
+    shape: gradient                     # uniform | ihr | gradient
+    seed: 0
+    design_file: flexarm_design.json    # relative to the working directory
+    load_design: ""                     # '' = compute
+
+controller:
+  ros__parameters:
+    config_file: ""
+    n_segments: 12
+    discretization: fd
+    max_voltage_v: 12.0
+    encoder_timeout_s: 0.05
+    tip_timeout_s: 0.15
+    watchdog_rate_hz: 50.0
+    gain_v_per_rad: .nan                # NaN: no initial gain, wait for controller/gain
+    gain_v_per_m: .nan
+    latency_window: 500
+    autostart: true
+
+plant:
+  ros__parameters:
+    config_file: ""
+    n_segments: 12
+    discretization: fd
+    design_file: ""                     # '' = uniform beam
+    physics_rate_hz: 500.0
+    max_step_s: 0.1
+    max_voltage_v: 12.0
+    command_timeout_s: 0.1
+    seed: 0
+    initial_angle_rad: 0.0
+    encoder_dropout: false
+    camera_dropout: false
+    encoder_frozen: false
+    added_encoder_noise_rad: 0.0
+    added_camera_noise: 0.0
+    added_latency_s: 0.0
+
+tip_tracker:
+  ros__parameters:
+    config_file: ""
+    marker_distance_m: 1.133            # beam length 1.098 m + tip offset 0.035 m

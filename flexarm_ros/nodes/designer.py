@@ -1,0 +1,145 @@
+"""designer: runs the co-design (codesign.codesign, ILO inside OLO) offline, writes the record, latches the gain.
+
+At start-up (before spinning; the rig design takes about half a second) it designs
+with its parameters, or loads ``load_design`` instead, writes the record atomically
+to ``design_file`` (a computed design only) and publishes ``controller/gain``
+latched (contract layout, data = the record's gain_si). ``designer/redesign``
+(std_srvs/Trigger) does it again with the current parameters; a failure keeps the
+last published gain and answers success=False with the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from .. import codesign, design_record
+from ..arm_model import DISCRETIZATIONS, OUTPUTS
+from . import common
+
+
+def parse_feedback(text: str) -> tuple[str, ...]:
+    """'theta' or 'theta,tip' -> ('theta',) / ('theta', 'tip'); ValueError naming the problem."""
+    outputs = tuple(part.strip() for part in text.split(",") if part.strip())
+    unknown = [o for o in outputs if o not in OUTPUTS]
+    if not outputs or unknown or len(set(outputs)) != len(outputs):
+        raise ValueError(f"feedback must be distinct outputs from {list(OUTPUTS)} separated by commas "
+                         f"(e.g. 'theta' or 'theta,tip'), got {text!r}")
+    return outputs
+
+
+_CHOICES = {
+    "discretization": tuple(DISCRETIZATIONS),
+    "shape": codesign.OPTIMIZERS,
+}
+
+
+class Designer(Node):
+    def __init__(self, **kwargs):
+        super().__init__("designer", **kwargs)
+        common.declare(self, "config_file", "", "arm config (YAML path or preset name; '' = rig preset)")
+        defaults = common.load_config(self.get_parameter("config_file").value).design
+        common.declare(self, "n_segments", defaults.n_segments, "beam segments of the design model", range=(4, 128))
+        common.declare(self, "discretization", defaults.discretization, "'fd' or 'fe'")
+        common.declare(self, "feedback", ",".join(defaults.feedback), "outputs fed back: 'theta' or 'theta,tip'")
+        common.declare(self, "q_scale", defaults.q_scale, "state weight scale of the LQR cost",
+                       range=(1e-6, 1e9))
+        common.declare(self, "shape", "gradient", "beam shape optimiser: 'uniform', 'ihr' or 'gradient'")
+        common.declare(self, "seed", 0, "seed of the IHR optimiser", range=(0, 2**31 - 1))
+        common.declare(self, "design_file", "flexarm_design.json", "where the design record is written "
+                       "(atomically); relative to the working directory")
+        common.declare(self, "load_design", "", "a design record to load and publish instead of computing "
+                       "('' = compute)")
+        self.add_on_set_parameters_callback(self._check_parameters)
+
+        self._pub = self.create_publisher(Float64MultiArray, "controller/gain", common.LATCHED_QOS)
+        self.create_service(Trigger, "designer/redesign", self._on_redesign)
+        self._gain = None
+        self._record = None
+        self._designs = self._failures = 0
+        self._problem = ""
+        self._diagnostics = common.Diagnostics(self, self._report)
+        self.redesign()
+
+    def _check_parameters(self, parameters):
+        for p in parameters:
+            if p.name in _CHOICES and p.value not in _CHOICES[p.name]:
+                return SetParametersResult(successful=False,
+                                           reason=f"{p.name} must be one of {list(_CHOICES[p.name])}, got {p.value!r}")
+            if p.name == "feedback":
+                try:
+                    parse_feedback(p.value)
+                except ValueError as err:
+                    return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ the design
+
+    def _design(self) -> tuple[list, dict, str]:
+        """(gain_si, record, what was done); raises with a message naming the problem."""
+        p = {name: self.get_parameter(name).value for name in (
+            "config_file", "n_segments", "discretization", "feedback", "q_scale", "shape", "seed",
+            "design_file", "load_design")}
+        if p["load_design"]:
+            record = design_record.load(p["load_design"])
+            return record["gain_si"], record, f"loaded {p['load_design']}"
+        if p["shape"] not in codesign.OPTIMIZERS:
+            raise ValueError(f"shape must be one of {list(codesign.OPTIMIZERS)}, got {p['shape']!r}")
+        config = common.load_config(p["config_file"]).with_design(
+            n_segments=p["n_segments"], discretization=p["discretization"], feedback=parse_feedback(p["feedback"]),
+            q_scale=p["q_scale"])
+        result = codesign.codesign(config, shape=p["shape"], seed=p["seed"])
+        record = design_record.record(config, result, config_source=p["config_file"] or common.RIG_PRESET)
+        path = design_record.write_json_atomic(p["design_file"], record)
+        return record["gain_si"], record, (f"designed ({p['shape']}, n={p['n_segments']}, feedback "
+                                           f"{p['feedback']}, J={record['J']:.6g} in {record['seconds']:.2f} s), "
+                                           f"wrote {Path(path).resolve()}")
+
+    def redesign(self) -> tuple[bool, str]:
+        """Design (or load) and publish; on failure the last published gain stays. (success, message)."""
+        try:
+            gain_si, record, done = self._design()
+            gain = common.check_finite_gain(gain_si)
+        except Exception as err:  # noqa: BLE001 - config, model, design and file errors alike: report, keep the gain
+            self._failures += 1
+            self._problem = f"{type(err).__name__}: {err}"
+            kept = "none published" if self._gain is None else f"keeping {self._gain}"
+            self.get_logger().error(f"design failed, {kept}: {self._problem}")
+            return False, self._problem
+        self._gain, self._record = gain.tolist(), record
+        self._designs += 1
+        self._problem = ""
+        self._pub.publish(common.gain_to_msg(gain))
+        message = f"{done}; published gain K_theta={gain[0]:.6g} V/rad, K_w={gain[1]:.6g} V/m"
+        self.get_logger().info(message)
+        return True, message
+
+    def _on_redesign(self, request, response):
+        response.success, response.message = self.redesign()
+        return response
+
+    def _report(self):
+        k = self._gain or [math.nan, math.nan]
+        rec = self._record or {}
+        values = {"gain_v_per_rad": k[0], "gain_v_per_m": k[1], "designs": self._designs,
+                  "failures": self._failures, "last_problem": self._problem, "J": rec.get("J", math.nan),
+                  "shape_optimizer": rec.get("shape_optimizer", ""),
+                  "closed_loop_abscissa_per_s": rec.get("closed_loop_abscissa_per_s", math.nan)}
+        if self._gain is None:
+            return common.ERROR, f"no gain published: {self._problem}", values
+        if self._problem:
+            return common.WARN, f"last redesign failed, gain kept: {self._problem}", values
+        return common.OK, "gain published", values
+
+
+def main(args=None):
+    return common.run(Designer, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

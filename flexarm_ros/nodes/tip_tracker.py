@@ -1,0 +1,110 @@
+"""tip_tracker: camera image -> tip deflection in metres (vision.track_marker), or nothing.
+
+Focal length and principal point from ``camera/camera_info`` (k[0], k[2], k[5]) once
+one with a positive focal length has arrived, else the config's camera. A wrong
+encoding, a truncated buffer or an image of another size gives no output, a
+diagnostic and a throttled log line naming the problem; so does no detection.
+Never a made-up value.
+"""
+
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+
+from .. import vision
+from . import common
+
+LOG_THROTTLE_S = 2.0
+
+
+class TipTracker(Node):
+    def __init__(self, **kwargs):
+        super().__init__("tip_tracker", **kwargs)
+        config_file = common.declare(self, "config_file", "", "arm config (YAML path or preset name; '' = rig "
+                                     "preset) for the camera and the marker distance", read_only=True)
+        config = common.load_config(config_file)
+        if config.camera is None:
+            raise common.ConfigError(f"config {config_file or common.RIG_PRESET!r} has no camera: section")
+        self._config_camera = config.camera
+        self._distance_m = common.declare(self, "marker_distance_m", common.marker_distance_m(config),
+                                          "lens to tip marker, m (beam length + tip offset)", read_only=True,
+                                          range=(1e-3, 100.0))
+        self._camera = vision.CameraModel.from_config(config.camera, self._distance_m)
+        self._info_key = None
+        self._previous_u = None
+        self._counts = {"frames": 0, "published": 0, "no_detection": 0, "bad_images": 0}
+        self._problem = ""
+        self._last_w = math.nan
+        self._last_frame_ok = False
+
+        self._pub = self.create_publisher(PointStamped, "tip/deflection", common.SENSOR_QOS)
+        self.create_subscription(Image, "camera/image_raw", self._on_image, common.SENSOR_QOS)
+        self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, common.SENSOR_QOS)
+        self._msg = PointStamped()
+        self._msg.header.frame_id = "hub"
+        self._msg.point.x = self._distance_m
+        self._diagnostics = common.Diagnostics(self, self._report)
+
+    def _on_info(self, msg: CameraInfo):
+        f, cx, cy = msg.k[0], msg.k[2], msg.k[5]
+        key = (f, cx, cy, msg.width, msg.height)
+        if key == self._info_key:
+            return
+        self._info_key = key
+        try:
+            camera = vision.CameraModel(width_px=msg.width, height_px=msg.height, focal_length_px=f,
+                                        marker_distance_m=self._distance_m,
+                                        marker_radius_m=self._config_camera.marker_radius_m, cx_px=cx, cy_px=cy)
+        except ValueError as err:  # e.g. an uncalibrated camera_info of zeros
+            self._fail("bad_images", f"camera_info unusable, keeping the previous camera model: {err}")
+            return
+        self._camera = camera
+        self.get_logger().info(f"camera model from camera_info: f={f:g} px, cx={cx:g} px, "
+                               f"{msg.width}x{msg.height} px")
+
+    def _on_image(self, msg: Image):
+        self._counts["frames"] += 1
+        try:
+            image = vision.image_from_buffer(msg.encoding, msg.height, msg.width, msg.step, msg.data)
+            found = vision.track_marker(image, self._camera, self._previous_u)
+        except vision.ImageError as err:
+            self._last_frame_ok = False
+            self._fail("bad_images", f"image refused: {err}")
+            return
+        if found is None:
+            self._previous_u = None
+            self._last_frame_ok = False
+            self._fail("no_detection", "no marker detected in the image")
+            return
+        self._previous_u = found.u_px
+        self._last_w = found.deflection_m
+        self._msg.header.stamp = msg.header.stamp
+        self._msg.point.y = found.deflection_m
+        self._pub.publish(self._msg)
+        self._counts["published"] += 1
+        self._last_frame_ok = True
+
+    def _fail(self, counter: str, problem: str):
+        self._counts[counter] += 1
+        self._problem = problem
+        self.get_logger().warning(f"no tip deflection published: {problem}", throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _report(self):
+        values = {**self._counts, "last_problem": self._problem, "last_deflection_m": self._last_w,
+                  "focal_length_px": self._camera.focal_length_px, "cx_px": self._camera.cx_px,
+                  "camera_info": self._info_key is not None}
+        if not self._last_frame_ok:
+            return common.WARN, self._problem or "no image yet", values
+        return common.OK, "tracking", values
+
+
+def main(args=None):
+    return common.run(TipTracker, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
