@@ -10,8 +10,9 @@ Two readings of the paper, chosen per config (``design.initial_state``,
   of the hub reference poses.
 * ``state_weight: full`` is Q = q_scale I on q = [Z, Z'] literally, which
   weights total displacements and so the rigid rotation again through every
-  z_i. ``elastic`` weights the hub angle and the deflections relative to the
-  rigid line, w_i = z_i - xi_i theta (and their rates): what one wants small.
+  z_i. ``elastic`` weights the hub angle and the deflection relative to the
+  rigid line, w = z - xi theta, integrated along the beam (and their
+  rates): what one wants small, and independent of the discretisation.
 """
 
 from __future__ import annotations
@@ -21,14 +22,25 @@ import numpy as np
 from .arm_model import ArmModel
 
 
-def elastic_coordinates(model: ArmModel) -> np.ndarray:
-    """E with E q = [theta, z_i - xi_i theta, z'_i - theta, and the same for the rates]."""
+def elastic_weight(model: ArmModel) -> np.ndarray:
+    """W with q^T W q = theta^2 + int_0^1 w(xi)^2 dxi, and the same for the rates.
+
+    w_i = z_i - xi_i theta is the deflection from the rigid line. The integral
+    is the trapezoid rule over the nodes (w_0 = 0), so the weight, and hence J,
+    converges as n grows and FD and FE (whose slope DOFs get no weight) agree,
+    instead of growing with the number of nodes.
+    """
     so = model.second_order
     m = so.size
-    e = np.eye(m)
-    e[so.displacement_indices, so.hub_index] -= so.node_xi
-    e[so.slope_indices, so.hub_index] -= 1.0
-    return np.kron(np.eye(2), e)
+    deflection = np.zeros((so.displacement_indices.size, m))
+    rows = np.arange(so.displacement_indices.size)
+    deflection[rows, so.displacement_indices] = 1.0
+    deflection[rows, so.hub_index] -= so.node_xi
+    h = np.diff(np.concatenate(([0.0], so.node_xi)))
+    quadrature = 0.5 * (h + np.concatenate((h[1:], [0.0])))  # trapezoid weights at xi_1..xi_n
+    positions = deflection.T @ (quadrature[:, None] * deflection)
+    positions[so.hub_index, so.hub_index] += 1.0
+    return np.kron(np.eye(2), positions)
 
 
 def weights(model: ArmModel, q_scale: float, r_scale: float, initial_state: str, state_weight: str):
@@ -37,8 +49,7 @@ def weights(model: ArmModel, q_scale: float, r_scale: float, initial_state: str,
     if state_weight == "full":
         q = q_scale * np.eye(size)
     elif state_weight == "elastic":
-        e = elastic_coordinates(model)
-        q = q_scale * e.T @ e
+        q = q_scale * elastic_weight(model)
     else:
         raise ValueError(f"state_weight must be 'full' or 'elastic', got {state_weight!r}")
     if initial_state == "paper":
