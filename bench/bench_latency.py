@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import shlex
 import sys
@@ -215,8 +216,6 @@ def versions() -> str:
         except metadata.PackageNotFoundError:
             return "?"
 
-    import os
-
     return (f"Python {platform.python_version()}, rclpy {v('rclpy')}, rmw_fastrtps_cpp {v('ros-rmw-fastrtps-cpp')}, "
             f"Fast DDS {v('ros-fastrtps')}, numpy {v('numpy')}; {platform.system()} {platform.release()} "
             f"{platform.machine()}, {os.cpu_count()} CPUs; RMW_IMPLEMENTATION={os.environ.get('RMW_IMPLEMENTATION', '(default)')}")
@@ -270,7 +269,8 @@ def main(argv=None) -> int:
     started = time.monotonic()
     domain = rig.choose_domain_id()
     env = rig.ros_environment(domain, args.install_dir)
-    shm = rig.ShmGuard()
+    children = []
+    shm = rig.ShmGuard(pids=lambda: [os.getpid(), *(c.popen.pid for c in children if c.alive)])
     probe = Probe(domain)
     gain = GAIN_WITH_TIP if args.tip_feedback else GAIN
     rows = []
@@ -280,10 +280,12 @@ def main(argv=None) -> int:
             for target in ("echo", "controller"):
                 child = rig.start_process(f"{target}_{rate:g}hz", target_command(target, args.install_dir, args.config),
                                           env, Path(args.out) / "logs")
+                children.append(child)
                 try:
                     wait_answering(probe, child)
                     result = probe.run(rate, args.seconds, scale=gain[0] if target == "controller" else 1.0)
                 finally:
+                    shm.track()
                     rig.stop_processes([child])
                 rows.append((rate, target, result))
                 print(f"  {rate:g} Hz {target:10s}: median {result.get('median_ms', math.nan):.3f} ms, "

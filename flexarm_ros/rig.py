@@ -112,7 +112,6 @@ def ros_environment(domain_id: int | None = None, install_dir=None) -> dict:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     env["ROS_DOMAIN_ID"] = str(choose_domain_id() if domain_id is None else int(domain_id))
-    env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
     env["PYTHONUNBUFFERED"] = "1"
     prefix = package_prefix(install_dir)
     if prefix is not None:
@@ -151,38 +150,69 @@ def _shm_files() -> set[str]:
         return set()
 
 
-def _shm_files_in_use() -> set[str]:
-    """Fast DDS shm files some live process has open or mapped."""
+def _shm_mapped_by(pids=None, fds_only: bool = False) -> set[str]:
+    """Fast DDS shm files the given processes (all live ones when None) have open (and, unless fds_only, mapped)."""
     used = set()
-    for proc in Path("/proc").iterdir():
+    procs = [Path(f"/proc/{p}") for p in pids] if pids is not None else Path("/proc").iterdir()
+    for proc in procs:
         if not proc.name.isdigit():
             continue
         try:
-            for line in (proc / "maps").read_text().splitlines():
-                if "/dev/shm/" in line:
-                    used.add(line.rsplit("/dev/shm/", 1)[1].split(" ", 1)[0])
+            if not fds_only:
+                for line in (proc / "maps").read_text().splitlines():
+                    if "/dev/shm/" in line:
+                        used.add(line.rsplit("/dev/shm/", 1)[1].split(" ", 1)[0])
             for fd in (proc / "fd").iterdir():
                 target = os.readlink(fd)
                 if target.startswith("/dev/shm/"):
                     used.add(target[len("/dev/shm/"):])
         except OSError:
             continue
-    return used
+    return {u for u in used if u.startswith(SHM_PREFIXES)}
+
+
+def _segment(name: str) -> str:
+    """The segment a file belongs to: ``X`` for ``X``, ``X_el`` (its owner's lock file) and ``sem.X_mutex``."""
+    base = name[:-3] if name.endswith("_el") else name
+    if base.startswith("sem.") and base.endswith("_mutex"):
+        base = base[4:-6]
+    return base
 
 
 class ShmGuard:
-    """Remembers /dev/shm before a run; afterwards removes the Fast DDS files the run left that no one holds."""
+    """Attributes Fast DDS shm files to a run, and removes those the run leaves behind as zombies.
 
-    def __init__(self):
+    A file is the run's when one of its processes had it (or a file of its segment) mapped or open (sampled
+    every ``period_s`` and on ``track()``) and it was not there before the run. A segment is alive while
+    some process holds its ``_el`` lock file open (its owner does; peers only map the segment): this is the
+    test ``fastdds shm clean`` makes. Zombie segments of the run are removed; files of other runs, even new
+    ones, are never touched.
+    """
+
+    def __init__(self, pids=lambda: [os.getpid()], period_s: float = 0.25):
         self.before = _shm_files()
+        self.owned: set[str] = set()
+        self._pids = pids
+        self._period_s = period_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, name="shm-guard", daemon=True)
+        self._thread.start()
+
+    def _sample(self):
+        while not self._stop.wait(self._period_s):
+            self.track()
+
+    def track(self, pids=None):
+        pids = list(self._pids()) if pids is None else list(pids)
+        self.owned |= {_segment(n) for n in _shm_mapped_by(pids)}
 
     def cleanup(self) -> dict:
-        new = _shm_files() - self.before
-        if not new:
-            return {"left_by_run": [], "removed": [], "remaining": []}
-        in_use = _shm_files_in_use()
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        mine = {n for n in _shm_files() - self.before if _segment(n) in self.owned}
+        alive = {_segment(n) for n in _shm_mapped_by(fds_only=True) if n.endswith("_el")}
         removed = []
-        for name in sorted(new - in_use):
+        for name in sorted(n for n in mine if _segment(n) not in alive):
             try:
                 (SHM_DIR / name).unlink()
                 removed.append(name)
@@ -190,8 +220,8 @@ class ShmGuard:
                 pass
             except OSError:
                 continue
-        remaining = sorted(_shm_files() - self.before)
-        return {"left_by_run": sorted(new), "removed": removed, "remaining": remaining}
+        remaining = sorted(mine & _shm_files())
+        return {"left_by_run": sorted(mine), "removed": removed, "remaining": remaining}
 
 
 @dataclass
@@ -212,14 +242,28 @@ class Child:
             return ""
 
 
-def start_process(name: str, cmd: list[str], env: dict, log_dir: Path) -> Child:
+def _die_with_parent():  # in the child, before exec: SIGTERM when the process that started it dies
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def start_process(name: str, cmd: list[str], env: dict, log_dir: Path, cwd=None) -> Child:
+    """Start ``cmd`` in a process group (session) of its own, output to ``log_dir/<name>.log``.
+
+    If this process dies without stopping it (SIGKILL, or SIGTERM from a CI timeout), the child gets SIGTERM
+    (PR_SET_PDEATHSIG), which the nodes take as a clean shutdown.
+    """
     log_dir.mkdir(parents=True, exist_ok=True)
     log_path = log_dir / f"{name}.log"
     with open(log_path, "ab") as log:
         log.write(f"$ {' '.join(cmd)}\n".encode())
         log.flush()
-        popen = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                 start_new_session=True)  # a process group of its own, signalled as a whole
+        popen = subprocess.Popen(cmd, env=env, cwd=cwd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                                 start_new_session=True, preexec_fn=_die_with_parent)  # a process group of its own, signalled as a whole
     return Child(name, cmd, log_path, popen)
 
 
@@ -323,7 +367,7 @@ class Recorder:
         self._rclpy = rclpy
         self.context = open_context(domain_id)
         self.node = rclpy.create_node(name, context=self.context)
-        self.lock = threading.Lock()
+        self.lock = threading.RLock()  # wait_for() holds it while its predicate reads the recorder
         self.recording = False
         self.gt, self.enc, self.tip, self.volt = [], [], [], []  # rows of floats, times in ns (ROS system clock)
         self.diag_events = []  # (recv_ns, name, level, message, values) for every status received
@@ -438,11 +482,16 @@ class Recorder:
             self.gt, self.enc, self.tip, self.volt = [], [], [], []
             self.recording = True
 
+    def snapshot(self) -> dict:
+        """The recording so far as arrays (rows as in ``save_recording``); recording goes on."""
+        with self.lock:
+            return {k: np.array(getattr(self, k), dtype=float).reshape(-1, w)
+                    for k, w in (("gt", 6), ("enc", 3), ("tip", 3), ("volt", 2))}
+
     def stop_recording(self) -> dict:
         with self.lock:
             self.recording = False
-            return {k: np.array(getattr(self, k), dtype=float).reshape(-1, w)
-                    for k, w in (("gt", 6), ("enc", 3), ("tip", 3), ("volt", 2))}
+            return self.snapshot()
 
     def voltages_since(self, since_ns: int) -> np.ndarray:
         with self.lock:
@@ -482,18 +531,20 @@ class RigSettings:
     node_params: dict = field(default_factory=dict)  # per node name: extra ROS parameters
 
 
-def node_parameters(settings: RigSettings) -> dict[str, dict]:
+def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
     """The ROS parameters each node starts with (see config/rig_params.yaml and docs/interface.md)."""
     config = str(Path(settings.config).resolve()) if Path(settings.config).suffix in (".yaml", ".yml") else settings.config
     params = {
         "designer": {"config_file": config},
-        "plant": {"config_file": config, "encoder_rate_hz": float(settings.control_rate_hz)},
+        "plant": {"config_file": config, "physics_rate_hz": float(settings.control_rate_hz)},  # = encoder rate
         "tip_tracker": {"config_file": config},
         "controller": {"config_file": config},
     }
     if settings.design_file:
-        params["designer"]["design_file"] = str(Path(settings.design_file).resolve())
-        params["plant"]["design_file"] = str(Path(settings.design_file).resolve())
+        design = str(Path(settings.design_file).resolve())
+        params["designer"]["load_design"] = design  # publish this design's gain instead of designing again
+        params["plant"]["design_file"] = design  # and emulate the beam of that design (its widths)
+    params["designer"]["design_file"] = str((Path(out_dir) / "designer_design.json").resolve())  # a redesign's record
     for name, extra in settings.node_params.items():
         params.setdefault(name, {}).update(extra)
     return params
@@ -506,15 +557,19 @@ class Rig:
     Leaving the block stops every process (SIGINT, SIGTERM, SIGKILL) and removes stray Fast DDS shm files.
     """
 
-    def __init__(self, settings: RigSettings, out_dir, domain_id: int | None = None, start_controller: bool = True):
+    def __init__(self, settings: RigSettings, out_dir, domain_id: int | None = None, start_controller: bool = True,
+                 nodes=NODES):
         self.settings = settings
-        self.out_dir = Path(out_dir)
+        self.out_dir = Path(out_dir).resolve()
+        self.out_dir.mkdir(parents=True, exist_ok=True)
         self.log_dir = self.out_dir / "logs"
         self.domain_id = choose_domain_id() if domain_id is None else domain_id
         self.env = ros_environment(self.domain_id, settings.install_dir)
-        self.params = node_parameters(settings)
+        self.params = node_parameters(settings, self.out_dir)
         self.start_controller = start_controller
+        self.nodes = tuple(nodes)
         self.children: dict[str, Child] = {}
+        self.stopped: set[str] = set()  # stopped on purpose: check_alive does not complain about them
         self.recorder: Recorder | None = None
         self.shm: ShmGuard | None = None
         self.stop_report: dict = {}
@@ -522,12 +577,13 @@ class Rig:
     # ---- lifecycle
 
     def __enter__(self):
-        self.shm = ShmGuard()
+        self.shm = ShmGuard(pids=self._pids)
         try:
             self.recorder = Recorder(self.domain_id)
-            for name in NODES:
+            for name in self.nodes:
                 if name == "controller":
-                    self.wait_for_gain()
+                    if "designer" in self.nodes:
+                        self.wait_for_gain()
                     if not self.start_controller:
                         continue
                 self.start(name)
@@ -540,24 +596,32 @@ class Rig:
         self.close()
         return False
 
+    def _pids(self) -> list[int]:
+        return [os.getpid(), *(c.popen.pid for c in list(self.children.values()) if c.alive)]
+
     def start(self, name: str) -> Child:
         if name in self.children and self.children[name].alive:
             raise RigError(f"{name} is already running")
         cmd = node_command(name, self.settings.install_dir, self.params.get(name))
-        self.children[name] = start_process(name, cmd, self.env, self.log_dir)
+        self.stopped.discard(name)
+        self.children[name] = start_process(name, cmd, self.env, self.log_dir, cwd=self.out_dir)
         return self.children[name]
 
     def stop(self, name: str, hard: bool = False) -> str:
         child = self.children.get(name)
         if child is None:
             return "not started"
+        self.stopped.add(name)
         if hard:
+            self.shm.track([child.popen.pid])  # what it holds now, it will leave behind
             _signal_group(child, signal.SIGKILL)
             child.popen.wait(timeout=5)
             return f"sigkill -> {child.popen.returncode}"
         return stop_processes([child])[name]
 
     def close(self):
+        if self.shm is not None:
+            self.shm.track()
         self.stop_report["processes"] = stop_processes(list(self.children.values()))
         if self.recorder is not None:
             self.recorder.close()
@@ -567,7 +631,7 @@ class Rig:
             self.shm = None
 
     def check_alive(self, names=None):
-        for name in names or list(self.children):
+        for name in names or [n for n in self.children if n not in self.stopped]:
             child = self.children[name]
             if not child.alive:
                 raise RigError(f"{name} exited with {child.popen.returncode}; end of {child.log_path}:\n{child.log_tail()}")
@@ -630,6 +694,20 @@ def emulated_trajectory(data: dict, t0_ns: int) -> dict:
         "start_rad": float(before[-1, 2]) if len(before) else float(gt[0, 2]),
         "voltage_t": tv[tv >= 0], "voltage_v": volt[tv >= 0, 1],
     }
+
+
+def safe_episodes(data: dict, diag_events, t0_ns: int) -> dict:
+    """How often the controller fell back to 0 V during the record, and why (from its diagnostics)."""
+    volt = data["volt"]
+    after = volt[volt[:, 0] >= t0_ns]
+    zeros = after[:, 1] == 0.0
+    reasons: dict[str, int] = {}
+    for recv_ns, name, _level, _message, values in diag_events:
+        if recv_ns >= t0_ns and name.endswith("controller") and values.get("state") == "safe":
+            reasons[values.get("reason", "")] = reasons.get(values.get("reason", ""), 0) + 1
+    starts = int(np.sum(np.diff(zeros.astype(int)) == 1) + (1 if zeros.size and zeros[0] else 0))
+    return {"zero_commands": int(zeros.sum()), "commands": int(after.shape[0]), "episodes": starts,
+            "reasons_in_diagnostics": reasons}
 
 
 def recorder_latency(data: dict) -> dict:
@@ -813,6 +891,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         data, t0 = rig.record(duration_s, setpoint_rad=step_rad)
         with rig.recorder.lock:
             status = dict(rig.recorder.controller or status)
+        safe = safe_episodes(data, rig.recorder.diag_events, t0)
         commands = [c.cmd for c in rig.children.values()]
         domain = rig.domain_id
     stop_report = rig.stop_report
@@ -861,6 +940,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         "latency_p95_ms": _float(status.get("latency_p95_ms")),
         "controller_diagnostics": status,
         "recorder_cross_check": cross,
+        "safe_state_during_record": safe,
         "samples": {k: int(len(v)) for k, v in data.items()},
         "shutdown": stop_report,
         "files": files,
@@ -888,6 +968,9 @@ def report(summary: dict) -> str:
         f"sensor-to-command latency: median {fmt(summary['latency_median_ms'], unit=' ms')}, p95 "
         f"{fmt(summary['latency_p95_ms'], unit=' ms')} (controller); median {fmt(cc.get('latency_median_ms'), unit=' ms')} "
         f"at the recorder (upper estimate)",
+        f"safe-state (0 V) commands during the record: {summary['safe_state_during_record']['zero_commands']} of "
+        f"{summary['safe_state_during_record']['commands']} in {summary['safe_state_during_record']['episodes']} "
+        f"episode(s) {summary['safe_state_during_record']['reasons_in_diagnostics'] or ''}",
         f"agrees with offline: {summary['agrees_with_offline']}",
         f"files: {summary['files']['plot']}, {Path(summary['files']['plot']).with_name('summary.json')}, "
         f"{summary['files']['csv']}, logs in {summary['files']['logs']}",

@@ -1,0 +1,222 @@
+"""End-to-end: the rig's four nodes as separate processes over DDS, driven and watched by an in-test recorder.
+
+One rig (flexarm_ros.rig.Rig) serves the checks of this module, in order: it is
+started with the controller *late* (after the designer's gain is latched), then a
+hub step, then encoder, camera and tracker outages, each undone before the next.
+Every process runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID
+the rig chooses itself; teardown checks that no process and no Fast DDS shm file of
+the run is left. Set FLEXARM_INSTALL_DIR to run a colcon install's executables
+(install/flexarm_ros/lib/flexarm_ros/<node>, as ``ros2 run`` does).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexarm_ros import arm_model, codesign, design_record, rig, simulation
+from flexarm_ros.parameters import preset
+
+CONFIG = "rig"
+STEP_RAD = 0.5
+RATE_HZ = 200.0
+RECORD_S = 11.0  # the offline loop settles in ~8.2 s
+TIME_MARGIN = 1.25  # emulated rise and settling times within 125 % of the offline ones (+ 0.3 s): camera, latency
+SLACK_S = 0.10  # scheduling slack of a loaded 2-core machine on top of the controller's own timeout
+
+INSTALL_DIR = os.environ.get("FLEXARM_INSTALL_DIR") or None
+
+
+# --------------------------------------------------------------------------- fast checks of the runner itself
+
+def test_ros_environment_sets_localhost_and_domain_itself(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    monkeypatch.setenv("ROS_DOMAIN_ID", "0")
+    env = rig.ros_environment()
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    domain = int(env["ROS_DOMAIN_ID"])
+    assert 1 <= domain <= 100 and domain not in range(60, 70)
+    assert rig.ros_environment(73)["ROS_DOMAIN_ID"] == "73"
+
+
+def test_node_command_without_install_is_python_m_with_ros_args(tmp_path):
+    cmd = rig.node_command("plant", tmp_path / "no-install", {"encoder_dropout": True, "rate": 200.0, "config_file": "rig"})
+    assert cmd[1:3] == ["-m", "flexarm_ros.nodes.plant"]
+    assert cmd[3:] == ["--ros-args", "-p", "encoder_dropout:=true", "-p", "rate:=200.0", "-p", "config_file:=rig"]
+
+
+def test_install_environment_follows_the_colcon_hooks(tmp_path):
+    prefix = tmp_path / "install" / "flexarm_ros"
+    (prefix / "lib" / "flexarm_ros").mkdir(parents=True)
+    (prefix / "lib" / "python3.11" / "site-packages").mkdir(parents=True)
+    hook = prefix / "share" / "flexarm_ros" / "hook"
+    hook.mkdir(parents=True)
+    (hook / "pythonpath.dsv").write_text("prepend-non-duplicate;PYTHONPATH;lib/python3.11/site-packages\n")
+    (hook / "ament_prefix_path.dsv").write_text("prepend-non-duplicate;AMENT_PREFIX_PATH;\n")
+    (hook / "path.dsv").write_text("prepend-non-duplicate-if-exists;PATH;bin\n")
+    (prefix / "share" / "flexarm_ros" / "package.dsv").write_text(
+        "source;share/flexarm_ros/hook/pythonpath.dsv\nsource;share/flexarm_ros/hook/pythonpath.sh\n"
+        "source;share/flexarm_ros/hook/ament_prefix_path.dsv\nsource;share/flexarm_ros/hook/path.dsv\n")
+    env = rig.ros_environment(71, tmp_path / "install")
+    assert env["PYTHONPATH"].split(os.pathsep)[0] == str(prefix / "lib" / "python3.11" / "site-packages")
+    assert env["AMENT_PREFIX_PATH"].split(os.pathsep)[0] == str(prefix)
+    assert not env["PATH"].startswith(str(prefix))  # bin/ does not exist
+    exe = prefix / "lib" / "flexarm_ros" / "controller"
+    exe.write_text("#!/bin/sh\n")
+    exe.chmod(0o755)
+    assert rig.node_command("controller", tmp_path / "install") == [str(exe)]
+
+
+# --------------------------------------------------------------------------- the rig
+
+@pytest.fixture(scope="module")
+def design(tmp_path_factory):
+    path = tmp_path_factory.mktemp("design") / "design.json"
+    config = preset(CONFIG)
+    result = codesign.codesign(config)
+    design_record.write_json_atomic(path, design_record.record(config, result, CONFIG))
+    return path, design_record.load(path)
+
+
+@pytest.fixture(scope="module")
+def offline(design):
+    _, record = design
+    config = preset(CONFIG)
+    d = config.design
+    model = arm_model.build(config, n=d.n_segments, discretization=d.discretization, widths=record["widths"])
+    traj = simulation.simulate_step(model, record["gain_si"], STEP_RAD, RECORD_S, RATE_HZ, config.motor.max_voltage_v)
+    return simulation.step_metrics(traj.t, traj.theta, traj.tip, traj.voltage, STEP_RAD)
+
+
+@pytest.fixture(scope="module")
+def running_rig(design, tmp_path_factory):
+    """The rig with the controller started late: 1 s after the designer's gain is latched."""
+    path, _ = design
+    out = tmp_path_factory.mktemp("rig")
+    settings = rig.RigSettings(config=CONFIG, design_file=str(path), control_rate_hz=RATE_HZ, install_dir=INSTALL_DIR)
+    the_rig = rig.Rig(settings, out, start_controller=False)
+    with the_rig:
+        time.sleep(1.0)  # the gain was published (and latched) before the controller exists
+        the_rig.start("controller")
+        the_rig.wait_running(timeout_s=30)
+        yield the_rig
+        pids = [c.popen.pid for c in the_rig.children.values()]
+    _assert_nothing_left(the_rig, pids)
+
+
+def _assert_nothing_left(the_rig, pids):
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.killpg(pid, 0)  # neither the node nor anything of its process group
+    shm = the_rig.stop_report["shm"]
+    assert shm["remaining"] == [], f"Fast DDS shm files left in /dev/shm: {shm}"
+
+
+def _controller(the_rig) -> dict:
+    with the_rig.recorder.lock:
+        return dict(the_rig.recorder.controller or {})
+
+
+def _commands_since(the_rig, since_ns) -> np.ndarray:
+    return the_rig.recorder.voltages_since(since_ns)
+
+
+def _wait_commands(the_rig, predicate, timeout_s, what):
+    return the_rig.recorder.wait_for(lambda r: predicate(), timeout_s, what, alive=the_rig.check_alive)
+
+
+@pytest.mark.e2e
+def test_late_starting_controller_gets_the_latched_gain(running_rig, design):
+    _, record = design
+    status = _controller(running_rig)
+    assert status["state"] == "running"
+    assert float(status["gain_v_per_rad"]) == pytest.approx(record["gain_si"][0], rel=1e-5)
+    assert float(status["gain_v_per_m"]) == pytest.approx(record["gain_si"][1], rel=1e-5)
+
+
+@pytest.mark.e2e
+def test_closed_loop_reaches_the_setpoint_and_damps_the_tip_within_the_predicted_times(running_rig, offline):
+    data, t0 = running_rig.record(RECORD_S, setpoint_rad=STEP_RAD)
+    traj = rig.emulated_trajectory(data, t0)
+    got = simulation.step_metrics(traj["t"], traj["theta"], traj["tip"], traj["voltage"], STEP_RAD, traj["start_rad"])
+    assert math.isfinite(got.settling_time_s), f"theta never settled within 2 % in {RECORD_S} s: {got}"
+    assert got.settling_time_s <= TIME_MARGIN * offline.settling_time_s + 0.3, (got, offline)
+    assert got.rise_time_s <= TIME_MARGIN * offline.rise_time_s + 0.3, (got, offline)
+    assert got.overshoot_percent <= offline.overshoot_percent + 2.0
+    assert abs(got.final_error_rad) <= 0.02 * STEP_RAD
+    # the tip is damped: its vibration over the last 20 % of the record is a few times the offline figure at most
+    assert got.residual_tip_vibration_m <= max(3 * offline.residual_tip_vibration_m, 1e-3), (got, offline)
+    assert got.peak_tip_m == pytest.approx(offline.peak_tip_m, rel=0.25)
+
+
+def _outage(the_rig, start, stop, timeout_s, sensor_rows):
+    """Start an outage, check 0 V within ``timeout_s`` of the last sample (+ slack) and only 0 V, end it, check resume.
+
+    ``sensor_rows`` names the recorder's table of the input that stops (``enc`` or ``tip``).
+    """
+    # a fresh setpoint, so the command is far from 0 V before the outage
+    status = _controller(the_rig)
+    target = 0.0 if abs(float(status.get("setpoint_rad", 0.0))) > 0.25 else STEP_RAD
+    the_rig.step(target)
+    the_rig.recorder.start_recording()
+    time.sleep(0.5)
+    before = time.time_ns()
+    assert np.any(_commands_since(the_rig, before - 400_000_000)[:, 1] != 0.0), "no non-zero command before the outage"
+    start()
+    t_start = time.time_ns()
+    _wait_commands(the_rig, lambda: any(e[4].get("state") == "safe" for e in the_rig.recorder.controller_events_since(t_start)),
+                   5.0, "the controller to report 'safe'")
+    time.sleep(0.3)  # the outage goes on: only 0 V may come now
+    data = the_rig.recorder.snapshot()
+    first_zero = _first_zero_after(data["volt"], t_start)
+    sensor = data[sensor_rows]
+    last_sample_ns = sensor[sensor[:, 0] <= first_zero, 0].max()  # stamps: what the controller judges age by
+    assert not np.any(sensor[:, 1] > first_zero + 50_000_000), f"{sensor_rows} samples still arriving in the outage"
+    assert (first_zero - last_sample_ns) * 1e-9 <= timeout_s + SLACK_S, (
+        f"0 V came {(first_zero - last_sample_ns) * 1e-9:.3f} s after the last sample; timeout {timeout_s} s")
+    after = data["volt"][data["volt"][:, 0] > first_zero + 50_000_000]
+    assert after.size and np.all(after[:, 1] == 0.0), "non-zero commands during the outage"
+    events = the_rig.recorder.controller_events_since(t_start)
+    assert any(e[4].get("state") == "safe" and e[4].get("reason") for e in events)
+    stop()
+    t_stop = time.time_ns()
+    _wait_commands(the_rig, lambda: np.any(_commands_since(the_rig, t_stop)[:, 1] != 0.0) if len(
+        _commands_since(the_rig, t_stop)) else False, 30.0, "non-zero commands after the outage")
+    _wait_commands(the_rig, lambda: _controller(the_rig).get("state") == "running", 5.0, "'running' after the outage")
+    the_rig.recorder.stop_recording()
+    return events
+
+
+def _first_zero_after(volt, t_ns) -> int:
+    rows = volt[(volt[:, 0] >= t_ns) & (volt[:, 1] == 0.0)]
+    assert rows.size, "no 0 V command"
+    return int(rows[0, 0])
+
+
+@pytest.mark.e2e
+def test_encoder_outage_commands_zero_volts_within_the_timeout_and_resumes(running_rig):
+    timeout_s = 0.05 + 1 / 50.0  # encoder_timeout_s + one watchdog period (controller defaults)
+    events = _outage(running_rig, lambda: running_rig.set_plant(encoder_dropout=True),
+                     lambda: running_rig.set_plant(encoder_dropout=False), timeout_s, "enc")
+    assert any("encoder" in e[4].get("reason", "") for e in events)
+
+
+@pytest.mark.e2e
+def test_camera_outage_commands_zero_volts_within_the_timeout_and_resumes(running_rig):
+    timeout_s = 0.15 + 1 / RATE_HZ  # tip_timeout_s + one encoder period (the next sample finds the tip stale)
+    events = _outage(running_rig, lambda: running_rig.set_plant(camera_dropout=True),
+                     lambda: running_rig.set_plant(camera_dropout=False), timeout_s, "tip")
+    assert any("tip" in e[4].get("reason", "") for e in events)
+
+
+@pytest.mark.e2e
+def test_tracker_killed_commands_zero_volts_within_the_timeout_and_resumes_when_it_returns(running_rig):
+    timeout_s = 0.15 + 1 / RATE_HZ
+    events = _outage(running_rig, lambda: running_rig.stop("tip_tracker", hard=True),
+                     lambda: running_rig.start("tip_tracker"), timeout_s, "tip")
+    assert any("tip" in e[4].get("reason", "") for e in events)
