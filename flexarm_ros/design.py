@@ -15,14 +15,16 @@ function usable on any system, like ``control.lqr``.
 
 Both Lyapunov equations share one real Schur form of Ac (Bartels-Stewart:
 one ``schur``, two triangular Sylvester solves). Each cost is checked twice:
-the Lyapunov residual, and tr(P X) against tr(S Qbar), which must agree for
-any stable Ac; a J that fails either, is not finite or not positive is
-rejected (``NumericalError``), never optimised towards.
+the backward error of the Lyapunov solution, and tr(P X) against tr(S Qbar),
+which must agree for any stable Ac; a J that fails either, is not finite or
+not positive is rejected (``NumericalError``), never optimised towards. The
+exact Hessian d2J/dK2 (``cost_hessian``) reuses the same Schur form, two more
+triangular solves per gain entry.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
@@ -31,6 +33,7 @@ from scipy.linalg import lapack
 
 METHODS = ("moerder-calise", "bfgs")
 STALLED_GTOL = 1e-5  # eq (40) residual accepted when J is flat to rounding along the search direction
+BACKWARD_TOL = 1e-10  # backward error of a Lyapunov solution (rounding: ~1e-16)
 
 
 class DesignError(RuntimeError):
@@ -55,6 +58,7 @@ class Evaluation:
     P: np.ndarray
     S: np.ndarray
     abscissa: float  # largest real part of the closed-loop eigenvalues
+    schur: tuple | None = field(default=None, repr=False, compare=False)  # (T, U) with Ac = U T U^T
 
 
 @dataclass(frozen=True)
@@ -116,25 +120,40 @@ class Problem:
         return 1e-10 * max(1.0, np.linalg.norm(self.A, 1))
 
 
-def _lyapunov_pair(ac: np.ndarray, qbar: np.ndarray, x: np.ndarray, margin: float):
-    """P and S of eqs (38)-(39) from one real Schur form of Ac, plus Ac's spectral abscissa."""
-    t, u = sla.schur(ac, output="real")
+def _schur(ac: np.ndarray, margin: float):
+    """Real Schur form Ac = U T U^T and Ac's spectral abscissa; UnstableGain unless it is left of -margin."""
+    t, u = sla.schur(ac, output="real", check_finite=False)
     abscissa = float(np.max(np.diag(t)))  # standardised real Schur form: 2x2 blocks carry the real part on the diagonal
     if not abscissa < -margin:
         raise UnstableGain(f"closed loop not asymptotically stable (max Re(eig) = {abscissa:.3g})")
-    c_p = -(u.T @ qbar @ u)
-    p_t, scale_p, info_p = lapack.dtrsyl(t, t, c_p, trana="T", tranb="N")  # T^T P + P T = C
-    c_s = -(u.T @ x @ u)
-    s_t, scale_s, info_s = lapack.dtrsyl(t, t, c_s, trana="N", tranb="T")  # T S + S T^T = C
-    if info_p < 0 or info_s < 0:
+    return t, u, abscissa
+
+
+def _lyapunov_solve(t: np.ndarray, u: np.ndarray, rhs: np.ndarray, adjoint: bool) -> np.ndarray:
+    """Y with Ac^T Y + Y Ac = rhs (adjoint) or Ac Y + Y Ac^T = rhs, from Ac's Schur form: one triangular solve."""
+    c = u.T @ rhs @ u
+    y, scale, info = lapack.dtrsyl(t, t, c, trana="T" if adjoint else "N", tranb="N" if adjoint else "T")
+    if info < 0:
         raise NumericalError("LAPACK trsyl rejected its arguments")
-    p = u @ (p_t / scale_p) @ u.T
-    s = u @ (s_t / scale_s) @ u.T
-    return 0.5 * (p + p.T), 0.5 * (s + s.T), abscissa
+    y = u @ (y / scale) @ u.T
+    return 0.5 * (y + y.T)
+
+
+def _lyapunov_pair(ac: np.ndarray, qbar: np.ndarray, x: np.ndarray, margin: float):
+    """P and S of eqs (38)-(39) from one real Schur form of Ac, plus Ac's spectral abscissa."""
+    t, u, abscissa = _schur(ac, margin)
+    return _lyapunov_solve(t, u, -qbar, adjoint=True), _lyapunov_solve(t, u, -x, adjoint=False), abscissa
 
 
 def evaluate(problem: Problem, K, check_tol: float = 1e-6) -> Evaluation:
-    """J(K) and dJ/dK, or UnstableGain / NumericalError."""
+    """J(K) and dJ/dK, or UnstableGain / NumericalError.
+
+    Checks: the backward error of P, ||Ac^T P + P Ac + Qbar|| / (2 ||Ac|| ||P|| + ||Qbar||), must be
+    below ``BACKWARD_TOL`` (rounding gives ~1e-16; normalised by ||Qbar|| alone the residual of an
+    exact-to-rounding P grows like ||Ac|| ||P|| and refused every FD model beyond n ~ 14), and
+    tr(P X) and tr(S Qbar), the same J by two routes, must agree to ``check_tol`` relative: this is
+    the check that sees an ill-conditioned (nearly undamped) closed loop.
+    """
     K = np.asarray(K, dtype=float).reshape(problem.gain_shape())
     if not np.all(np.isfinite(K)):
         raise NumericalError("gain has non-finite entries")
@@ -142,20 +161,55 @@ def evaluate(problem: Problem, K, check_tol: float = 1e-6) -> Evaluation:
     ac = A - B @ K @ C  # eq (32)
     kc = K @ C
     qbar = Q + kc.T @ R @ kc
-    P, S, abscissa = _lyapunov_pair(ac, qbar, X, problem.stability_margin)
+    t, u, abscissa = _schur(ac, problem.stability_margin)
+    P, S = _lyapunov_solve(t, u, -qbar, adjoint=True), _lyapunov_solve(t, u, -X, adjoint=False)
     j_p = 0.5 * float(np.sum(P * X))  # eq (37): 1/2 tr(P X)
     j_s = 0.5 * float(np.sum(S * qbar))  # the same cost from the adjoint
-    residual = np.linalg.norm(ac.T @ P + P @ ac + qbar) / max(np.linalg.norm(qbar), 1e-300)
+    pac = P @ ac
+    norm_q = np.linalg.norm(qbar)
+    backward = np.linalg.norm(pac.T + pac + qbar) / max(2 * np.linalg.norm(ac) * np.linalg.norm(P) + norm_q, 1e-300)
     if not (np.isfinite(j_p) and j_p > 0):
         raise NumericalError(f"J = {j_p!r} is not a finite positive number")
-    if abs(j_p - j_s) > check_tol * abs(j_p) or residual > check_tol:
+    if abs(j_p - j_s) > check_tol * abs(j_p) or not backward < BACKWARD_TOL:
         raise NumericalError(
             f"Lyapunov solution not trustworthy: tr(PX)/2 = {j_p:.6g} vs tr(S Qbar)/2 = {j_s:.6g}, "
-            f"relative residual {residual:.2g} (closed loop too close to undamped?)"
+            f"backward error {backward:.2g} (closed loop too close to undamped?)"
         )
+    ps_ct = P @ S @ C.T
+    gradient = R @ K @ (C @ S @ C.T) - B.T @ ps_ct
+    return Evaluation(K=K, J=j_p, gradient=gradient, P=P, S=S, abscissa=abscissa, schur=(t, u))
+
+
+def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
+    """d2J/dK2 at ``ev`` as a (K.size, K.size) matrix over K.reshape(-1), exact.
+
+    Differentiating dJ/dK = R K C S C^T - B^T P S C^T along a gain direction E:
+    dAc = -B E C, and dP, dS solve the Lyapunov equations of eqs (38)-(39)
+    differentiated, with Ac's Schur form reused (two triangular solves each):
+
+        Ac^T dP + dP Ac = -(dAc^T P + P dAc + C^T (E^T R K + K^T R E) C)
+        Ac dS + dS Ac^T = -(dAc S + S dAc^T)
+        d(dJ/dK) = R E C S C^T + R K C dS C^T - B^T dP S C^T - B^T P dS C^T
+    """
+    B, C, R = problem.B, problem.C, problem.R
+    t, u = ev.schur if ev.schur is not None else _schur(problem.A - B @ ev.K @ C, problem.stability_margin)[:2]
+    P, S, K = ev.P, ev.S, ev.K
     scs = C @ S @ C.T
-    gradient = R @ K @ scs - B.T @ P @ S @ C.T
-    return Evaluation(K=K, J=j_p, gradient=gradient, P=P, S=S, abscissa=abscissa)
+    rkc = R @ K @ C
+    hessian = np.empty((K.size, K.size))
+    for j in range(K.size):
+        e = np.zeros(K.shape)
+        e.flat[j] = 1.0
+        d_ac = -B @ e @ C
+        p_dac = P @ d_ac
+        ec = e @ C
+        d_qbar = ec.T @ rkc + rkc.T @ ec
+        s_dac = d_ac @ S
+        dp = _lyapunov_solve(t, u, -(p_dac.T + p_dac + d_qbar), adjoint=True)
+        ds = _lyapunov_solve(t, u, -(s_dac + s_dac.T), adjoint=False)
+        dg = R @ e @ scs + rkc @ ds @ C.T - B.T @ (dp @ S + P @ ds) @ C.T
+        hessian[:, j] = dg.reshape(-1)
+    return 0.5 * (hessian + hessian.T)
 
 
 def stationarity_residual(problem: Problem, ev: Evaluation) -> float:
@@ -168,58 +222,88 @@ def spectral_abscissa(problem: Problem, K) -> float:
     return float(np.max(np.linalg.eigvals(problem.A - problem.B @ K @ problem.C).real))
 
 
-def stabilizing_gain(problem: Problem, K0=None) -> np.ndarray:
-    """A gain with A - B K C asymptotically stable, with margin.
+def _stabilizing_evaluation(problem: Problem, K0=None, max_evaluations: int | None = None) -> Evaluation:
+    """The cost at a stabilising gain: K0's if it has one, else at the end of a spectral-abscissa search.
 
-    Uses K0 if it stabilises. Otherwise minimises the closed-loop spectral
-    abscissa from K0 (or zero) with Nelder-Mead (derivative-free: the abscissa
-    is not smooth where eigenvalues cross) and returns the most stable gain it
-    finds: starting the cost descent from a barely stable gain would start it
-    from an ill-conditioned Lyapunov solution.
+    The search minimises the closed-loop spectral abscissa from K0 (or zero)
+    with Nelder-Mead (derivative-free: the abscissa is not smooth where
+    eigenvalues cross) to a loose tolerance (gain to 1 % of its scale,
+    abscissa to 1e-3): a well-damped start saves the cost descent far more
+    than the last digits of the most stable gain would. When it stalls short
+    of stability (Nelder-Mead stagnates on this non-smooth function), it is
+    restarted from its best point with a fresh simplex, alternately 0.1 and 1
+    times the gain's scale, until the budget (200 abscissae per gain entry) is
+    spent. The gain returned is stable with margin and its Lyapunov solution
+    passes the checks of ``evaluate``.
     """
     shape = problem.gain_shape()
     start = np.zeros(shape) if K0 is None else np.asarray(K0, dtype=float).reshape(shape)
-    if spectral_abscissa(problem, start) < -problem.stability_margin:
-        return start
+    if not np.all(np.isfinite(start)):
+        raise ValueError("K0 has non-finite entries")
+    try:
+        return evaluate(problem, start)
+    except DesignError:
+        pass
     x0 = start.reshape(-1)
-    scale = max(1.0, np.linalg.norm(x0))
-    simplex = np.vstack([x0] + [x0 + 0.1 * scale * e for e in np.eye(x0.size)])
-    best = sopt.minimize(lambda k: spectral_abscissa(problem, k), x0, method="Nelder-Mead",
-                         options={"initial_simplex": simplex, "maxfev": 200 * x0.size, "xatol": 1e-6 * scale, "fatol": 1e-9})
-    if not best.fun < -problem.stability_margin:
-        raise DesignError(
-            "no stabilising output-feedback gain found: the spectral-abscissa search from "
-            f"{x0.tolist()} got no closed-loop pole further left than {best.fun:.3g} "
-            f"(needed < {-problem.stability_margin:.3g}); these outputs cannot damp every mode of this plant"
-        )
-    return best.x.reshape(shape)
+    budget = max_evaluations if max_evaluations is not None else 200 * x0.size
+    x, best, spent, restart = x0, spectral_abscissa(problem, x0), 0, 0
+    while spent < budget:
+        scale = (0.1 if restart % 2 == 0 else 1.0) * max(1.0, np.linalg.norm(x))
+        simplex = np.vstack([x] + [x + scale * e for e in np.eye(x.size)])
+        found = sopt.minimize(lambda k: spectral_abscissa(problem, k), x, method="Nelder-Mead",
+                              options={"initial_simplex": simplex, "maxfev": budget - spent,
+                                       "xatol": 1e-2 * scale, "fatol": 1e-3})
+        spent, restart = spent + found.nfev, restart + 1
+        if found.fun < best:
+            x, best = found.x, float(found.fun)
+        if best < -problem.stability_margin:
+            try:
+                return evaluate(problem, x)
+            except DesignError:
+                pass  # stable but not trustworthy: search on
+    raise DesignError(
+        "no stabilising output-feedback gain found: the spectral-abscissa search from "
+        f"{x0.tolist()} got no closed-loop pole further left than {best:.3g} "
+        f"(needed < {-problem.stability_margin:.3g}, with a trustworthy Lyapunov solution) in {spent} tries; "
+        "these outputs cannot damp every mode of this plant"
+    )
+
+
+def stabilizing_gain(problem: Problem, K0=None) -> np.ndarray:
+    """A gain with A - B K C asymptotically stable, with margin, and a trustworthy cost (K0 if it is one)."""
+    return _stabilizing_evaluation(problem, K0).K
 
 
 def _first_evaluation(problem: Problem, K0) -> Evaluation:
-    try:
-        return evaluate(problem, stabilizing_gain(problem, K0))
-    except NumericalError:
-        raise
-    except UnstableGain as err:  # stable by the eigenvalues but not by the Schur form: marginal
-        raise DesignError(f"initial gain is only marginally stabilising: {err}") from None
+    return _stabilizing_evaluation(problem, K0)
 
 
-def _accept(problem: Problem, ev: Evaluation, direction: np.ndarray, max_halvings: int = 40):
-    """Backtrack along ``direction`` until Ac stays stable, the cost checks pass and J decreases (Armijo)."""
+def _accept(problem: Problem, ev: Evaluation, direction: np.ndarray, step: float = 1.0, max_halvings: int = 40):
+    """Backtrack along ``direction`` from ``step`` until Ac stays stable, the cost checks pass and J decreases (Armijo)."""
     slope = float(np.sum(ev.gradient * direction))
     if slope >= 0:
-        return None, 0
-    step, tries = 1.0, 0
+        return None, 0, step
+    tries = 0
     while tries < max_halvings:
         tries += 1
         try:
             trial = evaluate(problem, ev.K + step * direction)
             if trial.J <= ev.J + 1e-4 * step * slope:
-                return trial, tries
+                return trial, tries, step
         except DesignError:
             pass
         step *= 0.5
-    return None, tries
+    return None, tries, step
+
+
+def _exact_inverse_hessian(problem: Problem, ev: Evaluation):
+    """(d2J/dK2)^-1 where it is positive definite, else None; and the Lyapunov pairs spent (one per gain entry)."""
+    hessian = cost_hessian(problem, ev)
+    try:
+        inverse = sla.cho_solve(sla.cho_factor(hessian), np.eye(hessian.shape[0]))
+    except (np.linalg.LinAlgError, ValueError):
+        return None, ev.K.size
+    return (inverse if np.all(np.isfinite(inverse)) else None), ev.K.size
 
 
 def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise",
@@ -228,20 +312,26 @@ def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise
 
     method "moerder-calise": the paper's ILO, the update K + gamma (Kbar - K) with
     Kbar = R^-1 B^T P S C^T (C S C^T)^-1 (eq 40), gamma halved until the loop
-    stays stable and J decreases. "bfgs": quasi-Newton on dJ/dK with the same
-    safeguarded line search. Stops when the eq (40) residual is below ``gtol``
-    or J improves by less than ``rtol`` relatively (the paper's criterion).
+    stays stable and J decreases (Armijo); each iteration starts from twice the
+    last accepted gamma (at most 1), so the halvings are not repeated every
+    iteration. "bfgs": quasi-Newton on dJ/dK with the same safeguarded line
+    search, its first inverse Hessian the exact one (``cost_hessian``) where
+    that is positive definite, so a warm start converges in a few steps.
+    Stops when the eq (40) residual is below ``gtol`` or J improves by less than
+    ``rtol`` relatively (the paper's criterion). ``evaluations`` counts cost
+    evaluations plus one per Hessian column (each a Lyapunov pair).
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     problem = Problem.of(A, B, C, Q, R, X)
     ev = _first_evaluation(problem, K0)
     evaluations = 1
-    size = ev.K.size
     inverse_hessian = None
     restarted = False
     converged = False
     iterations = 0
+    gamma = 1.0
+    final = False
     for iterations in range(1, max_iterations + 1):
         if stationarity_residual(problem, ev) < gtol:
             converged = True
@@ -251,26 +341,39 @@ def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise
             kbar = np.linalg.solve((problem.C @ ev.S @ problem.C.T).T, kbar.T).T  # eq (40)
             direction = kbar - ev.K
         else:
-            if inverse_hessian is None:
-                inverse_hessian = np.eye(size) / max(np.linalg.norm(ev.gradient), 1e-300) * max(1.0, np.linalg.norm(ev.K))
+            exact, spent = _exact_inverse_hessian(problem, ev)
+            evaluations += spent
+            if exact is not None:
+                inverse_hessian = exact
+            elif inverse_hessian is None:
+                inverse_hessian = np.eye(ev.K.size) / max(np.linalg.norm(ev.gradient), 1e-300) * max(1.0, np.linalg.norm(ev.K))
             direction = -(inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
-        trial, tries = _accept(problem, ev, direction)
+            # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
+            # (quadratic convergence puts K at the rounding of J) unless J's rounding refuses it.
+            final = exact is not None and -0.5 * float(np.sum(ev.gradient * direction)) < rtol * ev.J
+        trial, tries, step = _accept(problem, ev, direction, step=gamma if method == "moerder-calise" else 1.0,
+                                     max_halvings=1 if final else 40)
         evaluations += tries
+        if final:
+            ev = trial if trial is not None else ev
+            converged = True
+            break
         if trial is None and method == "bfgs" and not restarted:
-            inverse_hessian, restarted = None, True  # restart from steepest descent once
+            inverse_hessian, restarted = None, True  # restart from a fresh first inverse Hessian once
             continue
         if trial is None:
             # No step lowers J at working precision: a minimum if eq (40) nearly holds.
             converged = stationarity_residual(problem, ev) < STALLED_GTOL
             break
         restarted = False
+        gamma = min(1.0, 2.0 * step)
         if method == "bfgs":
             s = (trial.K - ev.K).reshape(-1)
             yv = (trial.gradient - ev.gradient).reshape(-1)
             sy = float(s @ yv)
             if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
                 rho = 1.0 / sy
-                eye = np.eye(size)
+                eye = np.eye(s.size)
                 inverse_hessian = (eye - rho * np.outer(s, yv)) @ inverse_hessian @ (eye - rho * np.outer(yv, s)) + rho * np.outer(s, s)
         improvement = (ev.J - trial.J) / ev.J
         ev = trial

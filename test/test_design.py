@@ -177,7 +177,7 @@ def test_both_inner_methods_agree_on_the_rig():
     results = {m: design.output_feedback_lqr(*rig_problem(12), method=m) for m in METHODS}
     for r in results.values():
         assert r.converged and r.abscissa < 0
-        assert r.residual < 1e-4
+        assert r.residual < 1e-3  # eq (40) to the paper's stopping rule (relative J improvement)
     j_mc, j_bfgs = (results[m].J for m in METHODS)
     assert j_mc == pytest.approx(j_bfgs, rel=1e-6)
     np.testing.assert_allclose(results["moerder-calise"].K, results["bfgs"].K, rtol=1e-3)
@@ -328,3 +328,45 @@ def test_a_cost_failing_its_cross_check_is_a_numerical_error():
     k = 4.0 * problem.stability_margin  # abscissa -k/2: just left of the margin
     with pytest.raises((design.NumericalError, design.UnstableGain)):
         design.evaluate(problem, [[k]])
+
+
+# --------------------------------------------------------------------------- added with the speed work
+
+
+def test_exact_hessian_matches_differences_of_the_gradient_and_the_hand_derived_curvature():
+    """Given the 4-state plant and the oscillator, when d2J/dK2 is taken, then it matches central
+    differences of dJ/dK, and on the oscillator it is d2J/dk2 = (q1 + q2) / k^3 (differentiate hand_cost)."""
+    problem = design.Problem.of(*well_conditioned_problem())
+    K = np.array([[0.3, -0.2], [0.1, 0.4]])
+    hessian = design.cost_hessian(problem, design.evaluate(problem, K))
+    h = 1e-6
+    numeric = np.zeros((K.size, K.size))
+    for j in range(K.size):
+        e = np.zeros(K.size)
+        e[j] = h
+        e = e.reshape(K.shape)
+        numeric[:, j] = ((design.evaluate(problem, K + e).gradient - design.evaluate(problem, K - e).gradient) / (2 * h)).ravel()
+    np.testing.assert_allclose(hessian, numeric, rtol=1e-6, atol=1e-8 * np.abs(numeric).max())
+    oscillator = design.Problem.of(*velocity_feedback_problem())
+    for k in (0.5, K_STAR, 3.0):
+        assert design.cost_hessian(oscillator, design.evaluate(oscillator, [[k]]))[0, 0] == pytest.approx((Q1 + Q2) / k**3, rel=1e-9)
+
+
+def test_the_stabilising_search_finds_a_gain_for_a_full_state_plant_from_zero():
+    """Given the open-loop unstable 4-state, 2-input plant with C = I (stabilisable by LQR),
+    when no K0 is given, then the search finds a stabilising gain and the Riccati optimum is reached."""
+    A, B, _, Q, R, X = well_conditioned_problem()
+    A = A + 4.0 * np.eye(4)
+    problem = design.Problem.of(A, B, np.eye(4), Q, R, X)
+    assert design.spectral_abscissa(problem, np.zeros((2, 4))) > 0
+    assert design.spectral_abscissa(problem, design.stabilizing_gain(problem)) < 0
+    p_are = sla.solve_continuous_are(A, B, Q, R)
+    result = design.output_feedback_lqr(A, B, np.eye(4), Q, R, X, method="bfgs")
+    assert result.J == pytest.approx(0.5 * np.trace(p_are @ X), rel=1e-9)
+
+
+def test_a_finer_fd_rig_is_not_refused_for_a_residual_that_is_only_rounding():
+    """Given the rig at n = 16 (34 states, ||A|| ~ 1e6), when both methods design the gain, then both
+    succeed and agree (the Lyapunov check is a backward error, not a residual relative to ||Qbar||)."""
+    results = [design.output_feedback_lqr(*rig_problem(16), method=m) for m in METHODS]
+    assert results[0].J == pytest.approx(results[1].J, rel=1e-6)

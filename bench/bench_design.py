@@ -1,0 +1,144 @@
+#!/usr/bin/env python3
+"""Benchmark of the design loops (flexarm_ros.design, flexarm_ros.codesign): time and cost evaluations.
+
+(a) Inner loop: time per cold solve (no K0: stabilising search first) and per
+    warm-started solve (K0 = the optimum of a slightly different shape, as in the
+    outer loop) against n, FD n = 4..20 and FE n = 24..48, both methods, with the
+    count of cost evaluations (each one Schur form + two triangular solves; a
+    Hessian column counts as one); and the time of one evaluate() at n = 12.
+(b) Outer loop: IHR against the gradient method on the rig at n = 6 and 12, in the
+    same run: J reached, J evaluations (inner solves), Lyapunov pairs, seconds,
+    and the J of the uniform beam.
+
+Targets (FD, n = 12, 26 states): cold inner solve < 5 ms, warm < 2 ms, full
+gradient co-design < 1 s, gradient J <= IHR J with >= 10x fewer J evaluations.
+Not a test: it asserts nothing, it measures. Times are medians of --repeat runs.
+Usage: bench/bench_design.py [--repeat N] [--ihr-evaluations N] [--threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+
+
+def _parse():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5, help="runs per inner-loop timing (median reported)")
+    parser.add_argument("--ihr-evaluations", type=int, default=300, help="IHR budget of inner solves")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="BLAS threads (set before numpy loads; 1 suits these 10-100 state matrices)")
+    return parser.parse_args()
+
+
+ARGS = _parse() if __name__ == "__main__" else None
+if ARGS is not None:
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(ARGS.threads)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
+
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+
+from flexarm_ros import codesign, design  # noqa: E402
+from flexarm_ros.discretization import ModelError  # noqa: E402
+from flexarm_ros.parameters import preset  # noqa: E402
+
+INNER_CASES = [(n, "fd") for n in (4, 6, 8, 12, 16, 20)] + [(n, "fe") for n in (8, 12, 24, 32, 48)]
+
+
+def _median_time(fn, repeat):
+    times, result = [], None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)), result
+
+
+def _problem(config, widths):
+    objective = codesign.ShapeObjective(config)
+    model = objective.model(widths)
+    q, r, x = objective.weights(model)
+    return model.dimensionless.A, model.dimensionless.B, model.output_matrix(objective.outputs), q, r, x
+
+
+def inner_loop(repeat):
+    print("(a) inner loop, rig, feedback theta+tip, median of", repeat)
+    print(f"{'n':>3} {'disc':>4} {'states':>6} {'method':>15} {'cold ms':>8} {'evals':>5} {'warm ms':>8} {'evals':>5}  J")
+    for n, disc in INNER_CASES:
+        config = preset("rig").with_design(n_segments=n, discretization=disc)
+        uniform = np.ones(n)
+        perturbed = uniform + 0.02 * np.sin(np.arange(n))  # an outer-loop-sized step away
+        perturbed *= n / perturbed.sum()
+        try:
+            cold_args, warm_args = _problem(config, uniform), _problem(config, perturbed)
+        except ModelError as err:
+            print(f"{n:>3} {disc:>4}  model refused: {err}")
+            continue
+        for method in design.METHODS:
+            try:
+                cold_s, cold = _median_time(lambda: design.output_feedback_lqr(*cold_args, method=method), repeat)
+                warm_s, warm = _median_time(
+                    lambda: design.output_feedback_lqr(*warm_args, K0=cold.K, method=method), repeat)
+            except design.DesignError as err:
+                print(f"{n:>3} {disc:>4} {cold_args[0].shape[0]:>6} {method:>15}  refused: {str(err)[:110]}")
+                continue
+            print(f"{n:>3} {disc:>4} {cold_args[0].shape[0]:>6} {method:>15} {1e3 * cold_s:8.2f} {cold.evaluations:5d} "
+                  f"{1e3 * warm_s:8.2f} {warm.evaluations:5d}  {cold.J:.10g}")
+    args = _problem(preset("rig").with_design(n_segments=12), np.ones(12))
+    problem = design.Problem.of(*args)
+    K = design.output_feedback_lqr(*args, method="bfgs").K
+    def per_call(fn, reps=100, blocks=5):  # the fastest of a few blocks: the least disturbed by other load
+        best = np.inf
+        for _ in range(blocks):
+            start = time.perf_counter()
+            for _ in range(reps):
+                fn()
+            best = min(best, (time.perf_counter() - start) / reps)
+        return best
+
+    print(f"one evaluate() at n = 12 (26 states): {1e6 * per_call(lambda: design.evaluate(problem, K)):.0f} us")
+    ev = design.evaluate(problem, K)
+    print(f"one cost_hessian() at n = 12 (2 gain entries): {1e6 * per_call(lambda: design.cost_hessian(problem, ev)):.0f} us")
+
+
+def outer_loop(ihr_evaluations):
+    print()
+    print("(b) outer loop, rig, feedback theta+tip, inner method bfgs")
+    print(f"{'n':>3} {'optimizer':>9} {'J':>12} {'uniform J':>12} {'J evals':>7} {'Lyap pairs':>10} {'seconds':>8}  J at 10/25/50 % of evals")
+    for n in (6, 12):
+        config = preset("rig").with_design(n_segments=n)
+        runs = [codesign.improving_hit_and_run(config, seed=0, max_evaluations=ihr_evaluations),
+                codesign.gradient_descent(config)]
+        for run in runs:
+            marks = []
+            for frac in (0.1, 0.25, 0.5):
+                upto = [j for e, j in run.history if e <= max(1, frac * run.evaluations)]
+                marks.append(f"{upto[-1]:.6g}" if upto else "-")
+            print(f"{n:>3} {run.optimizer:>9} {run.solution.J:12.8g} {run.uniform.J:12.8g} {run.evaluations:7d} "
+                  f"{run.lyapunov_pairs:10d} {run.seconds:8.2f}  {' / '.join(marks)}")
+        ihr, grad = runs
+        print(f"    n={n}: gradient J - IHR J = {grad.solution.J - ihr.solution.J:+.3g}, "
+              f"J evaluations IHR/gradient = {ihr.evaluations / grad.evaluations:.1f}x, "
+              f"seconds IHR/gradient = {ihr.seconds / grad.seconds:.1f}x")
+
+
+def main():
+    print("command:", shlex.join([sys.executable, *sys.argv]))
+    print(f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+          f"{platform.machine()} x {os.cpu_count()} cpus, BLAS threads {ARGS.threads}, load {os.getloadavg()[0]:.1f}")
+    start = time.perf_counter()
+    inner_loop(ARGS.repeat)
+    outer_loop(ARGS.ihr_evaluations)
+    print(f"\ntotal {time.perf_counter() - start:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
