@@ -74,10 +74,6 @@ class OutputFeedbackResult:
     method: str
     abscissa: float
 
-    @property
-    def gradient_norm(self) -> float:
-        return self.residual
-
 
 @dataclass(frozen=True)
 class Problem:
@@ -113,11 +109,12 @@ class Problem:
     def stability_margin(self) -> float:
         """How far left of the imaginary axis every closed-loop pole must be to count as stable.
 
-        Rounding puts an undamped pole at about eps * ||A|| either side of the
-        axis, so anything closer than this cannot be told from undamped and its
-        J (which grows like 1 / margin) from garbage.
+        Rounding moves a well-conditioned pole by about eps * ||A||; a pole
+        closer to the axis than a thousand times that cannot be told from
+        undamped, and its J (which grows like 1 / margin) from garbage. Poles
+        that are ill-conditioned get their own, wider, bound in ``verify``.
         """
-        return 1e-10 * max(1.0, np.linalg.norm(self.A, 1))
+        return 1e3 * np.finfo(float).eps * max(1.0, np.linalg.norm(self.A, 1))
 
 
 def _schur(ac: np.ndarray, margin: float):
@@ -210,6 +207,40 @@ def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
         dg = R @ e @ scs + rkc @ ds @ C.T - B.T @ (dp @ S + P @ ds) @ C.T
         hessian[:, j] = dg.reshape(-1)
     return 0.5 * (hessian + hessian.T)
+
+
+def verify(problem: Problem, ev: Evaluation, rtol: float = 1e-6) -> None:
+    """Second opinions on a final design, where the fast path could fool itself.
+
+    * Each closed-loop pole must lie further left than its own rounding
+      uncertainty, eps ||Ac|| times its eigenvalue condition number (with a
+      factor 100): a nearly undamped but ill-conditioned pole passes the cheap
+      margin yet may really be on the axis.
+    * J from an independent Lyapunov solve (scipy's solve_continuous_lyapunov,
+      its own Schur form) must agree with the Schur-pair J to ``rtol``: the
+      tr(PX) = tr(S Qbar) check cannot see errors of the shared Schur form.
+    """
+    A, B, C = problem.A, problem.B, problem.C
+    ac = A - B @ ev.K @ C
+    poles, left, right = sla.eig(ac, left=True, right=True)
+    overlap = np.abs(np.sum(left.conj() * right, axis=0))
+    condition = np.linalg.norm(left, axis=0) * np.linalg.norm(right, axis=0) / np.maximum(overlap, 1e-300)
+    uncertainty = 100 * np.finfo(float).eps * np.linalg.norm(ac, 1) * condition
+    doubtful = -poles.real <= uncertainty
+    if np.any(doubtful):
+        i = int(np.argmax(doubtful))
+        raise NumericalError(
+            f"closed-loop pole {poles[i]:.4g} is within its rounding uncertainty {uncertainty[i]:.2g} of the "
+            "imaginary axis: J cannot be trusted (the loop is as good as undamped)"
+        )
+    kc = ev.K @ C
+    p = sla.solve_continuous_lyapunov(ac.T, -(problem.Q + kc.T @ problem.R @ kc))  # eq (38), second route
+    j_independent = 0.5 * float(np.sum(p * problem.X))
+    if not abs(j_independent - ev.J) <= rtol * abs(ev.J):
+        raise NumericalError(
+            f"J = {ev.J:.8g} from the Schur pair but {j_independent:.8g} from an independent Lyapunov solve: "
+            "the closed loop is too ill-conditioned to trust"
+        )
 
 
 def stationarity_residual(problem: Problem, ev: Evaluation) -> float:
@@ -380,6 +411,7 @@ def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise
         if improvement < rtol:
             converged = True
             break
+    verify(problem, ev)
     return OutputFeedbackResult(
         K=ev.K, J=ev.J, P=ev.P, S=ev.S, iterations=iterations, converged=converged,
         residual=stationarity_residual(problem, ev), evaluations=evaluations, method=method, abscissa=ev.abscissa,

@@ -40,8 +40,11 @@ def test_reflected_motor_inertia_swamps_the_arm_on_the_paper_but_not_on_the_rig(
     assert reproduction.reflected_motor_inertia(rig) < 0.1 * reproduction.arm_inertia_about_hub(rig)
 
 
-def test_undamped_paper_plant_is_refused():
-    assert "DesignError" in reproduction.as_printed_refusal(preset("paper"))
+@pytest.mark.parametrize("n", [4, 12])
+def test_undamped_paper_plant_is_refused(n):
+    """Refused either as unstabilisable (no pole measurably off the axis) or as numerically untrustworthy."""
+    refusal = reproduction.as_printed_refusal(preset("paper"), n=n)
+    assert refusal.startswith(("DesignError", "NumericalError")), refusal
 
 
 def test_doubling_q_at_most_doubles_the_cost_at_a_fixed_gain(rig4):
