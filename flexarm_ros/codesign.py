@@ -37,6 +37,7 @@ class InnerSolution:
     widths: np.ndarray
     model: arm_model.ArmModel
     result: design.OutputFeedbackResult
+    problem: design.Problem
 
     @property
     def J(self) -> float:
@@ -70,14 +71,13 @@ class ShapeObjective:
         """The ILO at these widths; raises design.DesignError / ModelError when there is no J."""
         self.evaluations += 1
         model = self.model(widths)
-        q, r, x = self.weights(model)
-        result = design.output_feedback_lqr(
-            model.dimensionless.A, model.dimensionless.B, model.output_matrix(self.outputs), q, r, x,
-            K0=self._last_gain, method=self.method,
-        )
+        problem = design.Problem.of(model.dimensionless.A, model.dimensionless.B,
+                                    model.output_matrix(self.outputs), *self.weights(model))
+        result = design.output_feedback_lqr(problem.A, problem.B, problem.C, problem.Q, problem.R, problem.X,
+                                            K0=self._last_gain, method=self.method)
         self.lyapunov_pairs += result.evaluations
         self._last_gain = result.K
-        solution = InnerSolution(np.asarray(widths, dtype=float), model, result)
+        solution = InnerSolution(np.asarray(widths, dtype=float), model, result, problem)
         if self.best is None or solution.J < self.best.J:
             self.best = solution
         return solution
@@ -178,7 +178,7 @@ def improving_hit_and_run(config: ArmConfig, seed: int = 0, max_evaluations: int
     )
 
 
-def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 1e-9,
+def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 1e-13,
                      inner_method: str = "bfgs") -> CodesignResult:
     """SLSQP on the constant-volume box with the adjoint shape gradient."""
     start = time.perf_counter()

@@ -351,6 +351,8 @@ def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise
     Stops when the eq (40) residual is below ``gtol`` or J improves by less than
     ``rtol`` relatively (the paper's criterion). ``evaluations`` counts cost
     evaluations plus one per Hessian column (each a Lyapunov pair).
+    The final gain goes through ``verify``; an outer loop therefore never
+    sees, let alone optimises towards, a J that fails it.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
