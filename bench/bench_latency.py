@@ -183,9 +183,11 @@ def analyse(sent: np.ndarray, received, first: int, scale: float, rate_hz: float
     }
 
 
-def target_command(target: str, install_dir, config: str) -> list[str]:
+def target_command(target: str, install_dir, config: str, controller_command: str | None = None) -> list[str]:
     if target == "echo":
         return [sys.executable, str(Path(__file__).resolve()), "--echo"]
+    if controller_command:
+        return shlex.split(controller_command)
     return rig.node_command("controller", install_dir, {"config_file": config})
 
 
@@ -218,7 +220,8 @@ def versions() -> str:
 
     return (f"Python {platform.python_version()}, rclpy {v('rclpy')}, rmw_fastrtps_cpp {v('ros-rmw-fastrtps-cpp')}, "
             f"Fast DDS {v('ros-fastrtps')}, numpy {v('numpy')}; {platform.system()} {platform.release()} "
-            f"{platform.machine()}, {os.cpu_count()} CPUs; RMW_IMPLEMENTATION={os.environ.get('RMW_IMPLEMENTATION', '(default)')}")
+            f"{platform.machine()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the start; "
+            f"RMW_IMPLEMENTATION={os.environ.get('RMW_IMPLEMENTATION', '(default)')}")
 
 
 def table(rows) -> str:
@@ -257,9 +260,11 @@ def main(argv=None) -> int:
     p.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0])
     p.add_argument("--install-dir", help="colcon install dir whose controller executable to run")
     p.add_argument("--config", default="rig")
+    p.add_argument("--controller-command", help="run this instead of the controller node (to try a variant)")
     p.add_argument("--tip-feedback", action="store_true", help="give the controller K_w != 0 (tip checked too)")
     p.add_argument("--markdown", help="append the section to this markdown file (e.g. docs/benchmarks.md)")
     p.add_argument("--out", default="results/bench", help="logs of the target processes")
+    p.add_argument("--note", action="append", default=[], help="a line to add to the markdown section's findings")
     args, _ros = p.parse_known_args(argv)
     if args.echo:
         return echo_main()
@@ -278,7 +283,8 @@ def main(argv=None) -> int:
         probe.publish_gain(gain)
         for rate in args.rates:
             for target in ("echo", "controller"):
-                child = rig.start_process(f"{target}_{rate:g}hz", target_command(target, args.install_dir, args.config),
+                child = rig.start_process(f"{target}_{rate:g}hz", target_command(target, args.install_dir, args.config,
+                                                                         args.controller_command),
                                           env, Path(args.out) / "logs")
                 children.append(child)
                 try:
@@ -299,9 +305,10 @@ def main(argv=None) -> int:
     print(text)
     print("\n".join(notes))
     print(f"ROS domain {domain} (localhost discovery); {elapsed:.0f} s; shm files left by the run: "
-          f"{len(cleanup['left_by_run'])}, removed {len(cleanup['removed'])}, remaining {cleanup['remaining']}")
+          f"{len(cleanup['left_by_run'])}, removed {len(cleanup['removed'])}, zombies remaining {cleanup['remaining']}, "
+          f"held by other live processes {cleanup['held_by_live_processes']}")
     if args.markdown:
-        append_section(Path(args.markdown), command, text, notes, args, elapsed)
+        append_section(Path(args.markdown), command, text, notes + args.note, args, elapsed)
     return 0
 
 

@@ -220,8 +220,11 @@ class ShmGuard:
                 pass
             except OSError:
                 continue
-        remaining = sorted(mine & _shm_files())
-        return {"left_by_run": sorted(mine), "removed": removed, "remaining": remaining}
+        present = mine & _shm_files()
+        shared = sorted(n for n in present if _segment(n) in alive)  # e.g. a port file another run listens on
+        remaining = sorted(n for n in present if _segment(n) not in alive)  # zombies that could not be removed
+        return {"left_by_run": sorted(mine), "removed": removed, "remaining": remaining,
+                "held_by_live_processes": shared}
 
 
 @dataclass
