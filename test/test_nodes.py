@@ -91,7 +91,7 @@ def rig():
 class ControllerBench:
     """A controller with a probe that feeds it encoder, tip, setpoint and gain, and records its voltages."""
 
-    def __init__(self, rig, **parameters):
+    def __init__(self, rig, gain=None, **parameters):
         parameters.setdefault("watchdog_rate_hz", 1.0)  # so no watchdog 0 V comes between a sample and its command
         overrides = [Parameter(k, value=v) for k, v in parameters.items()]
         self.rig = rig
@@ -104,6 +104,8 @@ class ControllerBench:
         self.gain = p.create_publisher(Float64MultiArray, "controller/gain", common.LATCHED_QOS)
         if parameters.get("autostart", True):
             rig.spin_until(lambda: self.encoder.get_subscription_count() and self.gain.get_subscription_count(), 3.0)
+        if gain is not None:
+            self.send_gain(gain)
 
     def send_gain(self, msg_or_values):
         msg = msg_or_values if isinstance(msg_or_values, Float64MultiArray) else common.gain_to_msg(msg_or_values)
@@ -127,8 +129,12 @@ class ControllerBench:
         start = len(self.volts)
         msg = JointState(name=["hub"], position=[theta])
         msg.header.stamp = self.rig.now().to_msg()
+        node, ignored = self.node, self.node._ignored_encoder
         self.encoder.publish(msg)
+        self.rig.spin_until(lambda: node._encoder_ns == common.stamp_ns(msg.header.stamp)
+                            or node._ignored_encoder > ignored, 1.0)  # the controller has taken it
         self.rig.spin_until(lambda: len(self.volts) > start, 0.3)
+        self.rig.spin_for(0.01)
         return [m.data for _, m in self.volts[start:]]
 
     def report(self):
@@ -144,12 +150,11 @@ def test_given_no_gain_when_encoder_samples_arrive_then_the_controller_commands_
         volts += bench.send_encoder(theta)
     assert volts and all(v == 0.0 for v in volts)
     report = bench.report()
-    assert (report["state"], report["reason"]) == ("safe", "no valid gain")
+    assert report["state"] == "safe" and "no valid gain" in report["reason"]
 
 
 def test_given_a_gain_and_samples_then_the_voltage_is_minus_k_times_the_error_saturated(rig):
-    bench = ControllerBench(rig)
-    bench.send_gain(GOOD_GAIN)
+    bench = ControllerBench(rig, GOOD_GAIN)
     bench.send_setpoint(0.5)
     bench.send_tip(0.01)
     # v = -(K_theta (theta - ref) + K_w w) = -(2 (0.3 - 0.5) - 4 * 0.01) = 0.44 V
@@ -164,8 +169,7 @@ def test_given_a_gain_and_samples_then_the_voltage_is_minus_k_times_the_error_sa
 
 
 def test_given_a_running_loop_when_the_encoder_stops_then_zero_volts_follow_within_the_timeout(rig):
-    bench = ControllerBench(rig, watchdog_rate_hz=50.0)
-    bench.send_gain(GOOD_GAIN)
+    bench = ControllerBench(rig, GOOD_GAIN, watchdog_rate_hz=50.0)
     bench.send_tip(0.0)
     assert pytest.approx(-0.6) in bench.send_encoder(0.3)
     last_sample = time.monotonic() - 0.03
@@ -174,22 +178,20 @@ def test_given_a_running_loop_when_the_encoder_stops_then_zero_volts_follow_with
     # encoder_timeout_s 0.05 + one 50 Hz watchdog period, with slack for this machine's stalls
     assert bench.volts[-1][1].data == 0.0
     assert zero_at - last_sample < 0.05 + 0.02 + 0.05
-    assert bench.report()["reason"] == "encoder sample stale"
+    assert "encoder sample stale" in bench.report()["reason"]
 
 
 def test_given_a_tip_gain_when_the_tip_deflection_is_stale_then_zero_volts(rig):
-    bench = ControllerBench(rig, tip_timeout_s=0.05)
-    bench.send_gain(GOOD_GAIN)
+    bench = ControllerBench(rig, GOOD_GAIN, tip_timeout_s=0.05)
     bench.send_tip(0.0)
     assert bench.send_encoder(0.1)[0] != 0.0
     rig.spin_for(0.1)
     assert bench.send_encoder(0.1)[0] == 0.0
-    assert bench.report()["reason"] == "tip deflection stale"
+    assert "tip deflection stale" in bench.report()["reason"]
 
 
 def test_given_non_finite_samples_then_they_are_ignored_counted_and_go_stale(rig):
-    bench = ControllerBench(rig, watchdog_rate_hz=50.0)
-    bench.send_gain(GOOD_GAIN)
+    bench = ControllerBench(rig, GOOD_GAIN, watchdog_rate_hz=50.0)
     bench.send_tip(0.0)
     assert pytest.approx(-0.4) in bench.send_encoder(0.2)
     assert all(v == 0.0 for v in bench.send_encoder(math.nan))  # no command computed from it
@@ -222,8 +224,7 @@ def test_given_negative_k_theta_then_it_really_destabilises_the_rig_model():
     (_message([-1.0, 0.0]), "does not stabilise"),
 ])
 def test_given_a_good_gain_when_a_bad_one_arrives_then_it_is_rejected_and_the_good_one_stays(rig, bad, why):
-    bench = ControllerBench(rig)
-    bench.send_gain(GOOD_GAIN)
+    bench = ControllerBench(rig, GOOD_GAIN)
     with pytest.raises(common.GainError, match=why):
         common.gain_from_msg(bad) if why != "does not stabilise" else common.check_stabilising(
             MODEL.physical, common.gain_from_msg(bad))
@@ -239,8 +240,7 @@ def test_given_a_good_gain_when_a_bad_one_arrives_then_it_is_rejected_and_the_go
 
 
 def test_given_an_out_of_range_or_read_only_parameter_then_it_is_refused_with_a_reason_and_the_node_lives(rig):
-    bench = ControllerBench(rig)
-    bench.send_gain(GOOD_GAIN)
+    bench = ControllerBench(rig, GOOD_GAIN)
     for name, value in (("max_voltage_v", 100.0), ("encoder_timeout_s", -1.0), ("tip_timeout_s", 10.0)):
         result = bench.node.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and "out of range" in result.reason
@@ -263,7 +263,7 @@ def test_given_autostart_false_then_it_waits_unconfigured_and_publishes_zero_on_
     rig.spin_for(0.05)
     assert bench.volts[-1][1].data == 0.0
     assert bench.send_encoder(0.1)[0] == 0.0
-    assert bench.report()["reason"] == "not active"
+    assert "not active" in bench.report()["reason"]
 
 
 def test_given_a_destabilising_initial_gain_parameter_then_it_is_refused_and_no_gain_is_in_force(rig):

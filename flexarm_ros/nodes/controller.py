@@ -12,12 +12,12 @@ ignored (and so go stale). A 50 Hz watchdog publishes the 0 V when samples stop.
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
-from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -250,6 +250,24 @@ class Controller(LifecycleNode):
                 return TIP_STALE
         return None
 
+    def _all_unsafe(self, now_ns: int) -> list:
+        """Every reason for 0 V that holds now (for the diagnostics; the hot path stops at the first)."""
+        reasons = []
+        if not self._active:
+            reasons.append(NOT_ACTIVE)
+        if self._gain is None:
+            reasons.append(NO_GAIN)
+        if self._encoder_ns is None:
+            reasons.append(NO_ENCODER)
+        elif abs(now_ns - self._encoder_ns) > self._encoder_timeout * 1e9:
+            reasons.append(ENCODER_STALE)
+        if self._k_w != 0.0:
+            if self._tip_ns is None:
+                reasons.append(NO_TIP)
+            elif abs(now_ns - self._tip_ns) > self._tip_timeout * 1e9:
+                reasons.append(TIP_STALE)
+        return reasons
+
     def _command(self):
         now_ns = self.get_clock().now().nanoseconds
         reason = self._unsafe(now_ns)
@@ -305,7 +323,8 @@ class Controller(LifecycleNode):
         self._rate_mark = (self._commands, now_ns)
         lat = self._latency_s[np.isfinite(self._latency_s)]
         median, p95 = (np.percentile(lat, [50, 95]) * 1e3) if lat.size else (math.nan, math.nan)
-        reason = None if self._running else (self._reason or NOT_ACTIVE)  # the last command's decision
+        # state: the last command's decision; reason: all causes that hold now (else the decision's)
+        reason = None if self._running else ("; ".join(self._all_unsafe(now_ns)) or self._reason or NOT_ACTIVE)
         k = self._gain or (math.nan, math.nan)
         values = {
             "state": "safe" if reason else "running",
@@ -329,8 +348,7 @@ class Controller(LifecycleNode):
         return common.OK, "running", values
 
 
-def main(args=None):
-    return common.run(Controller, args)
+main = partial(common.run, Controller)  # console script entry point: main(args=None) -> exit code
 
 
 if __name__ == "__main__":

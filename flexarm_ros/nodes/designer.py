@@ -11,6 +11,7 @@ last published gain and answers success=False with the reason.
 from __future__ import annotations
 
 import math
+from functools import partial
 from pathlib import Path
 
 from rcl_interfaces.msg import SetParametersResult
@@ -137,8 +138,7 @@ class Designer(Node):
         return common.OK, "gain published", values
 
 
-def main(args=None):
-    return common.run(Designer, args)
+main = partial(common.run, Designer)  # console script entry point: main(args=None) -> exit code
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from functools import partial
 
 import numpy as np
 from rclpy.node import Node
@@ -250,8 +251,7 @@ class Plant(Node):
         return common.OK, "emulating" if commanded else "emulating, no command (0 V)", values
 
 
-def main(args=None):
-    return common.run(Plant, args)
+main = partial(common.run, Plant)  # console script entry point: main(args=None) -> exit code
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ Never a made-up value.
 from __future__ import annotations
 
 import math
+from functools import partial
 
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
@@ -102,8 +103,7 @@ class TipTracker(Node):
         return common.OK, "tracking", values
 
 
-def main(args=None):
-    return common.run(TipTracker, args)
+main = partial(common.run, TipTracker)  # console script entry point: main(args=None) -> exit code
 
 
 if __name__ == "__main__":
