@@ -269,7 +269,12 @@ def main(argv=None) -> int:
     if args.echo:
         return echo_main()
 
-    command = "bench/bench_latency.py " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    shown, skip = [], False  # the command as run, without the --note texts (they go into the section)
+    for a in argv if argv is not None else sys.argv[1:]:
+        if not skip and a != "--note" and not a.startswith("--note="):
+            shown.append(shlex.quote(a))
+        skip = a == "--note"
+    command = " ".join(["bench/bench_latency.py", *shown]).strip()
     print(f"$ {command}\n{versions()}", flush=True)
     started = time.monotonic()
     domain = rig.choose_domain_id()
