@@ -6,7 +6,7 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: venv demo test bench reproduce clean
+.PHONY: venv colcon demo test test-fast bench reproduce clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -19,14 +19,24 @@ $(VENV)/.installed: $(BIN)/python setup.py package.xml requirements.txt
 
 venv: $(VENV)/.installed
 
-demo: venv
-	$(BIN)/flexarm demo --out results/demo
+# Builds the package as a ROS workspace does; the rig then runs install/flexarm_ros/lib/flexarm_ros/<node>,
+# which is what `ros2 run flexarm_ros <node>` executes.
+colcon: venv
+	$(BIN)/colcon build --base-paths . --build-base build --install-base install --event-handlers console_cohesion-
 
-test: venv
-	$(BIN)/python -m pytest -q test
+demo: colcon
+	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/flexarm demo --out results/demo
 
-bench: venv
-	$(BIN)/python bench/run_all.py
+test: colcon
+	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python -m pytest -q test
+
+test-fast: venv
+	$(BIN)/python -m pytest -q -m "not e2e" test
+
+bench: colcon
+	$(BIN)/python bench/bench_design.py
+	$(BIN)/python bench/bench_tracker.py
+	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_latency.py
 
 reproduce: venv
 	$(BIN)/flexarm reproduce
