@@ -981,15 +981,37 @@ def report(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def demo(out_dir="results/demo", config="rig") -> dict:
-    """The main job: design the rig's controller, run the emulated rig as four processes, step, report."""
+def stale_install(install_dir) -> str | None:
+    """Why the colcon install's copy of the package is older than this source tree, or None if it is current."""
+    prefix = package_prefix(install_dir)
+    if prefix is None:
+        return "no colcon install"
+    source = Path(__file__).resolve().parent
+    installed = next(prefix.glob(f"lib/python*/site-packages/{PACKAGE}"), None)
+    if installed is None:
+        return f"{prefix} has no {PACKAGE} module"
+    for src in source.rglob("*.py"):
+        copy = installed / src.relative_to(source)
+        if not copy.exists() or (copy.read_bytes() != src.read_bytes()):
+            return f"{copy} differs from {src} (rebuild with colcon)"
+    return None
+
+
+def demo(out_dir="results/demo", config="rig", install_dir="install") -> dict:
+    """The main job: design the rig's controller, run the emulated rig as four processes, step, report.
+
+    The nodes run from the colcon install at ``install_dir`` (as ``ros2 run`` would) when it is there and
+    holds this source tree's code; else as ``python -m flexarm_ros.nodes.<node>`` from the source.
+    """
     out_dir = Path(out_dir)
     design_file = out_dir / "design.json"
     record = design_from(config, design_file)
     print(f"designed {config}: gain_si = {np.round(record['gain_si'], 4).tolist()} [V/rad, V/m], J = {record['J']:.4g} "
           f"(uniform beam {record['J_uniform']:.4g}); design in {design_file}")
-    install = Path("install")
+    why_not = stale_install(install_dir) if install_dir else "no install dir given"
+    if why_not and package_prefix(install_dir) is not None:
+        print(f"not using the colcon install {install_dir}: {why_not}; running the nodes from the source tree")
     summary = run(config, step_rad=0.5, duration_s=12.0, out_dir=out_dir, control_rate_hz=200.0,
-                  design_file=design_file, install_dir=install if package_prefix(install) else None)
+                  design_file=design_file, install_dir=None if why_not else install_dir)
     print(report(summary))
     return summary
