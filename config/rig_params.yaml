@@ -21,6 +21,8 @@ controller:
     max_voltage_v: 12.0
     encoder_timeout_s: 0.05
     tip_timeout_s: 0.15
+    frozen_encoder_timeout_s: 0.5       # unchanged reading while pushing >= 0.3 V one way: frozen sensor
+    frozen_check_voltage_v: 0.3
     watchdog_rate_hz: 50.0
     gain_v_per_rad: .nan                # NaN: no initial gain, wait for controller/gain
     gain_v_per_m: .nan

@@ -93,6 +93,7 @@ class ControllerBench:
 
     def __init__(self, rig, gain=None, **parameters):
         parameters.setdefault("watchdog_rate_hz", 1.0)  # so no watchdog 0 V comes between a sample and its command
+        parameters.setdefault("frozen_encoder_timeout_s", 0.0)  # the probe repeats readings; tested on its own below
         overrides = [Parameter(k, value=v) for k, v in parameters.items()]
         self.rig = rig
         self.node = rig.add(Controller(context=rig.context, parameter_overrides=overrides))
@@ -547,3 +548,18 @@ def test_given_the_rig_params_file_then_it_lists_every_node_parameter_at_its_def
                 same = value == declared[name] or (isinstance(value, float) and math.isnan(value)
                                                    and math.isnan(declared[name]))
                 assert same or value == pytest.approx(declared[name]), (node_name, name, value, declared[name])
+
+
+def test_given_a_pushing_command_when_the_encoder_reading_freezes_then_zero_volts_until_it_changes(rig):
+    """A live hub under 1 V moves many counts in 0.3 s; an unchanged reading is a frozen sensor."""
+    bench = ControllerBench(rig, GOOD_GAIN, frozen_encoder_timeout_s=0.3, tip_timeout_s=2.0)
+    bench.send_setpoint(0.5)
+    bench.send_tip(0.0)
+    volts = []
+    end = time.monotonic() + 0.8
+    while time.monotonic() < end:
+        volts += bench.send_encoder(0.0)  # v = -2 (0 - 0.5) = 1 V, but the reading never changes
+    assert volts[0] == pytest.approx(1.0) and volts[-1] == 0.0
+    assert "encoder frozen" in bench.report()["reason"]
+    assert bench.send_encoder(0.0)[0] == 0.0  # latched while the reading stays put
+    assert bench.send_encoder(0.01)[0] == pytest.approx(0.98)  # a changed reading clears it

@@ -5,8 +5,12 @@ and activates itself unless ``autostart`` is false. See docs/interface.md.
 
 Safe state (0 V, with the reason in the log and the diagnostics): not active; no
 valid gain; the last encoder sample older than ``encoder_timeout_s``; the last tip
-deflection older than ``tip_timeout_s`` while K_w != 0. Non-finite samples are
-ignored (and so go stale). A 50 Hz watchdog publishes the 0 V when samples stop.
+deflection older than ``tip_timeout_s`` while K_w != 0; an encoder that reads the
+same count for ``frozen_encoder_timeout_s`` while the command has pushed one way
+with at least ``frozen_check_voltage_v`` all that time (a live hub must move:
+on the rig 0.3 V turns it by ~25 counts in 0.5 s), latched until the reading
+changes. Non-finite samples are ignored (and so go stale). A 50 Hz watchdog
+publishes the 0 V when samples stop.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ NO_ENCODER = "no encoder sample yet"
 ENCODER_STALE = "encoder sample stale"
 NO_TIP = "no tip deflection yet"
 TIP_STALE = "tip deflection stale"
+ENCODER_FROZEN = "encoder frozen"
 
 
 class Controller(LifecycleNode):
@@ -53,6 +58,13 @@ class Controller(LifecycleNode):
         self._tip_timeout = common.declare(self, "tip_timeout_s", 0.15, "a tip deflection older than this, s, "
                                            "commands 0 V when K_w != 0 (camera 30 Hz + 10 ms latency)",
                                            range=(0.001, 2.0))
+        self._frozen_timeout = common.declare(
+            self, "frozen_encoder_timeout_s", 0.5, "an encoder reading unchanged this long, s, while the command "
+            "pushes one way with at least frozen_check_voltage_v, is a frozen sensor: 0 V (0 = never)",
+            range=(0.0, 10.0))
+        self._frozen_voltage = common.declare(
+            self, "frozen_check_voltage_v", 0.3, "command magnitude, V, under which the frozen-encoder check rests",
+            range=(0.0, vmax))
         common.declare(self, "watchdog_rate_hz", 50.0, "rate of the watchdog that commands 0 V when samples "
                        "stop, Hz", read_only=True, range=(1.0, 1000.0))
         common.declare(self, "gain_v_per_rad", math.nan, "initial K_theta, V/rad, validated at configure "
@@ -84,6 +96,10 @@ class Controller(LifecycleNode):
         self._encoder_ns = None
         self._w = 0.0
         self._tip_ns = None
+        self._moved_ns = None  # when the encoder reading last changed
+        self._push_ns = None  # since when the command has pushed one way with at least frozen_check_voltage_v
+        self._push_positive = True
+        self._frozen = False
         self._reason = NOT_ACTIVE
         self._running = False
         self._commands = 0
@@ -106,6 +122,10 @@ class Controller(LifecycleNode):
                 self._encoder_timeout = p.value
             elif p.name == "tip_timeout_s":
                 self._tip_timeout = p.value
+            elif p.name == "frozen_encoder_timeout_s":
+                self._frozen_timeout = p.value
+            elif p.name == "frozen_check_voltage_v":
+                self._frozen_voltage = p.value
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -188,8 +208,12 @@ class Controller(LifecycleNode):
         if len(position) <= index or not math.isfinite(position[index]):
             self._ignored_encoder += 1
             return
+        stamp_ns = common.stamp_ns(msg.header.stamp)
+        if position[index] != self._theta or self._moved_ns is None:
+            self._moved_ns = stamp_ns
+            self._frozen = False
         self._theta = position[index]
-        self._encoder_ns = common.stamp_ns(msg.header.stamp)
+        self._encoder_ns = stamp_ns
         self._command()
 
     def _on_tip(self, msg: PointStamped):
@@ -234,24 +258,12 @@ class Controller(LifecycleNode):
     # ------------------------------------------------------------------ output
 
     def _unsafe(self, now_ns: int):
-        """The reason to command 0 V now, or None."""
-        if not self._active:
-            return NOT_ACTIVE
-        if self._gain is None:
-            return NO_GAIN
-        if self._encoder_ns is None:
-            return NO_ENCODER
-        if abs(now_ns - self._encoder_ns) > self._encoder_timeout * 1e9:
-            return ENCODER_STALE
-        if self._k_w != 0.0:
-            if self._tip_ns is None:
-                return NO_TIP
-            if abs(now_ns - self._tip_ns) > self._tip_timeout * 1e9:
-                return TIP_STALE
-        return None
+        """The first reason to command 0 V now, or None."""
+        reasons = self._all_unsafe(now_ns)
+        return reasons[0] if reasons else None
 
     def _all_unsafe(self, now_ns: int) -> list:
-        """Every reason for 0 V that holds now (for the diagnostics; the hot path stops at the first)."""
+        """Every reason for 0 V that holds now."""
         reasons = []
         if not self._active:
             reasons.append(NOT_ACTIVE)
@@ -261,6 +273,8 @@ class Controller(LifecycleNode):
             reasons.append(NO_ENCODER)
         elif abs(now_ns - self._encoder_ns) > self._encoder_timeout * 1e9:
             reasons.append(ENCODER_STALE)
+        if self._frozen:
+            reasons.append(ENCODER_FROZEN)
         if self._k_w != 0.0:
             if self._tip_ns is None:
                 reasons.append(NO_TIP)
@@ -275,6 +289,10 @@ class Controller(LifecycleNode):
             self._go_safe(reason, self._detail(reason, now_ns))
             return
         v = -(self._k_theta * (self._theta - self._setpoint) + self._k_w * self._w)
+        if self._encoder_frozen(v, now_ns):
+            self._frozen = True
+            self._go_safe(ENCODER_FROZEN, self._detail(ENCODER_FROZEN, now_ns))
+            return
         vmax = self._vmax
         self._msg.data = vmax if v > vmax else (-vmax if v < -vmax else v)
         self._pub.publish(self._msg)
@@ -286,6 +304,15 @@ class Controller(LifecycleNode):
             self._running = True
             self._reason = None
             self.get_logger().info("running: commanding from fresh samples")
+
+    def _encoder_frozen(self, v: float, now_ns: int) -> bool:
+        if abs(v) < self._frozen_voltage or self._frozen_timeout == 0.0:
+            self._push_ns = None
+            return False
+        if self._push_ns is None or (v > 0) != self._push_positive:
+            self._push_ns, self._push_positive = now_ns, v > 0
+        still_since = max(self._push_ns, self._moved_ns)
+        return now_ns - still_since > self._frozen_timeout * 1e9
 
     def _on_watchdog(self):
         now_ns = self.get_clock().now().nanoseconds
@@ -309,6 +336,9 @@ class Controller(LifecycleNode):
     def _detail(self, reason: str, now_ns: int) -> str:
         if reason == ENCODER_STALE:
             return f"{reason} ({(now_ns - self._encoder_ns) * 1e-9:.3f} s old > encoder_timeout_s {self._encoder_timeout} s)"
+        if reason == ENCODER_FROZEN:
+            return (f"{reason} (reading {self._theta} rad unchanged for {(now_ns - self._moved_ns) * 1e-9:.3f} s "
+                    f"while commanding at least {self._frozen_voltage} V one way; latched until it changes)")
         if reason == TIP_STALE:
             return f"{reason} ({(now_ns - self._tip_ns) * 1e-9:.3f} s old > tip_timeout_s {self._tip_timeout} s)"
         return reason
