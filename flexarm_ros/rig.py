@@ -182,14 +182,14 @@ def _segment(name: str) -> str:
 class ShmGuard:
     """Attributes Fast DDS shm files to a run, and removes those the run leaves behind as zombies.
 
-    A file is the run's when one of its processes had it (or a file of its segment) mapped or open (sampled
-    every ``period_s`` and on ``track()``) and it was not there before the run. A segment is alive while
+    A file is the run's when one of its processes held its segment's ``_el`` lock file open (sampled every
+    ``period_s`` and on ``track()``) and it was not there before the run. A segment is alive while
     some process holds its ``_el`` lock file open (its owner does; peers only map the segment): this is the
     test ``fastdds shm clean`` makes. Zombie segments of the run are removed; files of other runs, even new
     ones, are never touched.
     """
 
-    def __init__(self, pids=lambda: [os.getpid()], period_s: float = 0.25):
+    def __init__(self, pids=lambda: [os.getpid()], period_s: float = 0.5):
         self.before = _shm_files()
         self.owned: set[str] = set()
         self._pids = pids
@@ -204,7 +204,9 @@ class ShmGuard:
 
     def track(self, pids=None):
         pids = list(self._pids()) if pids is None else list(pids)
-        self.owned |= {_segment(n) for n in _shm_mapped_by(pids)}
+        # fds only: an owner holds its segments' _el lock files open; reading /proc/<pid>/maps instead would take
+        # the process's mmap lock and stall it (measured: encoder gaps > 50 ms in the plant, 0 V blips)
+        self.owned |= {_segment(n) for n in _shm_mapped_by(pids, fds_only=True)}
 
     def cleanup(self) -> dict:
         self._stop.set()
