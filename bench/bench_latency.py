@@ -258,7 +258,8 @@ def main(argv=None) -> int:
     p.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--seconds", type=float, default=8.0, help="measured seconds per target and rate")
     p.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0])
-    p.add_argument("--install-dir", help="colcon install dir whose controller executable to run")
+    p.add_argument("--install-dir", default=rig.default_install_dir(),
+                   help="colcon install dir whose controller executable to run (default $FLEXARM_INSTALL_DIR)")
     p.add_argument("--config", default="rig")
     p.add_argument("--controller-command", help="run this instead of the controller node (to try a variant)")
     p.add_argument("--tip-feedback", action="store_true", help="give the controller K_w != 0 (tip checked too)")

@@ -876,11 +876,15 @@ def design_from(config_name: str, out_path: Path):
 
 def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_dir="results/rig", install_dir=None,
         control_rate_hz: float = 200.0, design_file=None) -> dict:
-    """Design (unless ``design_file``), run the emulated rig, apply the step, compare with offline; summary.json."""
+    """Design (unless ``design_file``), run the emulated rig, apply the step, compare with offline; summary.json.
+
+    ``install_dir``: a colcon install whose executables to run (default $FLEXARM_INSTALL_DIR; none: from source).
+    """
     from . import arm_model, design_record, simulation
     from .parameters import resolve_config
 
     started = time.time()
+    install_dir = default_install_dir(install_dir)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     config = resolve_config(str(config_path))
@@ -999,13 +1003,22 @@ def stale_install(install_dir) -> str | None:
     return None
 
 
-def demo(out_dir="results/demo", config="rig", install_dir="install") -> dict:
+INSTALL_ENV = "FLEXARM_INSTALL_DIR"  # the colcon install dir, when the caller (Makefile, CI) names one
+
+
+def default_install_dir(install_dir=None):
+    return install_dir or os.environ.get(INSTALL_ENV) or None
+
+
+def demo(out_dir="results/demo", config="rig", install_dir=None) -> dict:
     """The main job: design the rig's controller, run the emulated rig as four processes, step, report.
 
-    The nodes run from the colcon install at ``install_dir`` (as ``ros2 run`` would) when it is there and
-    holds this source tree's code; else as ``python -m flexarm_ros.nodes.<node>`` from the source.
+    The nodes run from the colcon install at ``install_dir`` (default $FLEXARM_INSTALL_DIR, else ./install) as
+    ``ros2 run`` would, when it is there and holds this source tree's code; else as
+    ``python -m flexarm_ros.nodes.<node>`` from the source.
     """
     out_dir = Path(out_dir)
+    install_dir = default_install_dir(install_dir) or "install"
     design_file = out_dir / "design.json"
     record = design_from(config, design_file)
     print(f"designed {config}: gain_si = {np.round(record['gain_si'], 4).tolist()} [V/rad, V/m], J = {record['J']:.4g} "
