@@ -42,3 +42,4 @@ design:
   r_scale: 1.0
   initial_state: rigid     # the arm rotated by 1 rad, undeformed (see docs/model.md)
   state_weight: elastic    # Q on hub angle and deflections relative to the rigid line
+  deflection_weight: 30.0  # the tip's vibration matters on a rig: with 1 the design leaves ~6 mm swinging after 12 s

@@ -18,6 +18,7 @@ controller:
     config_file: ""
     n_segments: 12
     discretization: fd
+    design_file: ""                     # '' = judge gains on the uniform beam
     max_voltage_v: 12.0
     encoder_timeout_s: 0.05
     tip_timeout_s: 0.15

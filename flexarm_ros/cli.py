@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from . import arm_model, codesign, design, design_record, performance_index
+from . import arm_model, codesign, design, design_record
 from .discretization import ModelError
 from .parameters import ConfigError, resolve_config
 
@@ -90,8 +90,7 @@ def cmd_design(args) -> int:
     if args.out:
         design_record.write_json_atomic(args.out, rec)
     model = result.solution.model
-    q, r, x = performance_index.weights(model, config.design.q_scale, config.design.r_scale,
-                                        config.design.initial_state, config.design.state_weight)
+    problem = result.solution.problem
     out = {
         "J": rec["J"],
         "J_uniform": rec["J_uniform"],
@@ -105,12 +104,12 @@ def cmd_design(args) -> int:
         "residual": rec["residual"],
         "shape": args.shape,
         "seed": args.seed,
-        "A": model.dimensionless.A,
-        "B": model.dimensionless.B,
-        "C": model.output_matrix(config.design.feedback),
-        "Q": q,
-        "R": r,
-        "X": x,
+        "A": problem.A,
+        "B": problem.B,
+        "C": problem.C,
+        "Q": problem.Q,
+        "R": problem.R,
+        "X": problem.X,
     }
     if args.out:
         out["design_file"] = args.out

@@ -65,7 +65,8 @@ class ShapeObjective:
 
     def weights(self, model: arm_model.ArmModel):
         d = self.config.design
-        return performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight)
+        return performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight,
+                                         d.deflection_weight)
 
     def solve(self, widths) -> InnerSolution:
         """The ILO at these widths; raises design.DesignError / ModelError when there is no J."""
@@ -178,15 +179,23 @@ def improving_hit_and_run(config: ArmConfig, seed: int = 0, max_evaluations: int
     )
 
 
-def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 1e-13,
+def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 1e-9,
                      inner_method: str = "bfgs") -> CodesignResult:
-    """SLSQP on the constant-volume box with the adjoint shape gradient."""
+    """SLSQP on the constant-volume box with the adjoint shape gradient.
+
+    J is scaled by its slope at the uniform beam (along the constant-volume
+    plane), so that ``tol`` means the same for a plant where the shape buys
+    30 % (the rig) as for one where it buys 0.003 % (the paper's motor):
+    scaled by J itself, SLSQP would call the latter converged at the start.
+    """
     start = time.perf_counter()
     objective = ShapeObjective(config, method=inner_method)
     n = config.design.n_segments
     lo, hi = width_bounds(config)
     uniform = objective.solve(np.ones(n))
-    scale = uniform.J
+    slope = objective.shape_gradient(uniform)
+    slope = slope - slope.mean()  # the part along sum(w) = n
+    scale = max(float(np.max(np.abs(slope))), 1e-12 * uniform.J)
     history = [(objective.evaluations, uniform.J)]
     cache: dict[bytes, InnerSolution | None] = {uniform.widths.tobytes(): uniform}
 

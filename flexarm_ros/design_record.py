@@ -104,4 +104,8 @@ def load(path: str | Path) -> dict:
     if (not isinstance(gain_si, list) or len(gain_si) != len(OUTPUTS)
             or not all(isinstance(g, (int, float)) and math.isfinite(g) for g in gain_si)):
         raise DesignFileError(f"{path}: gain_si must be {len(OUTPUTS)} finite numbers [V/rad, V/m], got {gain_si!r}")
+    widths = data.get("widths")
+    if (not isinstance(widths, list) or len(widths) < 4
+            or not all(isinstance(w, (int, float)) and math.isfinite(w) and w > 0 for w in widths)):
+        raise DesignFileError(f"{path}: widths must be a list of at least 4 positive numbers, got {widths!r}")
     return data

@@ -106,6 +106,8 @@ class Design(_Strict):
     r_scale: float = Field(default=1.0, gt=0)
     initial_state: Literal["paper", "rigid"] = "rigid"
     state_weight: Literal["full", "elastic"] = "elastic"
+    deflection_weight: float = Field(default=1.0, gt=0, description="with state_weight elastic: weight of the "
+                                     "beam's deflection (and its rate) relative to the hub angle's")
 
     @model_validator(mode="after")
     def _feedback_has_theta(self):

@@ -13,6 +13,8 @@ Two readings of the paper, chosen per config (``design.initial_state``,
   z_i. ``elastic`` weights the hub angle and the deflection relative to the
   rigid line, w = z - xi theta, integrated along the beam (and their
   rates): what one wants small, and independent of the discretisation.
+  ``deflection_weight`` scales the deflection's share: with a static
+  output gain, damping the tip costs hub speed, and this is that trade.
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ import numpy as np
 from .arm_model import ArmModel
 
 
-def elastic_weight(model: ArmModel) -> np.ndarray:
-    """W with q^T W q = theta^2 + int_0^1 w(xi)^2 dxi, and the same for the rates.
+def elastic_weight(model: ArmModel, deflection_weight: float = 1.0) -> np.ndarray:
+    """W with q^T W q = theta^2 + rho int_0^1 w(xi)^2 dxi, and the same for the rates (rho = deflection_weight).
 
     w_i = z_i - xi_i theta is the deflection from the rigid line. The integral
     is the trapezoid rule over the nodes (w_0 = 0), so the weight, and hence J,
@@ -38,18 +40,19 @@ def elastic_weight(model: ArmModel) -> np.ndarray:
     deflection[rows, so.hub_index] -= so.node_xi
     h = np.diff(np.concatenate(([0.0], so.node_xi)))
     quadrature = 0.5 * (h + np.concatenate((h[1:], [0.0])))  # trapezoid weights at xi_1..xi_n
-    positions = deflection.T @ (quadrature[:, None] * deflection)
+    positions = deflection_weight * deflection.T @ (quadrature[:, None] * deflection)
     positions[so.hub_index, so.hub_index] += 1.0
     return np.kron(np.eye(2), positions)
 
 
-def weights(model: ArmModel, q_scale: float, r_scale: float, initial_state: str, state_weight: str):
+def weights(model: ArmModel, q_scale: float, r_scale: float, initial_state: str, state_weight: str,
+            deflection_weight: float = 1.0):
     """(Q, R, X) for the single-input arm."""
     size = 2 * model.second_order.size
     if state_weight == "full":
         q = q_scale * np.eye(size)
     elif state_weight == "elastic":
-        q = q_scale * elastic_weight(model)
+        q = q_scale * elastic_weight(model, deflection_weight)
     else:
         raise ValueError(f"state_weight must be 'full' or 'elastic', got {state_weight!r}")
     if initial_state == "paper":

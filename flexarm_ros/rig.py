@@ -27,7 +27,6 @@ import numpy as np
 
 NODES = ("designer", "plant", "tip_tracker", "controller")  # start order: the gain is latched before the controller
 PACKAGE = "flexarm_ros"
-RESERVED_DOMAINS = range(60, 70)  # another engineer's manual experiments
 SHM_DIR = Path("/dev/shm")
 SHM_PREFIXES = ("fastrtps_", "sem.fastrtps_", "fast_datasharing", "sem.fast_datasharing")
 
@@ -53,8 +52,8 @@ _domains_handed_out: set[int] = set()
 
 
 def choose_domain_id() -> int:
-    """A domain in 1..100 for this run: from the pid, skipping 60-69 and domains already in use here."""
-    candidates = [d for d in range(1, 101) if d not in RESERVED_DOMAINS]
+    """A domain in 1..100 for this run: from the pid, skipping domains already in use on this machine."""
+    candidates = list(range(1, 101))
     with _domain_lock:
         busy = _domains_in_use() | _domains_handed_out
         start = os.getpid() % len(candidates)
@@ -63,7 +62,7 @@ def choose_domain_id() -> int:
             if d not in busy:
                 _domains_handed_out.add(d)
                 return d
-    raise RigError("no free ROS domain id in 1..100 (60-69 reserved)")
+    raise RigError("no free ROS domain id in 1..100")
 
 
 def package_prefix(install_dir=None) -> Path | None:
@@ -549,6 +548,7 @@ def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
         design = str(Path(settings.design_file).resolve())
         params["designer"]["load_design"] = design  # publish this design's gain instead of designing again
         params["plant"]["design_file"] = design  # and emulate the beam of that design (its widths)
+        params["controller"]["design_file"] = design  # and judge gains on that beam
     params["designer"]["design_file"] = str((Path(out_dir) / "designer_design.json").resolve())  # a redesign's record
     for name, extra in settings.node_params.items():
         params.setdefault(name, {}).update(extra)

@@ -1,11 +1,13 @@
 """Test-session set-up: every rclpy process of the suite stays on this machine, on a domain of its own.
 
 Set here, at import, before any test imports rclpy, and inherited by every
-subprocess a test starts; never left to the caller's shell.
+subprocess a test starts; never taken from the caller's shell (which may share
+its domain with another run).
 """
 
 import os
 
+from flexarm_ros.rig import choose_domain_id
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
-os.environ.setdefault("RCUTILS_LOGGING_USE_STDOUT", "0")
+os.environ["ROS_DOMAIN_ID"] = str(choose_domain_id())

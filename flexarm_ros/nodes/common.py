@@ -16,10 +16,16 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import SingleThreadedExecutor
+
+try:  # rclpy >= 7 (Jazzy): callbacks dispatched from rcl events, ~0.1 ms less per sample than the wait-set executor
+    from rclpy.experimental import EventsExecutor
+except ImportError:  # pragma: no cover - older rclpy
+    EventsExecutor = SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from .. import arm_model, design_record
 from ..arm_model import OUTPUTS, StateSpace
 from ..parameters import ArmConfig, ConfigError, resolve_config  # noqa: F401 - ConfigError re-exported
 
@@ -38,6 +44,17 @@ RIG_PRESET = "rig"
 def load_config(config_file: str) -> ArmConfig:
     """The config a node's ``config_file`` parameter names: '' is the rig preset (raises ConfigError)."""
     return resolve_config(config_file or RIG_PRESET)
+
+
+def arm_model_for(node, config: ArmConfig, n: int, discretization: str, design_file: str) -> arm_model.ArmModel:
+    """The physical arm a node works with: the uniform beam, or the one a design record's widths describe."""
+    widths = None
+    if design_file:
+        widths = np.asarray(design_record.load(design_file)["widths"], dtype=float)
+        if widths.size != n:
+            node.get_logger().info(f"design {design_file} has {widths.size} segments; n_segments {n} not used")
+        n = widths.size
+    return arm_model.build(config, n=n, discretization=discretization, widths=widths)
 
 
 def marker_distance_m(config: ArmConfig) -> float:
@@ -231,7 +248,7 @@ def run(factory: Callable[..., "rclpy.node.Node"], args=None) -> int:
     code = 0
     try:
         node = factory(context=context)
-        executor = SingleThreadedExecutor(context=context)
+        executor = EventsExecutor(context=context)
         executor.add_node(node)
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)

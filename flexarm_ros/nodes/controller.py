@@ -25,7 +25,6 @@ from rclpy.lifecycle import State, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from .. import arm_model
 from . import common
 
 HUB_JOINT = "hub"
@@ -50,6 +49,8 @@ class Controller(LifecycleNode):
                        "segments of the model used to check gains", read_only=True, range=(4, 128))
         common.declare(self, "discretization", self._config.design.discretization,
                        "'fd' or 'fe', discretisation of that model", read_only=True)
+        common.declare(self, "design_file", "", "design record whose beam widths that model takes ('' = uniform "
+                       "beam), so a gain is judged on the arm it was designed for", read_only=True)
         vmax = self._config.motor.max_voltage_v
         self._vmax = common.declare(self, "max_voltage_v", vmax, "saturation of the commanded voltage, V "
                                     "(at most the motor's rating)", range=(0.0, vmax))
@@ -131,8 +132,9 @@ class Controller(LifecycleNode):
 
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         try:
-            self._model = arm_model.build(self._config, n=self.get_parameter("n_segments").value,
-                                          discretization=self.get_parameter("discretization").value)
+            self._model = common.arm_model_for(self, self._config, self.get_parameter("n_segments").value,
+                                               self.get_parameter("discretization").value,
+                                               self.get_parameter("design_file").value)
         except Exception as err:  # noqa: BLE001 - rclpy would swallow it; say why configure failed
             self.get_logger().error(f"configure failed: cannot build the rig model: {err}")
             return TransitionCallbackReturn.FAILURE

@@ -1,7 +1,8 @@
 """plant: the rig emulator. Integrates the arm's physical model exactly and plays its encoder and camera.
 
 Each physics step integrates x' = A x + B v exactly (zero-order hold, simulation.zoh)
-over the MEASURED wall-clock time since the last step, so the emulated arm keeps
+over the MEASURED wall-clock time since the last step (on a 10 us grid, whose
+exponentials are cached; the remainder carries over), so the emulated arm keeps
 real time when the machine stalls (steps longer than ``max_step_s`` are cut to it
 and counted as stalls: the arm then lags real time by the difference). The input
 is the latest ``motor/voltage`` saturated to ``max_voltage_v``, 0 V when none came
@@ -22,12 +23,17 @@ from functools import partial
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64
 
-from .. import arm_model, design_record, vision
+from .. import vision
 from ..simulation import zoh
 from . import common
+
+
+STEP_GRID_NS = 10_000  # physics steps are whole multiples of 10 us (ZOH cache key)
+ZOH_CACHE_SIZE = 1024
 
 
 class Plant(Node):
@@ -72,21 +78,12 @@ class Plant(Node):
         }
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
-        widths = None
-        if design_file:
-            record = design_record.load(design_file)
-            widths = np.asarray(record.get("widths"), dtype=float)
-            if widths.ndim != 1 or widths.size < 4:
-                raise design_record.DesignFileError(f"{design_file}: widths must be a list of >= 4 numbers")
-            if widths.size != n:
-                self.get_logger().warning(f"design {design_file} has {widths.size} segments; n_segments {n} ignored")
-            n = widths.size
-        model = arm_model.build(config, n=n, discretization=discretization, widths=widths)
+        model = common.arm_model_for(self, config, n, discretization, design_file)
         self._A, self._B, self._C = model.physical.A, model.physical.B[:, 0], model.physical.C
         m = self._A.shape[0] // 2
         self._C_pos, self._m = self._C[:, :m], m  # velocities of the outputs: C_pos @ x[m:]
         self._x = angle * model.state_scale * model.rigid_rotation_state()
-        self._dt_cache = (None, None, None)
+        self._zoh_cache: dict[int, tuple] = {}
 
         self._count_rad = 2 * math.pi / config.encoder.counts_per_rev
         cam = config.camera
@@ -145,11 +142,17 @@ class Plant(Node):
             return 0.0
         return min(max(self._voltage, -self._vmax), self._vmax)
 
-    def _discretised(self, dt: float):
-        if self._dt_cache[0] != dt:  # the exact ZOH of this very step (equal steps reuse it)
-            ad, bd = zoh(self._A, self._B[:, None], dt)
-            self._dt_cache = (dt, ad, bd[:, 0])
-        return self._dt_cache[1], self._dt_cache[2]
+    def _discretised(self, ticks: int):
+        """The exact ZOH over ``ticks`` * STEP_GRID_NS, cached: a matrix exponential costs 0.3-3 ms here,
+        and measured steps fall on a few hundred grid values, so after a second the cache answers all."""
+        cached = self._zoh_cache.get(ticks)
+        if cached is None:
+            ad, bd = zoh(self._A, self._B[:, None], ticks * STEP_GRID_NS * 1e-9)
+            cached = (ad, bd[:, 0])
+            if len(self._zoh_cache) >= ZOH_CACHE_SIZE:
+                self._zoh_cache.pop(next(iter(self._zoh_cache)))
+            self._zoh_cache[ticks] = cached
+        return cached
 
     def _step(self):
         now = self.get_clock().now()
@@ -157,21 +160,23 @@ class Plant(Node):
         if self._last_ns is None:  # the first tick starts the clock (construction may be long before spinning)
             self._last_ns = self._next_frame_ns = now_ns
             return
-        dt = (now_ns - self._last_ns) * 1e-9
-        if dt <= 0:
+        ticks = (now_ns - self._last_ns) // STEP_GRID_NS  # the measured step, on a 10 us grid
+        if ticks <= 0:
             return
-        self._last_ns = now_ns
+        dt = ticks * STEP_GRID_NS * 1e-9
+        self._last_ns += ticks * STEP_GRID_NS  # the remainder carries to the next step: no drift
         self._longest_step_s = max(self._longest_step_s, dt)
         if dt > self._max_step_s:
             self._stalls += 1
             self.get_logger().warning(f"stall: step of {dt:.3f} s cut to max_step_s {self._max_step_s} s",
                                       throttle_duration_sec=5.0)
-            dt = self._max_step_s
-        ad, bd = self._discretised(dt)
+            ticks = int(self._max_step_s * 1e9) // STEP_GRID_NS
+            self._last_ns = now_ns
+        ad, bd = self._discretised(ticks)
         self._x = ad @ self._x + bd * self._input_v(now_ns)
         self._steps += 1
         theta, w = self._C @ self._x
-        stamp = now.to_msg()
+        stamp = Time(nanoseconds=self._last_ns, clock_type=now.clock_type).to_msg()  # the instant x refers to
         self._publish_encoder(theta, stamp)
         truth = self._truth_msg
         truth.header.stamp = stamp
