@@ -16,11 +16,6 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import SingleThreadedExecutor
-
-try:  # rclpy >= 7 (Jazzy): callbacks dispatched from rcl events, ~0.1 ms less per sample than the wait-set executor
-    from rclpy.experimental import EventsExecutor
-except ImportError:  # pragma: no cover - older rclpy
-    EventsExecutor = SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -248,7 +243,10 @@ def run(factory: Callable[..., "rclpy.node.Node"], args=None) -> int:
     code = 0
     try:
         node = factory(context=context)
-        executor = EventsExecutor(context=context)
+        # Not rclpy.experimental.EventsExecutor: ~0.1-0.2 ms less latency per sample, but its timers here
+        # run late (200 Hz -> 169 Hz, gaps to 116 ms; see docs/benchmarks.md), and the plant's physics and
+        # the controller's watchdog are timers.
+        executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)
