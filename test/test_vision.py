@@ -4,7 +4,7 @@ import array
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from flexarm_ros.parameters import preset
@@ -161,6 +161,8 @@ def test_given_an_image_of_the_wrong_size_or_type_when_tracked_then_it_is_refuse
 def test_property_tracking_is_translation_equivariant(w0, shift_px):
     # Given a marker at w0 and the same marker moved by shift_px pixels' worth of deflection
     w1 = w0 + shift_px * CAMERA.metres_per_px
+    lo, hi = CAMERA.trackable_deflection_m
+    assume(lo < w1 < hi)  # a marker moved out of the trackable field is (rightly) not tracked: tested above
     # When both noise-free frames are tracked
     a = track_marker(render_marker(CAMERA, w0, 0.0, None), CAMERA)
     b = track_marker(render_marker(CAMERA, w1, 0.0, None), CAMERA)
