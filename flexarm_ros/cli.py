@@ -57,11 +57,11 @@ def _config(args):
 
 def _print(obj, as_json: bool):
     if as_json:
-        print(json.dumps(design_record._plain(obj)))
+        print(json.dumps(design_record.plain(obj)))
     else:
         for key, value in obj.items():
             if key not in ("A", "B", "C", "Q", "R", "X", "history"):
-                print(f"{key}: {design_record._plain(value)}")
+                print(f"{key}: {design_record.plain(value)}")
 
 
 def cmd_model(args) -> int:

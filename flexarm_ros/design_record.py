@@ -26,15 +26,18 @@ class DesignFileError(ValueError):
     pass
 
 
-def _plain(value):
+def plain(value, nonfinite_as_null: bool = False):
+    """``value`` with numpy arrays and scalars as JSON's lists and numbers (NaN/inf as null if asked)."""
     if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
+        return plain(value.tolist(), nonfinite_as_null)
+    if isinstance(value, np.generic):
+        value = value.item()
     if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
+        return {k: plain(v, nonfinite_as_null) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [plain(v, nonfinite_as_null) for v in value]
+    if nonfinite_as_null and isinstance(value, float) and not math.isfinite(value):
+        return None
     return value
 
 
@@ -44,7 +47,7 @@ def write_json_atomic(path: str | Path, data) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(_plain(data), f, indent=2, allow_nan=False)
+            json.dump(plain(data), f, indent=2, allow_nan=False)
             f.write("\n")
             f.flush()
             os.fsync(f.fileno())

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import design_record
+
 NODES = ("designer", "plant", "tip_tracker", "controller")  # start order: the gain is latched before the controller
 PACKAGE = "flexarm_ros"
 SHM_DIR = Path("/dev/shm")
@@ -568,6 +570,8 @@ class Rig:
         self.out_dir = Path(out_dir).resolve()
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.log_dir = self.out_dir / "logs"
+        for old_log in self.log_dir.glob("*.log"):  # this run's logs only (a restarted node appends to its own)
+            old_log.unlink()
         self.domain_id = choose_domain_id() if domain_id is None else domain_id
         self.env = ros_environment(self.domain_id, settings.install_dir)
         self.params = node_parameters(settings, self.out_dir)
@@ -808,18 +812,6 @@ def compare(emulated: dict, offline: dict, tolerance: dict) -> dict:
     return rows
 
 
-def _json_safe(value):
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, (float, np.floating)) and not math.isfinite(value):
-        return None  # JSON has no NaN: null means "not reached within the record"
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 def save_recording(out_dir: Path, data: dict, traj: dict, t0_ns: int) -> dict:
     npz = out_dir / "recording.npz"
     np.savez_compressed(npz, t0_ns=t0_ns, ground_truth=data["gt"], encoder=data["enc"], tip=data["tip"],
@@ -864,7 +856,7 @@ def plot(path: Path, traj: dict, offline, step_rad: float, title: str) -> Path:
 
 def design_from(config_name: str, out_path: Path):
     """Co-design with the config's design settings and write the design record (atomically)."""
-    from . import codesign, design_record
+    from . import codesign
     from .parameters import resolve_config
 
     config = resolve_config(config_name)
@@ -955,7 +947,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         "files": files,
         "wall_time_s": time.time() - started,
     }
-    summary = _json_safe(summary)
+    summary = design_record.plain(summary, nonfinite_as_null=True)  # null: not reached within the record
     design_record.write_json_atomic(out_dir / "summary.json", summary)
     return summary
 
