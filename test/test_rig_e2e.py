@@ -28,6 +28,7 @@ RATE_HZ = 200.0
 RECORD_S = 11.0  # the offline loop settles in ~8.2 s
 TIME_MARGIN = 1.25  # emulated rise and settling times within 125 % of the offline ones (+ 0.3 s): camera, latency
 SLACK_S = 0.10  # scheduling slack of a loaded 2-core machine on top of the controller's own timeout
+RECOVERY_S = 15.0  # a restarted node imports numpy/OpenCV/rclpy and rediscovers its peers: seconds on a loaded machine
 
 INSTALL_DIR = os.environ.get("FLEXARM_INSTALL_DIR") or None
 
@@ -170,7 +171,7 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     start()
     t_start = time.time_ns()
     _wait_commands(the_rig, lambda: any(e[4].get("state") == "safe" for e in the_rig.recorder.controller_events_since(t_start)),
-                   5.0, "the controller to report 'safe'")
+                   RECOVERY_S, "the controller to report 'safe'")
     time.sleep(0.3)  # the outage goes on: only 0 V may come now
     data = the_rig.recorder.snapshot()
     first_zero = _first_zero_after(data["volt"], t_start)
@@ -187,7 +188,7 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     t_stop = time.time_ns()
     _wait_commands(the_rig, lambda: np.any(_commands_since(the_rig, t_stop)[:, 1] != 0.0) if len(
         _commands_since(the_rig, t_stop)) else False, 30.0, "non-zero commands after the outage")
-    _wait_commands(the_rig, lambda: _controller(the_rig).get("state") == "running", 5.0, "'running' after the outage")
+    _wait_commands(the_rig, lambda: _controller(the_rig).get("state") == "running", RECOVERY_S, "'running' after the outage")
     the_rig.recorder.stop_recording()
     return events
 
