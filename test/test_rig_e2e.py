@@ -25,7 +25,7 @@ from flexarm_ros.parameters import preset
 CONFIG = "rig"
 STEP_RAD = 0.5
 RATE_HZ = 200.0
-RECORD_S = 11.0  # the offline loop settles in ~8.2 s
+RECORD_S = 13.0  # the rig design settles in ~9.2 s offline (flexarm design --config rig, then simulate)
 TIME_MARGIN = 1.25  # emulated rise and settling times within 125 % of the offline ones (+ 0.3 s): camera, latency
 SLACK_S = 0.10  # scheduling slack of a loaded 2-core machine on top of the controller's own timeout
 RECOVERY_S = 15.0  # a restarted node imports numpy/OpenCV/rclpy and rediscovers its peers: seconds on a loaded machine
