@@ -33,6 +33,7 @@ from scipy.linalg import lapack
 
 METHODS = ("moerder-calise", "bfgs")
 STALLED_GTOL = 1e-5  # eq (40) residual accepted when J is flat to rounding along the search direction
+AGREEMENT_RTOL = 1e-5  # two routes to one J must agree this well; FE at n = 24 (||A|| ~ 1e10) differs by ~1e-6
 BACKWARD_TOL = 1e-10  # backward error of a Lyapunov solution (rounding: ~1e-16)
 
 
@@ -142,7 +143,7 @@ def _lyapunov_pair(ac: np.ndarray, qbar: np.ndarray, x: np.ndarray, margin: floa
     return _lyapunov_solve(t, u, -qbar, adjoint=True), _lyapunov_solve(t, u, -x, adjoint=False), abscissa
 
 
-def evaluate(problem: Problem, K, check_tol: float = 1e-6) -> Evaluation:
+def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluation:
     """J(K) and dJ/dK, or UnstableGain / NumericalError.
 
     Checks: the backward error of P, ||Ac^T P + P Ac + Qbar|| / (2 ||Ac|| ||P|| + ||Qbar||), must be
@@ -209,7 +210,7 @@ def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
     return 0.5 * (hessian + hessian.T)
 
 
-def verify(problem: Problem, ev: Evaluation, rtol: float = 1e-6) -> None:
+def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> None:
     """Second opinions on a final design, where the fast path could fool itself.
 
     * Each closed-loop pole must lie further left than its own rounding

@@ -689,7 +689,8 @@ def main(out_dir: str | Path = "docs") -> Path:
         f"{consts_rig.eta:.4f}, κ = {consts_rig.kappa:.3g} incl. the parallel-axis term, ζ = {consts_rig.zeta:.4f}, "
         f"μ = {consts_rig.mu:.3f}, c = {consts_rig.c_s:.3f} s), a realistic gearmotor (J_m/r² = {jm_rig:.4f} kg m², "
         f"k0 = {consts_rig.k0:.3f}, k1 = {consts_rig.k1:.3f}), {100 * rig.beam.structural_damping_ratio:g} % damping, "
-        "reading B, Q = 100 I, FD.\n")
+        f"reading B with the deflection weighted {rig.design.deflection_weight:g}× (design.deflection_weight), "
+        f"Q scale {rig.design.q_scale:g}, FD.\n")
     rows = []
     for fb in (THETA, BOTH):
         o = rig_results["rig", fb, 12]
@@ -734,12 +735,12 @@ def main(out_dir: str | Path = "docs") -> Path:
         "motor that does not swamp the arm.\n")
     fe_fd = []
     for disc in ("fd", "fe"):
-        for n in (4, 12):
+        for n in (4, 12, 24):
             sol = codesign.codesign(rig.with_design(n_segments=n, discretization=disc, feedback=THETA), shape="uniform")
             fe_fd.append([disc, str(n), _g(sol.solution.J, 6), f"{sol.solution.model.frequencies_hz[0]:.4f}"])
-    add("Unlike the paper's plant, the rig's uniform-beam J grows with n. This is not discretisation error: "
-        "the elastic part of Q (performance_index.weights) sums the n nodal deflections instead of integrating "
-        "them, so it grows with n even where the frequencies have converged (FE):\n")
+    add("The rig's uniform-beam J as the mesh is refined, both discretisations (the elastic weight integrates the "
+        "deflection along the beam, performance_index.elastic_weight, so J converges; FD converges to the FE value "
+        "at first order, as its frequencies do):\n")
     add(_table(["discretization", "n", "J uniform, {θ}", "first frequency [Hz]"], fe_fd))
     add("")
 
