@@ -151,11 +151,10 @@ def build(config: ArmConfig, n: int | None = None, discretization: str | None = 
     position_scale = np.ones(m)
     position_scale[so.displacement_indices] = consts.length_m  # v = L z; slopes and theta are unchanged
     state_scale = np.concatenate((position_scale, position_scale / consts.c_s))
-    out_scale = np.array([1.0, consts.length_m])
     physical = StateSpace(
         A=(state_scale[:, None] * a / state_scale[None, :]) / consts.c_s,
         B=state_scale[:, None] * b * consts.u_per_volt / consts.c_s,
-        C=out_scale[:, None] * c / state_scale[None, :],
+        C=np.array([1.0, consts.length_m])[:, None] * c / state_scale[None, :],  # y_phys = ArmModel.output_scale * y
     )
     return ArmModel(
         consts=consts,

@@ -133,20 +133,16 @@ def _lyapunov_solve(t: np.ndarray, u: np.ndarray, rhs: np.ndarray, adjoint: bool
     y, scale, info = lapack.dtrsyl(t, t, c, trana="T" if adjoint else "N", tranb="N" if adjoint else "T")
     if info < 0:
         raise NumericalError("LAPACK trsyl rejected its arguments")
+    if info == 1:  # Ac and -Ac (nearly) share an eigenvalue: trsyl perturbed it to get any answer
+        raise NumericalError("Lyapunov equation nearly singular (a closed-loop pole is close to undamped)")
     y = u @ (y / scale) @ u.T
     return 0.5 * (y + y.T)
-
-
-def _lyapunov_pair(ac: np.ndarray, qbar: np.ndarray, x: np.ndarray, margin: float):
-    """P and S of eqs (38)-(39) from one real Schur form of Ac, plus Ac's spectral abscissa."""
-    t, u, abscissa = _schur(ac, margin)
-    return _lyapunov_solve(t, u, -qbar, adjoint=True), _lyapunov_solve(t, u, -x, adjoint=False), abscissa
 
 
 def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluation:
     """J(K) and dJ/dK, or UnstableGain / NumericalError.
 
-    Checks: the backward error of P, ||Ac^T P + P Ac + Qbar|| / (2 ||Ac|| ||P|| + ||Qbar||), must be
+    Checks: the backward errors of P and S, e.g. ||Ac^T P + P Ac + Qbar|| / (2 ||Ac|| ||P|| + ||Qbar||), must be
     below ``BACKWARD_TOL`` (rounding gives ~1e-16; normalised by ||Qbar|| alone the residual of an
     exact-to-rounding P grows like ||Ac|| ||P|| and refused every FD model beyond n ~ 14), and
     tr(P X) and tr(S Qbar), the same J by two routes, must agree to ``check_tol`` relative: this is
@@ -163,9 +159,11 @@ def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluati
     P, S = _lyapunov_solve(t, u, -qbar, adjoint=True), _lyapunov_solve(t, u, -X, adjoint=False)
     j_p = 0.5 * float(np.sum(P * X))  # eq (37): 1/2 tr(P X)
     j_s = 0.5 * float(np.sum(S * qbar))  # the same cost from the adjoint
-    pac = P @ ac
-    norm_q = np.linalg.norm(qbar)
-    backward = np.linalg.norm(pac.T + pac + qbar) / max(2 * np.linalg.norm(ac) * np.linalg.norm(P) + norm_q, 1e-300)
+    norm_ac = np.linalg.norm(ac)
+    pac, acs = P @ ac, ac @ S
+    backward = max(  # of P (eq 38) and of S (eq 39), which feeds every gradient
+        np.linalg.norm(pac.T + pac + qbar) / max(2 * norm_ac * np.linalg.norm(P) + np.linalg.norm(qbar), 1e-300),
+        np.linalg.norm(acs + acs.T + X) / max(2 * norm_ac * np.linalg.norm(S) + np.linalg.norm(X), 1e-300))
     if not (np.isfinite(j_p) and j_p > 0):
         raise NumericalError(f"J = {j_p!r} is not a finite positive number")
     if abs(j_p - j_s) > check_tol * abs(j_p) or not backward < BACKWARD_TOL:
@@ -306,10 +304,6 @@ def stabilizing_gain(problem: Problem, K0=None) -> np.ndarray:
     return _stabilizing_evaluation(problem, K0).K
 
 
-def _first_evaluation(problem: Problem, K0) -> Evaluation:
-    return _stabilizing_evaluation(problem, K0)
-
-
 def _accept(problem: Problem, ev: Evaluation, direction: np.ndarray, step: float = 1.0, max_halvings: int = 40):
     """Backtrack along ``direction`` from ``step`` until Ac stays stable, the cost checks pass and J decreases (Armijo)."""
     slope = float(np.sum(ev.gradient * direction))
@@ -358,7 +352,7 @@ def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     problem = Problem.of(A, B, C, Q, R, X)
-    ev = _first_evaluation(problem, K0)
+    ev = _stabilizing_evaluation(problem, K0)
     evaluations = 1
     inverse_hessian = None
     restarted = False

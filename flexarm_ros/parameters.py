@@ -11,8 +11,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal, Optional
 
+import pydantic
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+if int(pydantic.VERSION.split(".")[0]) < 2:  # Ubuntu 24.04's python3-pydantic is 1.x
+    raise ImportError(f"flexarm_ros needs pydantic >= 2, found {pydantic.VERSION}: pip install 'pydantic>=2'")
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator  # noqa: E402
 
 
 class ConfigError(ValueError):
@@ -20,7 +25,8 @@ class ConfigError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: an infinite max_voltage_v would silently remove the saturation
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Beam(_Strict):
@@ -96,6 +102,12 @@ class Camera(_Strict):
     focal_length_px: float = Field(gt=0)
     noise_std: float = Field(ge=0, description="pixel noise, grey levels (0-255)")
     marker_radius_m: float = Field(gt=0)
+    u_axis_sign: Literal[1, -1] = Field(
+        default=1,
+        description="+1 when the image's +u (rightward) axis points along +w (hub frame +y); -1 when it points "
+        "along -w, as for an upright camera looking along the beam (hub +x, z up) in the ROS optical convention. "
+        "A wrong sign flips K_w's effect and destabilises the loop: check it when commissioning a real camera.",
+    )
 
 
 class Design(_Strict):
@@ -110,7 +122,7 @@ class Design(_Strict):
                                      "beam's deflection (and its rate) relative to the hub angle's")
 
     @model_validator(mode="after")
-    def _feedback_has_theta(self):
+    def _feedback_outputs_distinct(self):
         if not self.feedback or len(set(self.feedback)) != len(self.feedback):
             raise ValueError("feedback must list distinct outputs from {theta, tip}")
         return self
@@ -166,10 +178,10 @@ def load_config(path: str | Path) -> ArmConfig:
 
 
 def config_dir() -> Path:
-    """The package's config/ directory: the source tree's, else the installed share directory."""
-    here = Path(__file__).resolve().parent.parent / "config"
-    if here.is_dir():
-        return here
+    """The package's config/ directory: the source tree's (a checkout, beside package.xml), else the share directory."""
+    checkout = Path(__file__).resolve().parent.parent
+    if (checkout / "package.xml").is_file() and (checkout / "config").is_dir():
+        return checkout / "config"
     from ament_index_python.packages import get_package_share_directory
 
     return Path(get_package_share_directory("flexarm_ros")) / "config"

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import design_record
+from .nodes.common import marker_distance_m
 
 NODES = ("designer", "plant", "tip_tracker", "controller")  # start order: the gain is latched before the controller
 PACKAGE = "flexarm_ros"
@@ -762,7 +763,7 @@ def agreement_tolerance(config, gain_si, offline, offline_camera_rate, reference
     t, theta = traj.t, traj.theta
     q = 2 * math.pi / config.encoder.counts_per_rev if config.encoder else 0.0
     cam = config.camera
-    metres_per_px = (config.beam.length_m + config.tip.offset_m) / cam.focal_length_px if cam else 0.0
+    metres_per_px = marker_distance_m(config) / cam.focal_length_px if cam else 0.0
     sigma_w = 0.02 * metres_per_px  # sub-pixel tracker error at the rig's noise (bench/bench_tracker.py: 0.018 px)
     dt_origin = 2.0 / rate_hz + latency_s
     slope = np.abs(np.gradient(theta, t))

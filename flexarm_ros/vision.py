@@ -3,12 +3,12 @@
 Geometry
 --------
 A CCD camera is clamped on the hub and looks along the beam. A bright disc marker
-sits at the beam tip, at distance ``d = beam length + tip offset`` (about 1.13 m on
-the rig) from the camera's centre of projection. When the beam bends, the tip
+sits on the beam's end face, at distance ``d`` = the beam length (1.098 m on the
+rig) from the camera's centre of projection. When the beam bends, the tip
 moves sideways by ``w`` (metres, lateral, in the plane of motion) and the marker
 moves sideways in the image. The camera is a pinhole::
 
-    u = cx + f * w / d          (pixels; the image column grows with +w)
+    u = cx + s f w / d          (pixels; s = +1 or -1 by the mounting, below)
     v = cy                      (the plane of motion is the image's horizontal)
 
 ``f`` is the focal length in pixels, ``(cx, cy)`` the principal point. Pixel
@@ -18,12 +18,17 @@ axial shortening of the beam under deflection (second order in w/L) is ignored.
 
 Sign convention: ``+w`` is the direction of ``point.y`` of the hub frame (x along
 the undeformed beam, z the rotation axis), so a ROS node publishes the
-measurement as ``point.x = d, point.y = +w``. The camera is mounted so that this
-direction is the image's +u (rightward) direction.
+measurement as ``point.x = d, point.y = +w``. Which way +w moves the marker in
+the image depends on how the camera is mounted: ``Camera.u_axis_sign`` (+1: +w is
+the image's +u, rightward; -1: leftward, as for an upright camera looking along
+the beam in the ROS optical convention). The emulator renders with the same sign
+the tracker measures with, so only a real camera can get it wrong, and a wrong
+sign turns the tip feedback into positive feedback: commission it (a small
+positive hub step must first make w negative: the tip lags).
 
 Why sub-pixel centroiding
 -------------------------
-With f = 600 px and d = 1.13 m one pixel is about 1.9 mm of tip motion, which
+With f = 600 px and d = 1.1 m one pixel is about 1.8 mm of tip motion, which
 is coarse next to the deflections the controller damps. The marker (4 mm radius,
 about 2.1 px in the image) covers a dozen pixels whose grey levels, through the
 area each pixel sees of the disc, encode where the disc edge falls inside each
@@ -90,12 +95,15 @@ class CameraModel:
     marker_radius_m: float
     cx_px: Optional[float] = None  # principal point; None: the image centre
     cy_px: Optional[float] = None
+    u_sign: int = 1  # +1: image +u is +w; -1: the camera is mounted the other way round (Camera.u_axis_sign)
 
     def __post_init__(self):
         for name in ("width_px", "height_px", "focal_length_px", "marker_distance_m", "marker_radius_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"CameraModel.{name} must be a positive finite number, got {value!r}")
+        if self.u_sign not in (1, -1):
+            raise ValueError(f"CameraModel.u_sign must be +1 or -1, got {self.u_sign!r}")
         if self.cx_px is None:
             object.__setattr__(self, "cx_px", (self.width_px - 1) / 2.0)
         if self.cy_px is None:
@@ -110,6 +118,7 @@ class CameraModel:
             focal_length_px=camera.focal_length_px,
             marker_distance_m=marker_distance_m,
             marker_radius_m=camera.marker_radius_m,
+            u_sign=camera.u_axis_sign,
             **principal_point,
         )
 
@@ -119,12 +128,12 @@ class CameraModel:
         return self.marker_distance_m / self.focal_length_px
 
     def deflection_to_pixel(self, w_m: float) -> float:
-        """Image column of the marker centre for a tip deflection ``w_m`` (u = cx + f w / d)."""
-        return self.cx_px + w_m / self.metres_per_px
+        """Image column of the marker centre for a tip deflection ``w_m`` (u = cx + s f w / d, s = u_sign)."""
+        return self.cx_px + self.u_sign * w_m / self.metres_per_px
 
     def pixel_to_deflection(self, u_px: float) -> float:
         """Tip deflection for a marker centre at image column ``u_px``; inverse of deflection_to_pixel."""
-        return (u_px - self.cx_px) * self.metres_per_px
+        return self.u_sign * (u_px - self.cx_px) * self.metres_per_px
 
     @property
     def marker_radius_px(self) -> float:

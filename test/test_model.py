@@ -97,6 +97,8 @@ def test_given_more_structural_damping_when_built_then_flexible_modes_decay_at_t
         (lambda d: d.pop("hub"), "hub"),
         (lambda d: d["beam"].update(min_width_ratio=1.5), "min_width_ratio"),
         (lambda d: d["design"].update(discretization="spectral"), "design.discretization"),
+        (lambda d: d["motor"].update(max_voltage_v=float("inf")), "motor.max_voltage_v"),
+        (lambda d: d["camera"].update(u_axis_sign=0), "camera.u_axis_sign"),
     ],
 )
 def test_given_a_malformed_config_when_parsed_then_the_error_names_the_field(edit, field):

@@ -1,5 +1,6 @@
 """Specification of the tip-marker vision library (flexarm_ros.vision), as Given/When/Then tests."""
 
+import dataclasses
 import array
 
 import numpy as np
@@ -227,3 +228,12 @@ def test_given_a_zero_size_image_when_wrapped_then_it_is_refused(height, width):
 def test_given_data_that_is_not_a_buffer_when_wrapped_then_it_is_refused():
     with pytest.raises(ImageError, match="bytes-like"):
         image_from_buffer("mono8", 1, 2, 2, [1, 2])
+
+
+def test_given_a_camera_mounted_the_other_way_round_when_tracked_then_the_deflection_keeps_its_sign():
+    """The image axis flips with the mounting; the measured w must not."""
+    flipped = dataclasses.replace(CAMERA, u_sign=-1)
+    image = render_marker(flipped, 0.05, 0.0, None)
+    found = track_marker(image, flipped)
+    assert found is not None and found.u_px < flipped.cx_px  # the marker moved left in the image
+    assert found.deflection_m == pytest.approx(0.05, abs=1e-4)
