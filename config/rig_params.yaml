@@ -1,7 +1,8 @@
 # ROS parameters of the four rig nodes, at their defaults for the rig preset (config/rig.yaml).
 # Used by launch/rig.launch.py; pass to one node with --ros-args --params-file config/rig_params.yaml.
 # Floats are written with a decimal point: rclpy refuses an integer for a double parameter.
-designer:
+# Keys are /**/<node> so the file applies in any namespace (rig.launch.py namespace:=...).
+/**/designer:
   ros__parameters:
     config_file: ""                     # '' = rig preset
     n_segments: 12
@@ -13,7 +14,7 @@ designer:
     design_file: flexarm_design.json    # relative to the working directory
     load_design: ""                     # '' = compute
 
-controller:
+/**/controller:
   ros__parameters:
     config_file: ""
     n_segments: 12
@@ -24,13 +25,16 @@ controller:
     tip_timeout_s: 0.15
     frozen_encoder_timeout_s: 0.5       # unchanged reading while pushing >= 0.3 V one way: frozen sensor
     frozen_check_voltage_v: 0.3
+    check_rate_hz: 200.0                # gains must stabilise the loop sampled at this (slowest) encoder rate
+    min_decay_rate_per_s: 0.05          # ... with every mode decaying at least this fast
+    max_setpoint_rad: 3.14159           # a setpoint beyond +- this is rejected
     watchdog_rate_hz: 50.0
     gain_v_per_rad: .nan                # NaN: no initial gain, wait for controller/gain
     gain_v_per_m: .nan
     latency_window: 500
     autostart: true
 
-plant:
+/**/plant:
   ros__parameters:
     config_file: ""
     n_segments: 12
@@ -49,7 +53,7 @@ plant:
     added_camera_noise: 0.0
     added_latency_s: 0.0
 
-tip_tracker:
+/**/tip_tracker:
   ros__parameters:
     config_file: ""
-    marker_distance_m: 1.133            # beam length 1.098 m + tip offset 0.035 m
+    marker_distance_m: 0.0              # 0 = derive from the config: the beam length (marker on the end face)

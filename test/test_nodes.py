@@ -29,6 +29,8 @@ RIG = preset("rig")
 MODEL = arm_model.build(RIG)
 GOOD_GAIN = [2.0, -4.0]  # V/rad, V/m
 OTHER_GAIN = [1.0, -4.0]
+DEMO_GAIN = [1.0242, -5.2809]  # the rig demo's designed gain
+LOOP = common.SampledLoop(MODEL.physical, 200.0, 0.05)  # the controller's default check
 
 
 class Rig:
@@ -125,10 +127,11 @@ class ControllerBench:
         self.tip.publish(msg)
         self.rig.spin_for(0.02)
 
-    def send_encoder(self, theta):
+    def send_encoder(self, theta, names=("hub",)):
         """Publish one sample; return the voltages that arrived after it (the first: its command)."""
         start = len(self.volts)
-        msg = JointState(name=["hub"], position=[theta])
+        positions = [theta] if len(names) <= 1 else [theta] * len(names)
+        msg = JointState(name=list(names), position=positions)
         msg.header.stamp = self.rig.now().to_msg()
         node, ignored = self.node, self.node._ignored_encoder
         self.encoder.publish(msg)
@@ -205,6 +208,56 @@ def test_given_non_finite_samples_then_they_are_ignored_counted_and_go_stale(rig
     assert bench.volts[-1][1].data == 0.0 and bench.report()["state"] == "safe"
 
 
+@pytest.mark.parametrize("names", [("wrist",), (), ("wrist", "elbow")])
+def test_given_a_joint_state_without_a_hub_joint_then_it_is_ignored_counted_and_commands_nothing(rig, names):
+    # Given: a running loop on the hub at 0.2 rad
+    bench = ControllerBench(rig, GOOD_GAIN)
+    bench.send_tip(0.0)
+    assert bench.send_encoder(0.2)[0] == pytest.approx(-0.4)
+    # When: a joint state of another joint (or of none) arrives
+    volts = bench.send_encoder(0.7, names=names)
+    # Then: it is not taken as the hub: no command from it, counted, the hub angle kept
+    assert all(v == 0.0 for v in volts)
+    assert bench.node._theta == 0.2 and bench.report()["ignored_encoder_samples"] == "1"
+    bench.send_tip(0.0)
+    assert bench.send_encoder(0.3, names=("wrist", "hub"))[0] == pytest.approx(-0.6)  # the hub found by name
+
+
+def test_given_a_setpoint_beyond_max_setpoint_rad_then_it_is_rejected_and_the_previous_one_kept(rig):
+    # Given: a running loop at setpoint 0.5 rad
+    bench = ControllerBench(rig, GOOD_GAIN)
+    assert bench.node.get_parameter("max_setpoint_rad").value == pytest.approx(3.14159)
+    bench.send_setpoint(0.5)
+    # When: setpoints beyond +-3.14159 rad arrive
+    bench.send_setpoint(4.0)
+    bench.send_setpoint(-100.0)
+    # Then: both rejected and counted; the command still follows 0.5 rad
+    assert bench.node._setpoint == 0.5 and bench.report()["ignored_setpoints"] == "2"
+    bench.send_tip(0.0)
+    assert bench.send_encoder(0.0)[0] == pytest.approx(1.0)
+    # ... and one within the limit (which can be narrowed at run time) is taken
+    assert bench.node.set_parameters([Parameter("max_setpoint_rad", value=1.0)])[0].successful
+    bench.send_setpoint(1.5)
+    bench.send_setpoint(-0.9)
+    assert bench.node._setpoint == -0.9 and bench.report()["ignored_setpoints"] == "3"
+
+
+@pytest.mark.parametrize("leave", ["on_exit", "shutdown"])
+def test_given_a_running_loop_when_the_controller_exits_then_the_last_voltage_received_is_zero(rig, leave):
+    # Given: the loop commands a non-zero voltage
+    bench = ControllerBench(rig, GOOD_GAIN)
+    bench.send_tip(0.0)
+    assert bench.send_encoder(0.3)[0] == pytest.approx(-0.6)
+    # When: main() calls on_exit, or the node is shut down (teardown destroys the publisher)
+    if leave == "on_exit":
+        bench.node.on_exit()
+    else:
+        assert bench.node.trigger_shutdown() == TransitionCallbackReturn.SUCCESS
+        assert bench.node._pub is None
+    # Then: the subscriber has a 0 V as the last command
+    assert rig.spin_until(lambda: bench.volts[-1][1].data == 0.0, 1.0)
+
+
 def _message(values, dims=common.GAIN_LAYOUT):
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=0) for label, size in dims]
@@ -212,9 +265,37 @@ def _message(values, dims=common.GAIN_LAYOUT):
     return msg
 
 
+def _continuous_abscissa(gain):
+    ss = MODEL.physical
+    return max(np.linalg.eigvals(ss.A - ss.B @ np.reshape(gain, (1, -1)) @ ss.C).real)
+
+
 def test_given_negative_k_theta_then_it_really_destabilises_the_rig_model():
-    assert common.closed_loop_abscissa(MODEL.physical, [-1.0, 0.0]) > 0.1
-    assert common.closed_loop_abscissa(MODEL.physical, GOOD_GAIN) < 0
+    assert LOOP.spectral_radius([-1.0, 0.0]) > 1.001
+    assert LOOP.spectral_radius(GOOD_GAIN) < LOOP.bound
+
+
+@pytest.mark.parametrize("gain, why", [
+    ([1e4, 0.0], "diverges sampled at 200 Hz although the continuous loop is stable"),
+    ([1e-6, 0.0], "decays at 3.5e-7 /s: no margin"),
+])
+def test_given_a_gain_only_the_continuous_loop_accepts_when_checked_then_the_sampled_check_refuses_it(gain, why):
+    # Given: the continuous-time loop calls it stable (the old check accepted it)
+    assert _continuous_abscissa(gain) < 0
+    # When: it is checked as the controller does, sampled at 200 Hz with a 0.05 /s decay margin
+    with pytest.raises(common.GainError, match=r"spectral radius .* >= 0\.9997500\d* = exp\(-0\.05 /s / 200 Hz\)"):
+        common.check_stabilising(LOOP, gain)
+    # Then: refused, and rightly so
+    radius = LOOP.spectral_radius(gain)
+    assert radius == pytest.approx(2.0149, abs=1e-3) if gain[0] == 1e4 else radius > LOOP.bound
+
+
+@pytest.mark.parametrize("gain", [GOOD_GAIN, DEMO_GAIN, [5.0, 0.0]])
+def test_given_a_gain_with_margin_then_the_sampled_check_accepts_it_at_200_and_500_hz(gain):
+    for rate in (200.0, 500.0):
+        loop = common.SampledLoop(MODEL.physical, rate, 0.05)
+        assert common.check_stabilising(loop, gain).tolist() == gain
+        assert -math.log(loop.spectral_radius(gain)) * rate == pytest.approx(-_continuous_abscissa(gain), rel=5e-3)
 
 
 @pytest.mark.parametrize("bad, why", [
@@ -223,12 +304,14 @@ def test_given_negative_k_theta_then_it_really_destabilises_the_rig_model():
     (_message([1.0, 0.0, 3.0], (("input", 1), ("output", 3))), "layout dims"),
     (_message([1.0], (("input", 1), ("output", 2))), "data must hold 2"),
     (_message([-1.0, 0.0]), "does not stabilise"),
+    (_message([1e4, 0.0]), "does not stabilise"),
+    (_message([1e-6, 0.0]), "does not stabilise"),
 ])
 def test_given_a_good_gain_when_a_bad_one_arrives_then_it_is_rejected_and_the_good_one_stays(rig, bad, why):
     bench = ControllerBench(rig, GOOD_GAIN)
     with pytest.raises(common.GainError, match=why):
         common.gain_from_msg(bad) if why != "does not stabilise" else common.check_stabilising(
-            MODEL.physical, common.gain_from_msg(bad))
+            LOOP, common.gain_from_msg(bad))
     bench.send_gain(bad)
     report = bench.report()
     assert report["rejected_gains"] == "1"
@@ -473,7 +556,7 @@ def test_given_the_designer_then_a_late_subscriber_gets_the_designed_gain_and_a_
     rig.spin_for(0.2)
     record = design_record.load(path)  # written atomically before the gain went out
     assert _late_gain(rig) == [pytest.approx(record["gain_si"])]
-    assert common.closed_loop_abscissa(MODEL.physical, record["gain_si"]) < 0
+    common.check_stabilising(LOOP, record["gain_si"])
 
     assert designer.set_parameters([Parameter("load_design", value=str(tmp_path / "missing.json"))])[0].successful
     response = _redesign(rig, designer)
@@ -531,19 +614,23 @@ def test_given_the_rig_params_file_then_it_lists_every_node_parameter_at_its_def
     params_file = ROOT / "config" / "rig_params.yaml"
     listed = yaml.safe_load(params_file.read_text())
     for node_type in (Controller, Plant, TipTracker, Designer):
-        for args in ([], ["--ros-args", "--params-file", str(params_file)]):
+        for args, namespace in (([], ""), (["--ros-args", "--params-file", str(params_file)], ""),
+                                (["--ros-args", "--params-file", str(params_file)], "rig")):
             context = rclpy.Context()
             rclpy.init(args=args, context=context)
             try:
-                node = node_type(context=context)
+                node = node_type(context=context, namespace=namespace)
                 node_name = node.get_name()
                 declared = {name: p.value for name, p in node._parameters.items()
                             if name not in ("use_sim_time", "start_type_description_service")}
+                from_file = set(node._parameter_overrides)
                 node.destroy_node()
             finally:
                 context.try_shutdown()
-            file_values = listed[node_name]["ros__parameters"]
+            file_values = listed[f"/**/{node_name}"]["ros__parameters"]
             assert set(declared) == set(file_values), node_name
+            if args:  # the file's keys reach the node in any namespace (rig.launch.py namespace:=...)
+                assert set(file_values) <= from_file, (node_name, namespace)
             for name, value in file_values.items():
                 same = value == declared[name] or (isinstance(value, float) and math.isnan(value)
                                                    and math.isnan(declared[name]))

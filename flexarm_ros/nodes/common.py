@@ -23,6 +23,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from .. import arm_model, design_record
 from ..arm_model import OUTPUTS, StateSpace
 from ..parameters import ArmConfig, ConfigError, resolve_config  # noqa: F401 - ConfigError re-exported
+from ..simulation import zoh
 
 # --------------------------------------------------------------------------- QoS of the contract
 
@@ -53,8 +54,12 @@ def arm_model_for(node, config: ArmConfig, n: int, discretization: str, design_f
 
 
 def marker_distance_m(config: ArmConfig) -> float:
-    """Camera (on the hub) to tip marker: beam length plus tip offset."""
-    return config.beam.length_m + config.tip.offset_m
+    """Camera (on the hub) to the marker, which sits on the beam's end face: the beam length L.
+
+    The camera then measures w(L), the model's tip output. A marker on the tip body at
+    L + a_c (a_c the tip offset) would see w(L) + a_c w'(L), a different signal per mode.
+    """
+    return config.beam.length_m
 
 
 def stamp_ns(stamp) -> int:
@@ -171,19 +176,40 @@ def check_finite_gain(values) -> np.ndarray:
     return gain
 
 
-def closed_loop_abscissa(ss: StateSpace, gain_si) -> float:
-    """max Re eig(A - B K C) of the physical model under v = -K y (1/s); < 0 iff the loop is stable."""
-    k = np.asarray(gain_si, dtype=float).reshape(1, -1)
-    return float(np.max(np.linalg.eigvals(ss.A - ss.B @ k @ ss.C).real))
+class SampledLoop:
+    """The model's loop v = -K y sampled at ``rate_hz`` (ZOH), and the decay a gain must give it.
+
+    Ad, Bd are computed once here (a matrix exponential), not per gain. A gain is
+    accepted when the spectral radius of Ad - Bd K C is below exp(-min_decay_rate_per_s
+    / rate_hz): every mode of the sampled loop decays at least that fast. The
+    continuous-time loop is not enough: a large gain that stabilises it can make the
+    sampled one diverge, and a tiny one leaves it decaying over days.
+    """
+
+    def __init__(self, ss: StateSpace, rate_hz: float, min_decay_rate_per_s: float):
+        if not (rate_hz > 0 and min_decay_rate_per_s >= 0):
+            raise ValueError(f"need rate_hz > 0 and min_decay_rate_per_s >= 0, got {rate_hz}, {min_decay_rate_per_s}")
+        self.Ad, self.Bd = zoh(ss.A, ss.B, 1.0 / rate_hz)
+        self.C = ss.C
+        self.rate_hz = rate_hz
+        self.min_decay_rate_per_s = min_decay_rate_per_s
+        self.bound = math.exp(-min_decay_rate_per_s / rate_hz)
+
+    def spectral_radius(self, gain_si) -> float:
+        """max |eig(Ad - Bd K C)| under v = -K y."""
+        k = np.asarray(gain_si, dtype=float).reshape(1, -1)
+        return float(np.max(np.abs(np.linalg.eigvals(self.Ad - self.Bd @ k @ self.C))))
 
 
-def check_stabilising(ss: StateSpace, gain_si) -> np.ndarray:
-    """The finite gain if it stabilises the model, else GainError with the closed-loop abscissa."""
+def check_stabilising(loop: SampledLoop, gain_si) -> np.ndarray:
+    """The finite gain if the sampled loop decays fast enough, else GainError naming the radius and the bound."""
     gain = check_finite_gain(gain_si)
-    abscissa = closed_loop_abscissa(ss, gain)
-    if not abscissa < 0:
+    radius = loop.spectral_radius(gain)
+    if not radius < loop.bound:
         raise GainError(
-            f"gain {gain.tolist()} does not stabilise the rig model: max Re eig(A - B K C) = {abscissa:.4g} 1/s >= 0"
+            f"gain {gain.tolist()} does not stabilise the rig model sampled at {loop.rate_hz:g} Hz with margin: "
+            f"spectral radius of Ad - Bd K C = {radius:.8g} >= {loop.bound:.8g} = "
+            f"exp(-{loop.min_decay_rate_per_s:g} /s / {loop.rate_hz:g} Hz)"
         )
     return gain
 

@@ -9,8 +9,12 @@ deflection older than ``tip_timeout_s`` while K_w != 0; an encoder that reads th
 same count for ``frozen_encoder_timeout_s`` while the command has pushed one way
 with at least ``frozen_check_voltage_v`` all that time (a live hub must move:
 on the rig 0.3 V turns it by ~25 counts in 0.5 s), latched until the reading
-changes. Non-finite samples are ignored (and so go stale). A 50 Hz watchdog
-publishes the 0 V when samples stop.
+changes. Non-finite samples, and joint states without a joint named ``hub``, are
+ignored (and so go stale). A 50 Hz watchdog publishes the 0 V when samples stop.
+
+A gain is taken only if the model's loop sampled at ``check_rate_hz`` decays at
+least at ``min_decay_rate_per_s`` (common.SampledLoop); a setpoint only if it is
+finite and within +-``max_setpoint_rad``. Otherwise the previous one is kept.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from functools import partial
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
+from rclpy.duration import Duration
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
@@ -28,6 +33,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 from . import common
 
 HUB_JOINT = "hub"
+FINAL_ZERO_ACK_S = 0.2  # how long the last 0 V waits to be acknowledged before the publisher goes
+LOG_THROTTLE_S = 2.0
 
 # reasons for the safe state (the diagnostics' `reason`; details go to the log)
 NOT_ACTIVE = "not active"
@@ -66,6 +73,14 @@ class Controller(LifecycleNode):
         self._frozen_voltage = common.declare(
             self, "frozen_check_voltage_v", 0.3, "command magnitude, V, under which the frozen-encoder check rests",
             range=(0.0, vmax))
+        common.declare(self, "check_rate_hz", 200.0, "a gain must stabilise the model's loop sampled at this "
+                       "rate, Hz: the slowest encoder rate the controller is meant to run at", read_only=True,
+                       range=(1.0, 100000.0))
+        common.declare(self, "min_decay_rate_per_s", 0.05, "every mode of that sampled loop must decay at least "
+                       "this fast, 1/s: spectral radius < exp(-min_decay_rate_per_s / check_rate_hz)",
+                       read_only=True, range=(0.0, 1000.0))
+        self._max_setpoint = common.declare(self, "max_setpoint_rad", 3.14159, "a setpoint beyond +- this, rad, "
+                                            "is rejected (the previous one kept)", range=(0.0, 100.0))
         common.declare(self, "watchdog_rate_hz", 50.0, "rate of the watchdog that commands 0 V when samples "
                        "stop, Hz", read_only=True, range=(1.0, 1000.0))
         common.declare(self, "gain_v_per_rad", math.nan, "initial K_theta, V/rad, validated at configure "
@@ -78,7 +93,7 @@ class Controller(LifecycleNode):
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._active = False
-        self._model = None
+        self._loop = None
         self._pub = None
         self._entities = []
         self._diagnostics = None
@@ -127,14 +142,18 @@ class Controller(LifecycleNode):
                 self._frozen_timeout = p.value
             elif p.name == "frozen_check_voltage_v":
                 self._frozen_voltage = p.value
+            elif p.name == "max_setpoint_rad":
+                self._max_setpoint = p.value
 
     # ------------------------------------------------------------------ lifecycle
 
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         try:
-            self._model = common.arm_model_for(self, self._config, self.get_parameter("n_segments").value,
-                                               self.get_parameter("discretization").value,
-                                               self.get_parameter("design_file").value)
+            model = common.arm_model_for(self, self._config, self.get_parameter("n_segments").value,
+                                         self.get_parameter("discretization").value,
+                                         self.get_parameter("design_file").value)
+            self._loop = common.SampledLoop(model.physical, self.get_parameter("check_rate_hz").value,
+                                            self.get_parameter("min_decay_rate_per_s").value)
         except Exception as err:  # noqa: BLE001 - rclpy would swallow it; say why configure failed
             self.get_logger().error(f"configure failed: cannot build the rig model: {err}")
             return TransitionCallbackReturn.FAILURE
@@ -182,13 +201,13 @@ class Controller(LifecycleNode):
     def on_exit(self):
         """Called by main() before the node is destroyed: leave the motor at 0 V."""
         self._active = False
-        self._publish_zero()
+        self._publish_final_zero()
 
     def _teardown(self):
         self._active = False
         if self._pub is None:
             return
-        self._publish_zero()
+        self._publish_final_zero()
         for sub in self._entities:
             self.destroy_subscription(sub)
         self.destroy_timer(self._watchdog)
@@ -200,13 +219,13 @@ class Controller(LifecycleNode):
 
     def _on_encoder(self, msg: JointState):
         position = msg.position
-        if len(msg.name) > 1:  # pick the hub joint out of a multi-joint message
-            if HUB_JOINT not in msg.name:
-                self._ignored_encoder += 1
-                return
-            index = list(msg.name).index(HUB_JOINT)
-        else:
-            index = 0
+        names = list(msg.name)
+        if HUB_JOINT not in names:  # never guess which joint is the hub
+            self._ignored_encoder += 1
+            self.get_logger().warning(f"ignored joint state without a {HUB_JOINT!r} joint (joints {names})",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        index = names.index(HUB_JOINT)
         if len(position) <= index or not math.isfinite(position[index]):
             self._ignored_encoder += 1
             return
@@ -231,6 +250,11 @@ class Controller(LifecycleNode):
             self._ignored_setpoints += 1
             self.get_logger().warning(f"ignored non-finite setpoint {msg.data}; keeping {self._setpoint} rad")
             return
+        if abs(msg.data) > self._max_setpoint:
+            self._ignored_setpoints += 1
+            self.get_logger().error(f"rejected setpoint {msg.data} rad beyond max_setpoint_rad +-{self._max_setpoint} "
+                                    f"rad; keeping {self._setpoint} rad")
+            return
         self._setpoint = msg.data
 
     def _on_gain(self, msg: Float64MultiArray):
@@ -243,7 +267,7 @@ class Controller(LifecycleNode):
 
     def _offer_gain(self, values, source: str) -> bool:
         try:
-            gain = common.check_stabilising(self._model.physical, values)
+            gain = common.check_stabilising(self._loop, values)
         except common.GainError as err:
             self._reject_gain(f"{err} (from {source})")
             return False
@@ -335,6 +359,13 @@ class Controller(LifecycleNode):
             self._msg.data = 0.0
             self._pub.publish(self._msg)
 
+    def _publish_final_zero(self):
+        """The last 0 V before the publisher goes: wait (briefly) until the subscribers have it."""
+        if self._pub is not None:
+            self._publish_zero()
+            if not self._pub.wait_for_all_acked(Duration(seconds=FINAL_ZERO_ACK_S)):
+                self.get_logger().warning(f"the last 0 V was not acknowledged within {FINAL_ZERO_ACK_S} s")
+
     def _detail(self, reason: str, now_ns: int) -> str:
         if reason == ENCODER_STALE:
             return f"{reason} ({(now_ns - self._encoder_ns) * 1e-9:.3f} s old > encoder_timeout_s {self._encoder_timeout} s)"
@@ -374,6 +405,7 @@ class Controller(LifecycleNode):
             "ignored_setpoints": self._ignored_setpoints,
             "setpoint_rad": self._setpoint,
             "max_voltage_v": self._vmax,
+            "max_setpoint_rad": self._max_setpoint,
         }
         if reason:
             return common.WARN, f"commanding 0 V: {reason}", values

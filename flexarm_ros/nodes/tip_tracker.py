@@ -31,9 +31,10 @@ class TipTracker(Node):
         if config.camera is None:
             raise common.ConfigError(f"config {config_file or common.RIG_PRESET!r} has no camera: section")
         self._config_camera = config.camera
-        self._distance_m = common.declare(self, "marker_distance_m", common.marker_distance_m(config),
-                                          "lens to tip marker, m (beam length + tip offset)", read_only=True,
-                                          range=(1e-3, 100.0))
+        distance = common.declare(self, "marker_distance_m", 0.0, "lens to the marker on the beam's end face, m "
+                                  "(0 = derive from the config: the beam length)", read_only=True,
+                                  range=(0.0, 100.0))
+        self._distance_m = distance or common.marker_distance_m(config)
         self._camera = vision.CameraModel.from_config(config.camera, self._distance_m)
         self._info_key = None
         self._previous_u = None
