@@ -2,6 +2,8 @@
 
 JSON, written atomically (temporary file in the same directory, fsync,
 rename), so a crash mid-write leaves the previous design intact.
+``write_keeping_previous`` also keeps the design it replaces, as
+``<stem>.previous<suffix>`` (one generation).
 """
 
 from __future__ import annotations
@@ -41,8 +43,8 @@ def plain(value, nonfinite_as_null: bool = False):
     return value
 
 
-def write_json_atomic(path: str | Path, data) -> Path:
-    path = Path(path)
+def _write_temporary(path: Path, data) -> str:
+    """``data`` as JSON in a synced temporary file next to ``path``; its name."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -51,11 +53,43 @@ def write_json_atomic(path: str | Path, data) -> Path:
             f.write("\n")
             f.flush()
             os.fsync(f.fileno())
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return tmp
+
+
+def _install(tmp: str, path: Path, previous: Path | None = None) -> Path:
+    """Rename ``tmp`` to ``path`` (after renaming an existing ``path`` to ``previous``, if given)."""
+    try:
+        if previous is not None and path.exists():
+            os.replace(path, previous)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def write_json_atomic(path: str | Path, data) -> Path:
+    path = Path(path)
+    return _install(_write_temporary(path, data), path)
+
+
+def previous_path(path: str | Path) -> Path:
+    """Where ``write_keeping_previous`` keeps the record it replaces: ``<stem>.previous<suffix>``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.previous{path.suffix}")
+
+
+def write_keeping_previous(path: str | Path, data) -> Path:
+    """Write ``data`` atomically to ``path``, first moving an existing ``path`` (atomically) to ``previous_path``.
+
+    The new file is complete and synced before either rename, so a failure while
+    writing touches neither file; an older ``.previous`` is replaced.
+    """
+    path = Path(path)
+    return _install(_write_temporary(path, data), path, previous_path(path))
 
 
 def record(config: ArmConfig, result: CodesignResult, config_source: str = "") -> dict:

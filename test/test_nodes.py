@@ -390,6 +390,7 @@ def test_given_a_constant_voltage_then_the_plant_follows_the_exact_physics_and_p
     rig.spin_until(lambda: len(truth) > 20 and volts.get_subscription_count(), 3.0)
     assert all(m.position.tolist() == [0.0, 0.0] for _, m in truth)  # at rest before any command
     stalls = plant._stalls
+    sent_s = rig.now().nanoseconds * 1e-9
     volts.publish(Float64(data=2.0))
     rig.spin_for(1.2)
 
@@ -399,8 +400,11 @@ def test_given_a_constant_voltage_then_the_plant_follows_the_exact_physics_and_p
     at_rest = [m for _, m in truth if not any(m.velocity)]
     moving = [m for _, m in truth if any(m.velocity)]
     assert plant._stalls == stalls, "a stall of > 0.1 s: the emulated arm lags real time, the comparison below fails"
-    # the input held since the last sample at rest, so the state is the exact ZOH solution from there
+    # the input held since the last sample at rest, so the state is the exact ZOH solution from there;
+    # the step the command arrived in still integrated 0 V (it is held from the next step on, never applied
+    # over time before it came), so that last sample at rest is stamped after the command was sent
     t0, last = seconds(at_rest[-1]), moving[-1]
+    assert t0 > sent_s
     ss = MODEL.physical
     ad, bd = simulation.zoh(ss.A, ss.B, seconds(last) - t0)
     x = bd[:, 0] * 2.0
@@ -468,6 +472,47 @@ def test_given_a_frozen_encoder_fault_then_the_plant_repeats_the_last_value_with
     assert plant.set_parameters([Parameter("added_latency_s", value=5.0)])[0].successful is False
 
 
+def test_given_a_command_during_a_step_then_the_plant_holds_the_previous_voltage_over_it(rig):
+    from flexarm_ros.nodes.plant import Plant
+
+    # Given: a plant at rest, stepped by hand (not spun), its clock started
+    plant = Plant(context=rig.context, parameter_overrides=[Parameter("command_timeout_s", value=10.0)])
+    try:
+        plant._step()
+        # When: 2 V arrives during the first step
+        plant._on_voltage(Float64(data=2.0))
+        time.sleep(0.005)
+        plant._step()
+        # Then: that step integrated the 0 V applied at its start; the 2 V drives the next one
+        assert not np.any(plant._x) and plant._applied_v == 2.0
+        time.sleep(0.005)
+        plant._step()
+        assert plant._C[0] @ plant._x > 0
+    finally:
+        plant.destroy_node()
+
+
+def test_given_a_non_finite_command_then_the_plant_commands_zero_volts_and_counts_it(rig):
+    from flexarm_ros.nodes.plant import Plant
+
+    # Given: a plant driven at 5 V
+    plant = Plant(context=rig.context)
+    try:
+        plant._on_voltage(Float64(data=5.0))
+        first_ns = plant._command_ns
+        assert plant._input_v(plant.get_clock().now().nanoseconds) == 5.0
+        # When: NaN, then inf, arrive
+        for bad in (math.nan, math.inf):
+            plant._on_voltage(Float64(data=bad))
+        # Then: a fresh command of 0 V (not the previous 5 V, not "no command"), counted in the diagnostics
+        assert plant._command_ns >= first_ns and plant._voltage == 0.0
+        assert plant._input_v(plant.get_clock().now().nanoseconds) == 0.0
+        values = {kv.key: kv.value for kv in plant._diagnostics.publish().values}
+        assert (values["nonfinite_commands"], values["commanded"]) == ("2", "True")
+    finally:
+        plant.destroy_node()
+
+
 # --------------------------------------------------------------------------- tip tracker
 
 
@@ -481,6 +526,9 @@ def test_given_rendered_frames_then_the_tracker_publishes_the_deflection_and_not
     from flexarm_ros.nodes.tip_tracker import TipTracker
 
     tracker = rig.add(TipTracker(context=rig.context))
+    # the default marker_distance_m 0 derives it from the config: the marker is on the beam's end face
+    assert tracker.get_parameter("marker_distance_m").value == 0.0
+    assert tracker._distance_m == common.marker_distance_m(RIG) == RIG.beam.length_m
     tips = rig.listen(PointStamped, "tip/deflection")
     images = rig.probe.create_publisher(Image, "camera/image_raw", common.SENSOR_QOS)
     rig.spin_until(lambda: images.get_subscription_count(), 3.0)
@@ -552,16 +600,26 @@ def test_given_the_designer_then_a_late_subscriber_gets_the_designed_gain_and_a_
     from flexarm_ros.nodes.designer import Designer
 
     path = tmp_path / "design.json"
+    previous = tmp_path / "design.previous.json"
+    assert design_record.previous_path(path) == previous
+    path.write_text("an older design\n")  # a start-up design replaces it, and keeps it
     designer = rig.add(Designer(context=rig.context, parameter_overrides=[Parameter("design_file", value=str(path))]))
     rig.spin_for(0.2)
     record = design_record.load(path)  # written atomically before the gain went out
+    assert previous.read_text() == "an older design\n"
     assert _late_gain(rig) == [pytest.approx(record["gain_si"])]
     common.check_stabilising(LOOP, record["gain_si"])
 
+    files = {path: path.read_bytes(), previous: previous.read_bytes()}
     assert designer.set_parameters([Parameter("load_design", value=str(tmp_path / "missing.json"))])[0].successful
     response = _redesign(rig, designer)
     assert not response.success and "cannot read design" in response.message
     assert _late_gain(rig) == [pytest.approx(record["gain_si"])]
+    designer.set_parameters([Parameter("load_design", value=""),
+                             Parameter("config_file", value=str(tmp_path / "missing.yaml"))])
+    assert not _redesign(rig, designer).success  # a computed design that fails
+    assert {f: f.read_bytes() for f in files} == files  # failures touch neither file
+    designer.set_parameters([Parameter("config_file", value="")])
 
     refused = designer.set_parameters([Parameter("shape", value="random")])[0]
     assert not refused.successful and "shape must be one of" in refused.reason
@@ -571,6 +629,7 @@ def test_given_the_designer_then_a_late_subscriber_gets_the_designed_gain_and_a_
     assert response.success, response.message
     k_theta, k_w = _late_gain(rig)[0]
     assert k_w == 0.0 and k_theta > 0 and design_record.load(path)["shape_optimizer"] == "uniform"
+    assert previous.read_bytes() == files[path]  # the good record it replaced
 
 
 def test_given_an_invalid_design_file_to_load_then_the_designer_publishes_nothing(rig, tmp_path):
@@ -601,6 +660,19 @@ def test_given_the_launch_file_then_it_parses_and_names_the_four_executables_and
     assert {"flexarm_ros", "rig_params.yaml", "config"} <= strings
     assert (ROOT / "config" / "rig_params.yaml").is_file()
     assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)]
+    declared = {c.args[0].value: {k.arg: k.value.value for k in c.keywords if k.arg == "default_value"}
+                for c in calls if c.func.id == "DeclareLaunchArgument"}
+    assert declared == {"design": {"default_value": ""}, "namespace": {"default_value": ""}}
+    used = {c.args[0].value for c in calls if c.func.id == "LaunchConfiguration"}
+    assert used == {"design", "namespace"}
+    # every Node is namespaced; the design reaches designer load_design and plant/controller design_file
+    (node,) = [c for c in calls if c.func.id == "Node"]
+    namespace = {k.arg: k.value for k in node.keywords}["namespace"]
+    assert ast.unparse(namespace) == "LaunchConfiguration('namespace')"
+    (mapping,) = [n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "DESIGN_PARAMETER"]
+    assert ast.literal_eval(mapping) == {"designer": "load_design", "controller": "design_file",
+                                         "plant": "design_file"}
 
 
 def test_given_the_rig_params_file_then_it_lists_every_node_parameter_at_its_default(tmp_path, monkeypatch):

@@ -2,7 +2,9 @@
 
 At start-up (before spinning; the rig design takes about half a second) it designs
 with its parameters, or loads ``load_design`` instead, writes the record atomically
-to ``design_file`` (a computed design only) and publishes ``controller/gain``
+to ``design_file`` (a computed design only; the record it replaces is kept as
+``<stem>.previous<suffix>``, design_record.write_keeping_previous; a design that
+fails touches neither file) and publishes ``controller/gain``
 latched (contract layout, data = the record's gain_si). ``designer/redesign``
 (std_srvs/Trigger) does it again with the current parameters; a failure keeps the
 last published gain and answers success=False with the reason.
@@ -53,7 +55,8 @@ class Designer(Node):
         common.declare(self, "shape", "gradient", "beam shape optimiser: 'uniform', 'ihr' or 'gradient'")
         common.declare(self, "seed", 0, "seed of the IHR optimiser", range=(0, 2**31 - 1))
         common.declare(self, "design_file", "flexarm_design.json", "where the design record is written "
-                       "(atomically); relative to the working directory")
+                       "(atomically; the one it replaces is kept as <stem>.previous<suffix>); relative to the "
+                       "working directory")
         common.declare(self, "load_design", "", "a design record to load and publish instead of computing "
                        "('' = compute)")
         self.add_on_set_parameters_callback(self._check_parameters)
@@ -96,7 +99,7 @@ class Designer(Node):
             q_scale=p["q_scale"])
         result = codesign.codesign(config, shape=p["shape"], seed=p["seed"])
         record = design_record.record(config, result, config_source=p["config_file"] or common.RIG_PRESET)
-        path = design_record.write_json_atomic(p["design_file"], record)
+        path = design_record.write_keeping_previous(p["design_file"], record)
         return record["gain_si"], record, (f"designed ({p['shape']}, n={p['n_segments']}, feedback "
                                            f"{p['feedback']}, J={record['J']:.6g} in {record['seconds']:.2f} s), "
                                            f"wrote {Path(path).resolve()}")

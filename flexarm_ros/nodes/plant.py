@@ -5,8 +5,11 @@ over the MEASURED wall-clock time since the last step (on a 10 us grid, whose
 exponentials are cached; the remainder carries over), so the emulated arm keeps
 real time when the machine stalls (steps longer than ``max_step_s`` are cut to it
 and counted as stalls: the arm then lags real time by the difference). The input
-is the latest ``motor/voltage`` saturated to ``max_voltage_v``, 0 V when none came
-for ``command_timeout_s``.
+over a step is the one applied at its START (held, as a motor driver holds it):
+the latest ``motor/voltage`` at the previous step, saturated to ``max_voltage_v``,
+0 V when none came for ``command_timeout_s``; a command that arrives during a step
+takes effect from the next one, never over time before it arrived. A non-finite
+command is a fresh command of 0 V (and is counted).
 
 Outputs: ``hub/joint_states`` every step (quantised to the encoder counts, stamp =
 the step's time); ``plant/ground_truth`` every step; at the camera rate a frame of
@@ -96,6 +99,8 @@ class Plant(Node):
 
         self._voltage = 0.0
         self._command_ns = None
+        self._applied_v = 0.0  # the input held over the current step (taken at its start)
+        self._nonfinite_commands = 0
         self._stalls = 0
         self._steps = 0
         self._longest_step_s = 0.0
@@ -121,7 +126,11 @@ class Plant(Node):
     def _on_voltage(self, msg: Float64):
         if math.isfinite(msg.data):
             self._voltage = msg.data
-            self._command_ns = self.get_clock().now().nanoseconds
+        else:  # a broken command stops the motor: never keep driving on the previous one
+            self._voltage = 0.0
+            self._nonfinite_commands += 1
+            self.get_logger().warning(f"non-finite motor/voltage {msg.data}: 0 V", throttle_duration_sec=5.0)
+        self._command_ns = self.get_clock().now().nanoseconds
 
     def _on_parameters_set(self, parameters):
         for p in parameters:
@@ -173,7 +182,8 @@ class Plant(Node):
             ticks = int(self._max_step_s * 1e9) // STEP_GRID_NS
             self._last_ns = now_ns
         ad, bd = self._discretised(ticks)
-        self._x = ad @ self._x + bd * self._input_v(now_ns)
+        self._x = ad @ self._x + bd * self._applied_v  # held since the step's start
+        self._applied_v = self._input_v(now_ns)  # the latest command, for the next step
         self._steps += 1
         theta, w = self._C @ self._x
         stamp = Time(nanoseconds=self._last_ns, clock_type=now.clock_type).to_msg()  # the instant x refers to
@@ -246,8 +256,9 @@ class Plant(Node):
             "stalls": self._stalls,
             "longest_step_ms": self._longest_step_s * 1e3,
             "frames": self._frames_published,
-            "voltage_v": self._input_v(now_ns),
+            "voltage_v": self._applied_v,
             "commanded": commanded,
+            "nonfinite_commands": self._nonfinite_commands,
             **{k: v for k, v in self._faults.items()},
         }
         faults = [k for k, v in self._faults.items() if v]
