@@ -556,21 +556,30 @@ def test_given_rendered_frames_then_the_tracker_publishes_the_deflection_and_not
     assert "no marker" in values["last_problem"]
 
 
-def test_given_camera_info_then_the_tracker_uses_its_focal_length(rig):
+@pytest.mark.parametrize("u_sign", [1, -1])
+def test_given_camera_info_then_the_tracker_uses_its_focal_length_and_keeps_the_configured_image_sign(
+        rig, tmp_path, u_sign):
     from flexarm_ros.nodes.tip_tracker import TipTracker
 
-    rig.add(TipTracker(context=rig.context))
+    # Given: a tracker whose config mounts the camera with image sign u_sign
+    config = tmp_path / "rig.yaml"
+    config.write_text((ROOT / "config" / "rig.yaml").read_text().replace("\ncamera:\n",
+                                                                         f"\ncamera:\n  u_axis_sign: {u_sign}\n"))
+    rig.add(TipTracker(context=rig.context, parameter_overrides=[Parameter("config_file", value=str(config))]))
     tips = rig.listen(PointStamped, "tip/deflection")
     images = rig.probe.create_publisher(Image, "camera/image_raw", common.SENSOR_QOS)
     infos = rig.probe.create_publisher(CameraInfo, "camera/camera_info", common.SENSOR_QOS)
     rig.spin_until(lambda: images.get_subscription_count() and infos.get_subscription_count(), 3.0)
     rig.spin_for(0.1)
     f, cx = 800.0, 300.0
-    camera = vision.CameraModel(640, 480, f, common.marker_distance_m(RIG), RIG.camera.marker_radius_m, cx, 239.5)
+    camera = vision.CameraModel(640, 480, f, common.marker_distance_m(RIG), RIG.camera.marker_radius_m, cx, 239.5,
+                                u_sign=u_sign)
+    # When: camera_info (which says nothing of the mounting) arrives, then a frame
     infos.publish(CameraInfo(width=640, height=480, k=[f, 0.0, cx, 0.0, f, 239.5, 0.0, 0.0, 1.0]))
     rig.spin_for(0.1)
     images.publish(_image(vision.render_marker(camera, -0.02, 0.0, None)))
     assert rig.spin_until(lambda: tips, 2.0)
+    # Then: its focal length and principal point are used, with the configured sign
     assert tips[-1][1].point.y == pytest.approx(-0.02, abs=1e-4)
 
 

@@ -60,7 +60,8 @@ class TipTracker(Node):
         try:
             camera = vision.CameraModel(width_px=msg.width, height_px=msg.height, focal_length_px=f,
                                         marker_distance_m=self._distance_m,
-                                        marker_radius_m=self._config_camera.marker_radius_m, cx_px=cx, cy_px=cy)
+                                        marker_radius_m=self._config_camera.marker_radius_m, cx_px=cx, cy_px=cy,
+                                        u_sign=self._config_camera.u_axis_sign)  # camera_info has no mounting
         except ValueError as err:  # e.g. an uncalibrated camera_info of zeros
             self._fail("bad_images", f"camera_info unusable, keeping the previous camera model: {err}")
             return
