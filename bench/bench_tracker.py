@@ -27,7 +27,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from flexarm_ros.parameters import preset  # noqa: E402
-from flexarm_ros.vision import CameraModel, render_marker, track_marker  # noqa: E402
+from flexarm_ros.vision import CameraModel, marker_distance_m, render_marker, track_marker  # noqa: E402
 
 
 def _timed(fn, *args, **kwargs):
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     rig = preset("rig")
-    distance = rig.beam.length_m + rig.tip.offset_m
+    distance = marker_distance_m(rig)
     camera = CameraModel.from_config(rig.camera, distance)
     print("command:", " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]))
     print(

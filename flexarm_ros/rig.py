@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import design_record
-from .nodes.common import marker_distance_m
+from .vision import marker_distance_m
 
 NODES = ("designer", "plant", "tip_tracker", "controller")  # start order: the gain is latched before the controller
 PACKAGE = "flexarm_ros"

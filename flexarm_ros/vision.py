@@ -84,6 +84,15 @@ BACKGROUND_LEVEL = 20.0  # grey level of the dark background behind the marker
 MARKER_LEVEL = 230.0  # grey level of the lit disc
 
 
+def marker_distance_m(config) -> float:
+    """Camera (on the hub) to the marker, which sits on the beam's end face: the beam length L.
+
+    The camera then measures w(L), the model's tip output. A marker on the tip body at
+    L + a_c (a_c the tip offset) would see w(L) + a_c w'(L), a different signal per mode.
+    """
+    return config.beam.length_m
+
+
 @dataclass(frozen=True)
 class CameraModel:
     """Pinhole model of the hub camera looking at the tip marker (pixels, metres)."""

@@ -435,7 +435,7 @@ def test_given_a_constant_voltage_then_the_plant_follows_the_exact_physics_and_p
     info = infos[-1][1]
     f, cx, cy = RIG.camera.focal_length_px, 319.5, 239.5
     assert info.k.tolist() == [f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0]
-    camera = vision.CameraModel.from_config(RIG.camera, common.marker_distance_m(RIG))
+    camera = vision.CameraModel.from_config(RIG.camera, vision.marker_distance_m(RIG))
     seen = vision.track_marker(vision.image_from_buffer("mono8", 480, 640, 640, frame.data), camera)
     assert seen is not None
     tip_at = {seconds(msg): msg.position[1] for _, msg in truth}
@@ -528,12 +528,12 @@ def test_given_rendered_frames_then_the_tracker_publishes_the_deflection_and_not
     tracker = rig.add(TipTracker(context=rig.context))
     # the default marker_distance_m 0 derives it from the config: the marker is on the beam's end face
     assert tracker.get_parameter("marker_distance_m").value == 0.0
-    assert tracker._distance_m == common.marker_distance_m(RIG) == RIG.beam.length_m
+    assert tracker._distance_m == vision.marker_distance_m(RIG) == RIG.beam.length_m
     tips = rig.listen(PointStamped, "tip/deflection")
     images = rig.probe.create_publisher(Image, "camera/image_raw", common.SENSOR_QOS)
     rig.spin_until(lambda: images.get_subscription_count(), 3.0)
     rig.spin_for(0.1)
-    camera = vision.CameraModel.from_config(RIG.camera, common.marker_distance_m(RIG))
+    camera = vision.CameraModel.from_config(RIG.camera, vision.marker_distance_m(RIG))
     rng = np.random.default_rng(5)
     w = 0.0123
     good = _image(vision.render_marker(camera, w, RIG.camera.noise_std, rng))
@@ -572,7 +572,7 @@ def test_given_camera_info_then_the_tracker_uses_its_focal_length_and_keeps_the_
     rig.spin_until(lambda: images.get_subscription_count() and infos.get_subscription_count(), 3.0)
     rig.spin_for(0.1)
     f, cx = 800.0, 300.0
-    camera = vision.CameraModel(640, 480, f, common.marker_distance_m(RIG), RIG.camera.marker_radius_m, cx, 239.5,
+    camera = vision.CameraModel(640, 480, f, vision.marker_distance_m(RIG), RIG.camera.marker_radius_m, cx, 239.5,
                                 u_sign=u_sign)
     # When: camera_info (which says nothing of the mounting) arrives, then a frame
     infos.publish(CameraInfo(width=640, height=480, k=[f, 0.0, cx, 0.0, f, 239.5, 0.0, 0.0, 1.0]))

@@ -13,12 +13,13 @@ from flexarm_ros.vision import (
     CameraModel,
     ImageError,
     image_from_buffer,
+    marker_distance_m,
     render_marker,
     track_marker,
 )
 
 RIG = preset("rig")
-DISTANCE_M = RIG.beam.length_m + RIG.tip.offset_m
+DISTANCE_M = marker_distance_m(RIG)
 CAMERA = CameraModel.from_config(RIG.camera, DISTANCE_M)
 NOISE = RIG.camera.noise_std  # the rig's default, 2 grey levels
 

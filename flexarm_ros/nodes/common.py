@@ -53,15 +53,6 @@ def arm_model_for(node, config: ArmConfig, n: int, discretization: str, design_f
     return arm_model.build(config, n=n, discretization=discretization, widths=widths)
 
 
-def marker_distance_m(config: ArmConfig) -> float:
-    """Camera (on the hub) to the marker, which sits on the beam's end face: the beam length L.
-
-    The camera then measures w(L), the model's tip output. A marker on the tip body at
-    L + a_c (a_c the tip offset) would see w(L) + a_c w'(L), a different signal per mode.
-    """
-    return config.beam.length_m
-
-
 def stamp_ns(stamp) -> int:
     """A builtin_interfaces/Time as integer nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec

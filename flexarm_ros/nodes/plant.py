@@ -90,7 +90,7 @@ class Plant(Node):
 
         self._count_rad = 2 * math.pi / config.encoder.counts_per_rev
         cam = config.camera
-        self._camera = vision.CameraModel.from_config(cam, common.marker_distance_m(config))
+        self._camera = vision.CameraModel.from_config(cam, vision.marker_distance_m(config))
         self._camera_period_ns = int(round(1e9 / cam.rate_hz))
         self._camera_latency_s = cam.latency_s
         self._rng = np.random.default_rng(seed)

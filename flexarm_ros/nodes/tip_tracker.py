@@ -34,7 +34,7 @@ class TipTracker(Node):
         distance = common.declare(self, "marker_distance_m", 0.0, "lens to the marker on the beam's end face, m "
                                   "(0 = derive from the config: the beam length)", read_only=True,
                                   range=(0.0, 100.0))
-        self._distance_m = distance or common.marker_distance_m(config)
+        self._distance_m = distance or vision.marker_distance_m(config)
         self._camera = vision.CameraModel.from_config(config.camera, self._distance_m)
         self._info_key = None
         self._previous_u = None
