@@ -86,6 +86,16 @@ class ArmModel:
         return np.concatenate((z, np.zeros_like(z)))
 
 
+def parse_outputs(text: str) -> tuple[str, ...]:
+    """'theta' or 'theta,tip' -> ('theta',) / ('theta', 'tip'); ValueError naming the problem."""
+    outputs = tuple(part.strip() for part in text.split(",") if part.strip())
+    unknown = [o for o in outputs if o not in OUTPUTS]
+    if not outputs or unknown or len(set(outputs)) != len(outputs):
+        raise ValueError(f"feedback must be distinct outputs from {list(OUTPUTS)} separated by commas "
+                         f"(e.g. 'theta' or 'theta,tip'), got {text!r}")
+    return outputs
+
+
 def full_gain(gain, outputs=OUTPUTS) -> np.ndarray:
     """Gain over (theta, tip) with zeros for outputs not in ``outputs``."""
     gain = np.asarray(gain, dtype=float).reshape(-1)

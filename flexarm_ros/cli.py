@@ -35,10 +35,10 @@ def _widths(text: str) -> np.ndarray:
 
 
 def _feedback(text: str) -> tuple[str, ...]:
-    outputs = tuple(t.strip() for t in text.split(","))
-    if not outputs or any(o not in arm_model.OUTPUTS for o in outputs) or len(set(outputs)) != len(outputs):
-        raise argparse.ArgumentTypeError(f"feedback must be 'theta' or 'theta,tip', got {text!r}")
-    return outputs
+    try:
+        return arm_model.parse_outputs(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _config(args):
@@ -89,7 +89,6 @@ def cmd_design(args) -> int:
     rec = design_record.record(config, result, config_source=args.config)
     if args.out:
         design_record.write_json_atomic(args.out, rec)
-    model = result.solution.model
     problem = result.solution.problem
     out = {
         "J": rec["J"],

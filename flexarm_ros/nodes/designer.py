@@ -22,18 +22,8 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from .. import codesign, design_record
-from ..arm_model import DISCRETIZATIONS, OUTPUTS
+from ..arm_model import DISCRETIZATIONS, parse_outputs
 from . import common
-
-
-def parse_feedback(text: str) -> tuple[str, ...]:
-    """'theta' or 'theta,tip' -> ('theta',) / ('theta', 'tip'); ValueError naming the problem."""
-    outputs = tuple(part.strip() for part in text.split(",") if part.strip())
-    unknown = [o for o in outputs if o not in OUTPUTS]
-    if not outputs or unknown or len(set(outputs)) != len(outputs):
-        raise ValueError(f"feedback must be distinct outputs from {list(OUTPUTS)} separated by commas "
-                         f"(e.g. 'theta' or 'theta,tip'), got {text!r}")
-    return outputs
 
 
 _CHOICES = {
@@ -77,7 +67,7 @@ class Designer(Node):
                                            reason=f"{p.name} must be one of {list(_CHOICES[p.name])}, got {p.value!r}")
             if p.name == "feedback":
                 try:
-                    parse_feedback(p.value)
+                    parse_outputs(p.value)
                 except ValueError as err:
                     return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
@@ -95,7 +85,7 @@ class Designer(Node):
         if p["shape"] not in codesign.OPTIMIZERS:
             raise ValueError(f"shape must be one of {list(codesign.OPTIMIZERS)}, got {p['shape']!r}")
         config = common.load_config(p["config_file"]).with_design(
-            n_segments=p["n_segments"], discretization=p["discretization"], feedback=parse_feedback(p["feedback"]),
+            n_segments=p["n_segments"], discretization=p["discretization"], feedback=parse_outputs(p["feedback"]),
             q_scale=p["q_scale"])
         result = codesign.codesign(config, shape=p["shape"], seed=p["seed"])
         record = design_record.record(config, result, config_source=p["config_file"] or common.RIG_PRESET)
