@@ -130,20 +130,20 @@ class Controller(LifecycleNode):
         self._rate_mark = (0, None)  # (commands, ns) at the last diagnostics report
         self._rate_hz = 0.0
 
+    # run-time parameters and the attribute each one sets
+    _LIVE_PARAMETERS = {
+        "max_voltage_v": "_vmax",
+        "encoder_timeout_s": "_encoder_timeout",
+        "tip_timeout_s": "_tip_timeout",
+        "frozen_encoder_timeout_s": "_frozen_timeout",
+        "frozen_check_voltage_v": "_frozen_voltage",
+        "max_setpoint_rad": "_max_setpoint",
+    }
+
     def _on_parameters_set(self, parameters):
         for p in parameters:
-            if p.name == "max_voltage_v":
-                self._vmax = p.value
-            elif p.name == "encoder_timeout_s":
-                self._encoder_timeout = p.value
-            elif p.name == "tip_timeout_s":
-                self._tip_timeout = p.value
-            elif p.name == "frozen_encoder_timeout_s":
-                self._frozen_timeout = p.value
-            elif p.name == "frozen_check_voltage_v":
-                self._frozen_voltage = p.value
-            elif p.name == "max_setpoint_rad":
-                self._max_setpoint = p.value
+            if p.name in self._LIVE_PARAMETERS:
+                setattr(self, self._LIVE_PARAMETERS[p.name], p.value)
 
     # ------------------------------------------------------------------ lifecycle
 
