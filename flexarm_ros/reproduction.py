@@ -733,6 +733,22 @@ def main(out_dir: str | Path = "docs") -> Path:
         f"{min(rig_imp):.1f} to {max(rig_imp):.1f} %; with the paper's motor the same optimisation is worth "
         f"{min(pm_imp):.2g} to {max(pm_imp):.2g} %. That is the paper's co-design point, but it only holds for a "
         "motor that does not swamp the arm.\n")
+    # the rig's deflection weight: what it buys and costs, on the demo's 0.5 rad step
+    demo_step, demo_rate = 0.5, 200.0
+    weight_rows = []
+    for weight in sorted({1.0, rig.design.deflection_weight}):
+        sol = codesign.codesign(rig.with_design(deflection_weight=weight), shape="gradient").solution
+        gain_si = sol.model.gain_to_si(sol.result.K.ravel(), rig.design.feedback)
+        traj = simulation.simulate_step(sol.model, gain_si, demo_step, 12.0, demo_rate, rig.motor.max_voltage_v)
+        met = simulation.step_metrics(traj.t, traj.theta, traj.tip, traj.voltage, demo_step)
+        weight_rows.append([f"{weight:g}", _gain(gain_si), f"{met.rise_time_s:.3g}", f"{met.settling_time_s:.3g}",
+                            f"{1e3 * met.peak_tip_m:.3g}", f"{1e3 * met.residual_tip_vibration_m:.3g}"])
+    add(f"**The deflection weight.** A static output gain cannot make the hub fast and damp the tip at once; "
+        f"design.deflection_weight sets the trade. Co-designed ({{θ, w}}, n = {rig.design.n_segments}) for each "
+        f"weight, a {demo_step:g} rad step simulated for 12 s at {demo_rate:g} Hz (the demo's):\n")
+    add(_table(["deflection_weight", "gain (V/rad, V/m)", "rise 10-90 % [s]", "settling 2 % [s]", "peak tip [mm]",
+                "residual tip (last 20 %) [mm]"], weight_rows))
+    add("")
     fe_fd = []
     for disc in ("fd", "fe"):
         for n in (4, 12, 24):
