@@ -193,28 +193,33 @@ def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 
     n = config.design.n_segments
     lo, hi = width_bounds(config)
     uniform = objective.solve(np.ones(n))
-    slope = objective.shape_gradient(uniform)
-    slope = slope - slope.mean()  # the part along sum(w) = n
+    uniform_gradient = objective.shape_gradient(uniform)
+    slope = uniform_gradient - uniform_gradient.mean()  # the part along sum(w) = n
     scale = max(float(np.max(np.abs(slope))), 1e-12 * uniform.J)
     history = [(objective.evaluations, uniform.J)]
-    cache: dict[bytes, InnerSolution | None] = {uniform.widths.tobytes(): uniform}
+    # the last point's solution and (once asked for) shape gradient: SLSQP asks for both at each point
+    cache: dict[bytes, list] = {uniform.widths.tobytes(): [uniform, uniform_gradient]}
 
     def solution_at(w):
         key = np.asarray(w, dtype=float).tobytes()
         if key not in cache:
             cache.clear()
-            cache[key] = objective.try_solve(np.asarray(w, dtype=float))
+            cache[key] = [objective.try_solve(np.asarray(w, dtype=float)), None]
             best = objective.best.J if objective.best is not None else uniform.J
             history.append((objective.evaluations, best))
         return cache[key]
 
     def fun(w):
-        sol = solution_at(w)
+        sol, _ = solution_at(w)
         return np.inf if sol is None else sol.J / scale
 
     def jac(w):
-        sol = solution_at(w)
-        return np.zeros(n) if sol is None else objective.shape_gradient(sol) / scale
+        entry = solution_at(w)
+        if entry[0] is None:
+            return np.zeros(n)
+        if entry[1] is None:
+            entry[1] = objective.shape_gradient(entry[0])
+        return entry[1] / scale
 
     res = sopt.minimize(
         fun, np.ones(n), jac=jac, method="SLSQP", bounds=[(lo, hi)] * n,

@@ -309,13 +309,6 @@ def stop_processes(children, sigint_timeout_s: float = 5.0, term_timeout_s: floa
 
 # --------------------------------------------------------------------------- in-process recorder
 
-def _controller_status(msg):
-    for status in msg.status:
-        if status.name.endswith("controller"):
-            return {kv.key: kv.value for kv in status.values}, status
-    return None, None
-
-
 def open_context(domain_id: int):
     """An rclpy Context of its own on ``domain_id``, with localhost-only discovery in this process too."""
     import rclpy
@@ -371,7 +364,6 @@ class Recorder:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64, Float64MultiArray
 
-        self._rclpy = rclpy
         self.context = open_context(domain_id)
         self.node = rclpy.create_node(name, context=self.context)
         self.lock = threading.RLock()  # wait_for() holds it while its predicate reads the recorder
@@ -379,7 +371,6 @@ class Recorder:
         self.gt, self.enc, self.tip, self.volt = [], [], [], []  # rows of floats, times in ns (ROS system clock)
         self.diag_events = []  # (recv_ns, name, level, message, values) for every status received
         self.controller: dict | None = None
-        self.controller_recv_ns = 0
         self.gain: list[float] | None = None
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -393,7 +384,6 @@ class Recorder:
         self.setpoint_pub = n.create_publisher(Float64, "controller/setpoint", latched)
         self._Float64 = Float64
         self._param_clients = {}
-        self.last_voltage = None
         self.spinner = SpinThread(self.node, self.context)
 
     @staticmethod
@@ -421,9 +411,8 @@ class Recorder:
 
     def _on_volt(self, msg):
         now = time.time_ns()
-        with self.lock:
-            self.last_voltage = (now, msg.data)
-            if self.recording:
+        if self.recording:
+            with self.lock:
                 self.volt.append((now, msg.data))
 
     def _on_diag(self, msg):
@@ -435,7 +424,7 @@ class Recorder:
                                          if isinstance(status.level, (bytes, bytearray)) else int(status.level),
                                          status.message, values))
                 if status.name.endswith("controller"):
-                    self.controller, self.controller_recv_ns = values, now
+                    self.controller = values
 
     def _on_gain(self, msg):
         with self.lock:
