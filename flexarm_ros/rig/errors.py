@@ -1,0 +1,4 @@
+"""The rig's one exception."""
+
+class RigError(RuntimeError):
+    pass
