@@ -3,7 +3,8 @@
 Run as ``flexarm reproduce`` or ``python -m flexarm_ros.reproduction [out_dir]``.
 Every number in the report is computed here; the only numbers typed in are
 the paper's own (Table 1 inputs, the printed dimensionless constants and the
-printed Tables 2-5), which form the reference column.
+printed Tables 2-5), which form the reference column. They are kept as the
+printed text (``Printed``) and quoted with exactly the paper's digits.
 """
 
 from __future__ import annotations
@@ -24,29 +25,70 @@ from .parameters import ArmConfig, preset
 
 # --- The paper's printed data (reference column) ---------------------------------------------
 
-TABLE1 = {  # Table 1, SI as printed (E printed in "kg/m^2")
-    "M0": 0.5, "D0": 0.44, "B": 1.587e-3, "L": 1.098, "a_c": 0.035, "rho": 0.4436,
-    "I_h": 0.0174, "gamma": 2.713e3, "J_p": 1.5e-4, "M_p": 0.2, "E": 6.63e9, "H": 0.103,
+class Printed(float):
+    """A number the paper prints: a float for arithmetic that renders as the paper's own text.
+
+    str(), repr() and format(x, "") give exactly the printed digits (trailing zeros included, e.g.
+    "2540.470"); any explicit format spec formats the value as a plain float. Arithmetic returns
+    plain floats, so derived numbers are never mistaken for printed ones.
+    """
+
+    text: str
+
+    def __new__(cls, text: str):
+        obj = super().__new__(cls, text)
+        obj.text = text
+        return obj
+
+    def __str__(self) -> str:
+        return self.text
+
+    __repr__ = __str__
+
+    def __format__(self, spec: str) -> str:
+        return self.text if spec == "" else float(self).__format__(spec)
+
+
+P = Printed
+TABLE1 = {  # Table 1, SI as printed (E printed in "kg/m^2"; "2.713e + 3" etc. without the spaces)
+    "M0": P("0.5"), "D0": P("0.44"), "B": P("1.587e-3"), "L": P("1.098"), "a_c": P("0.035"), "rho": P("0.4436"),
+    "I_h": P("0.0174"), "gamma": P("2.713e+3"), "J_p": P("1.5e-4"), "M_p": P("0.2"), "E": P("6.63e+9"),
+    "H": P("0.103"),
 }
-PRINTED_CONSTANTS = {"eta": 0.022, "kappa": 0.000214, "zeta": 0.035, "c": 1.09}  # section 7
-PRINTED_WIDTH_LIMITS = {"max": 0.003175, "min": 0.003965}  # "H_max = 2*H", "H_min = H/4"
+PRINTED_CONSTANTS = {"eta": P("0.022"), "kappa": P("0.000214"), "zeta": P("0.035"), "c": P("1.09")}  # section 7
+PRINTED_WIDTH_LIMITS = {"max": P("0.003175"), "min": P("0.003965")}  # "H_max = 2*H", "H_min = H/4"
 
 THETA, BOTH = ("theta",), ("theta", "tip")
 FEEDBACK_LABEL = {THETA: "{θ}", BOTH: "{θ, z_n−θ}"}
-# (feedback, n, Q) -> (uniform J, optimal J, uniform gain, optimal gain); Tables 2-5.
+# (feedback, n, Q) -> (uniform J, optimal J, uniform gain, optimal gain); Tables 2-5, digits exactly as printed.
 # Tables 4-5 do not state n; Figs 7-8 (the Q = 50 shapes) are n = 4, so n = 4 is assumed.
-PAPER = {
-    (THETA, 4, 100.0): (65704, 45957, (3.674,), (3.686,)),
-    (THETA, 6, 100.0): (65704, 45964, (3.674,), (3.677,)),
-    (THETA, 12, 100.0): (65704, 45956, (3.674,), (3.675,)),
-    (BOTH, 4, 100.0): (65424, 45862, (2.7599, -422.398), (2.498, -337.071)),
-    (BOTH, 6, 100.0): (65426, 45865, (2.7599, -422.398), (2.539, -380.396)),
-    (BOTH, 12, 100.0): (65423, 45863, (2.7599, -422.398), (2.423, -378.554)),
-    (THETA, 4, 50.0): (2611.373, 2540.470, (2.7599,), (2.7303,)),
-    (BOTH, 4, 50.0): (2174.499, 2098.374, (2.279, -395.458), (2.096, -335.370)),
-    (THETA, 4, 10.0): (679.856, 663.834, (1.659,), (1.653,)),
-    (BOTH, 4, 10.0): (630.266, 621.442, (1.604, -167.576), (1.386, -166.142)),
+_PAPER_TEXT = {
+    (THETA, 4, 100.0): ("65704", "45957", ("3.674",), ("3.686",)),
+    (THETA, 6, 100.0): ("65704", "45964", ("3.674",), ("3.677",)),
+    (THETA, 12, 100.0): ("65704", "45956", ("3.674",), ("3.675",)),
+    (BOTH, 4, 100.0): ("65424", "45862", ("2.7599", "-422.398"), ("2.498", "-337.071")),
+    (BOTH, 6, 100.0): ("65426", "45865", ("2.7599", "-422.398"), ("2.539", "-380.396")),
+    (BOTH, 12, 100.0): ("65423", "45863", ("2.7599", "-422.398"), ("2.423", "-378.554")),
+    (THETA, 4, 50.0): ("2611.373", "2540.470", ("2.7599",), ("2.7303",)),
+    (BOTH, 4, 50.0): ("2174.499", "2098.374", ("2.279", "-395.458"), ("2.096", "-335.370")),
+    (THETA, 4, 10.0): ("679.856", "663.834", ("1.659",), ("1.653",)),
+    (BOTH, 4, 10.0): ("630.266", "621.442", ("1.604", "-167.576"), ("1.386", "-166.142")),
 }
+PAPER = {case: (P(ju), P(jo), tuple(map(P, ku)), tuple(map(P, ko)))
+         for case, (ju, jo, ku, ko) in _PAPER_TEXT.items()}
+
+
+def printed_gain(gain) -> str:
+    """A printed gain as the paper prints it: "3.674" or "(2.7599, -422.398)"."""
+    return str(gain[0]) if len(gain) == 1 else "(" + ", ".join(map(str, gain)) + ")"
+
+
+def paper_cells(case) -> tuple[str, str, str, str]:
+    """The 'paper' cells of one case in Tables 2-5: (J uniform, J optimal, gain uniform, gain optimal)."""
+    j_u, j_o, k_u, k_o = PAPER[case]
+    return str(j_u), str(j_o), printed_gain(k_u), printed_gain(k_o)
+
+
 TABLE23_CASES = [(fb, n, 100.0) for fb in (THETA, BOTH) for n in (4, 6, 12)]
 TABLE45_CASES = [(fb, 4, q) for q in (50.0, 10.0) for fb in (THETA, BOTH)]
 
@@ -276,13 +318,13 @@ def _results_tables(results: dict, cases) -> tuple[str, str]:
     """(J table, gain table) for these cases: paper, ours (A), ours (B), relative differences."""
     j_rows, k_rows = [], []
     for fb, n, q in cases:
-        paper = PAPER[fb, n, q]
+        paper, cells = PAPER[fb, n, q], paper_cells((fb, n, q))
         for idx, shape in ((0, "uniform"), (1, "optimal")):
             ours = {reading: results[reading, fb, n, q].shape(idx == 1) for reading in READINGS}
             label = f"{_case_label(fb, n, q)}, {shape}"
-            j_rows.append([label, _g(paper[idx], 6), _g(ours["A"].J, 6), _rel(ours["A"].J, paper[idx]),
+            j_rows.append([label, cells[idx], _g(ours["A"].J, 6), _rel(ours["A"].J, paper[idx]),
                            _g(ours["B"].J, 6), _rel(ours["B"].J, paper[idx])])
-            k_rows.append([label, _gain(paper[2 + idx]), _gain(ours["A"].result.K), _rel_gain(ours["A"].result.K, paper[2 + idx]),
+            k_rows.append([label, cells[2 + idx], _gain(ours["A"].result.K), _rel_gain(ours["A"].result.K, paper[2 + idx]),
                            _gain(ours["B"].result.K), _rel_gain(ours["B"].result.K, paper[2 + idx])])
     head = ["case", "paper", "ours (A)", "A vs paper", "ours (B)", "B vs paper"]
     return _table(head, j_rows), _table(head, k_rows)
@@ -422,7 +464,7 @@ def main(out_dir: str | Path = "docs") -> Path:
     rows = []
     for key in ("eta", "kappa", "zeta", "mu", "c"):
         printed = PRINTED_CONSTANTS.get(key, consts_paper.mu if key == "mu" else None)
-        rows.append([key, _g(printed, 4) if key != "mu" else f"{printed:g} (not printed; M_p/M0)"]
+        rows.append([key, str(printed) if key != "mu" else f"{printed:g} (not printed; M_p/M0)"]
                     + [_g(d[key], 4) for d in derived.values()]
                     + [_rel(derived["M0 = 0.5 kg"][key], printed) if key != "mu" else "—"])
     add(_table(["constant", "printed", *[f"Table 1, {k}" for k in derived], "Table 1 (M0 = 0.5) vs printed"], rows))
@@ -488,10 +530,11 @@ def main(out_dir: str | Path = "docs") -> Path:
          "Beam.min_width_ratio = 0.25, max_width_ratio = 2.0 (relative widths)"],
         ["Table 1: E in 'kg/m²'", "a modulus is N/m²; E is not needed (D0 given)", "not used"],
         ["after eq (33): the closed-loop system 'given by Eq. (34)'", "eq (32)", "design.evaluate (stability check)"],
-        ["Tables 2 vs 4: J ≈ 65704 (Q = 100 I) but 2611 (Q = 50 I)",
+        [f"Tables 2 vs 4: J = {PAPER[THETA, 4, 100.0][0]} (Q = 100 I) but {PAPER[THETA, 4, 50.0][0]} (Q = 50 I), {{θ}}, n = 4",
          "impossible for any fixed model: J*(2Q) ≤ 2 J*(Q) (proof below); computed check in §3",
          "test/test_reproduction.py"],
-        ["Table 5: {θ}, Q = 50 I, uniform gain 2.7599", "the same digits as Table 3's uniform {θ, w} θ-gain at Q = 100 I: "
+        [f"Table 5: {{θ}}, Q = 50 I, uniform gain {PAPER[THETA, 4, 50.0][2][0]}",
+         f"the same digits as Table 3's uniform {{θ, w}} θ-gain at Q = 100 I ({PAPER[BOTH, 4, 100.0][2][0]}): "
          "probably copied", "—"],
     ]
     add(_table(["printed", "what is meant / consequence", "where in the code"], misprints))
@@ -499,7 +542,8 @@ def main(out_dir: str | Path = "docs") -> Path:
         "A_cᵀP + PA_c + 2Q + CᵀKᵀRKC = 0 and 2P_Q solves the same with 2CᵀKᵀRKC ⪰ CᵀKᵀRKC, so "
         "P_2Q ⪯ 2P_Q and J(K; 2Q) ≤ 2J(K; Q). Taking K = K*_Q: J*(2Q) ≤ J(K*_Q; 2Q) ≤ 2J*(Q). (Also "
         "J*(Q) ≤ J*(2Q), so J*/Q is non-increasing in Q.) The same holds after minimising over shapes. "
-        f"The paper has J/Q = {65704 / 100:.0f} at Q = 100 I and {2611.373 / 50:.1f} at Q = 50 I.\n")
+        f"The paper has J/Q = {PAPER[THETA, 4, 100.0][0] / 100:.0f} at Q = 100 I and "
+        f"{PAPER[THETA, 4, 50.0][0] / 50:.1f} at Q = 50 I ({{θ}}, n = 4).\n")
     add(f"FD refusal message (n = {fd_n}): `{fd_msg}`\n")
     add(f"FE refusal message (n = {fe_n}): `{fe_msg}`\n")
 
@@ -630,7 +674,7 @@ def main(out_dir: str | Path = "docs") -> Path:
         "Q = 50 I to 100 I and from 10 I to 50 I it grows by "
         + "; ".join(f"{a:.2f}, {b:.2f} ({name})" for name, (a, b) in scaling.items())
         + f", against √2 = {math.sqrt(2):.2f} and √5 = {math.sqrt(5):.2f} for a heavily damped rigid rotor "
-        "(K ∝ √Q). The paper's large negative tip gain (−422) is not reproduced: with this plant the tip "
+        f"(K ∝ √Q). The paper's large negative tip gain ({PAPER[BOTH, 4, 100.0][2][1]} on the uniform beam) is not reproduced: with this plant the tip "
         "deflection is barely felt at the hub and its optimal gain is small. Part of the gain difference may come "
         "from the paper's inconsistent input map (§1), which cannot be reproduced.\n")
 

@@ -67,3 +67,46 @@ def test_codesigned_cost_also_at_most_doubles(rig4):
     j = {q: codesign.codesign(rig4.with_design(q_scale=q), shape="gradient").solution.J for q in (50.0, 100.0)}
     assert j[50.0] <= j[100.0] * (1 + 1e-9) and j[100.0] <= 2 * j[50.0]
 
+
+
+# Tables 2-5 of the paper, typed again from the paper for this test (an independent transcription):
+# (feedback, n, Q) -> (J uniform, J optimal, gain uniform, gain optimal), each exactly as printed.
+_T, _TW = ("theta",), ("theta", "tip")
+PRINTED_TABLES_2_TO_5 = {
+    (_T, 4, 100.0): ("65704", "45957", "3.674", "3.686"),
+    (_T, 6, 100.0): ("65704", "45964", "3.674", "3.677"),
+    (_T, 12, 100.0): ("65704", "45956", "3.674", "3.675"),
+    (_TW, 4, 100.0): ("65424", "45862", "(2.7599, -422.398)", "(2.498, -337.071)"),
+    (_TW, 6, 100.0): ("65426", "45865", "(2.7599, -422.398)", "(2.539, -380.396)"),
+    (_TW, 12, 100.0): ("65423", "45863", "(2.7599, -422.398)", "(2.423, -378.554)"),
+    (_T, 4, 50.0): ("2611.373", "2540.470", "2.7599", "2.7303"),
+    (_TW, 4, 50.0): ("2174.499", "2098.374", "(2.279, -395.458)", "(2.096, -335.370)"),
+    (_T, 4, 10.0): ("679.856", "663.834", "1.659", "1.653"),
+    (_TW, 4, 10.0): ("630.266", "621.442", "(1.604, -167.576)", "(1.386, -166.142)"),
+}
+
+
+def test_paper_cells_quote_tables_2_to_5_verbatim():
+    assert set(reproduction.PAPER) == set(PRINTED_TABLES_2_TO_5)
+    for case, printed in PRINTED_TABLES_2_TO_5.items():
+        assert reproduction.paper_cells(case) == printed, case
+        # and the numbers used for the comparisons are those digits
+        j_u, j_o, k_u, k_o = reproduction.PAPER[case]
+        assert (j_u, j_o) == (float(printed[0]), float(printed[1]))
+        for gain, text in ((k_u, printed[2]), (k_o, printed[3])):
+            assert tuple(gain) == tuple(float(v) for v in text.strip("()").split(","))
+
+
+def test_printed_constants_render_as_printed():
+    assert {k: str(v) for k, v in reproduction.PRINTED_CONSTANTS.items()} == {
+        "eta": "0.022", "kappa": "0.000214", "zeta": "0.035", "c": "1.09"}
+    assert {k: f"{v}" for k, v in reproduction.PRINTED_WIDTH_LIMITS.items()} == {"max": "0.003175", "min": "0.003965"}
+    assert [str(reproduction.TABLE1[k]) for k in ("M0", "D0", "rho", "L")] == ["0.5", "0.44", "0.4436", "1.098"]
+
+
+def test_printed_value_keeps_its_digits_but_computes_as_a_float():
+    x = reproduction.Printed("-335.370")
+    assert (str(x), repr(x), f"{x}", f"({x})") == ("-335.370",) * 3 + ("(-335.370)",)
+    assert f"{x:.1f}" == "-335.4" and x == -335.37
+    derived = x / 10
+    assert type(derived) is float and str(derived) == "-33.537"
