@@ -25,6 +25,7 @@
     tip_timeout_s: 0.15
     frozen_encoder_timeout_s: 0.5       # unchanged reading while pushing >= 0.3 V one way: frozen sensor
     frozen_check_voltage_v: 0.3
+    resume_hold_s: 0.2                  # leaving the safe state takes this long with every rule satisfied
     check_rate_hz: 200.0                # gains must stabilise the loop sampled at this (slowest) encoder rate
     min_decay_rate_per_s: 0.05          # ... with every mode decaying at least this fast
     max_setpoint_rad: 3.14159           # a setpoint beyond +- this is rejected
@@ -41,6 +42,9 @@
     discretization: fd
     design_file: ""                     # '' = uniform beam
     physics_rate_hz: 500.0
+    lockstep: false                     # true: own /clock, step when the loop has answered (others use_sim_time)
+    paused: false                       # lockstep: hold simulated time
+    lockstep_timeout_s: 2.0             # lockstep: wall-clock wait for a step's answers before going on
     max_step_s: 0.1
     max_voltage_v: 12.0
     command_timeout_s: 0.1

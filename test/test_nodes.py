@@ -96,6 +96,7 @@ class ControllerBench:
     def __init__(self, rig, gain=None, **parameters):
         parameters.setdefault("watchdog_rate_hz", 1.0)  # so no watchdog 0 V comes between a sample and its command
         parameters.setdefault("frozen_encoder_timeout_s", 0.0)  # the probe repeats readings; tested on its own below
+        parameters.setdefault("resume_hold_s", 0.0)  # a sample's command at once; the hold is test_safety's
         overrides = [Parameter(k, value=v) for k, v in parameters.items()]
         self.rig = rig
         self.node = rig.add(Controller(context=rig.context, parameter_overrides=overrides))
@@ -484,16 +485,16 @@ def test_given_a_command_during_a_step_then_the_plant_holds_the_previous_voltage
     # Given: a plant at rest, stepped by hand (not spun), its clock started
     plant = Plant(context=rig.context, parameter_overrides=[Parameter("command_timeout_s", value=10.0)])
     try:
-        plant._step()
+        plant._wall_step()
         # When: 2 V arrives during the first step
         plant._on_voltage(Float64(data=2.0))
         time.sleep(0.005)
-        plant._step()
+        plant._wall_step()
         # Then: that step integrated the 0 V applied at its start; the 2 V drives the next one
-        assert not np.any(plant._x) and plant._applied_v == 2.0
+        assert not np.any(plant._arm.x) and plant._applied_v == 2.0
         time.sleep(0.005)
-        plant._step()
-        assert plant._C[0] @ plant._x > 0
+        plant._wall_step()
+        assert plant._arm.C[0] @ plant._arm.x > 0
     finally:
         plant.destroy_node()
 

@@ -32,7 +32,17 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
                          durability=DurabilityPolicy.VOLATILE)
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-DIAGNOSTICS_QOS = 10  # default profile
+# Latched per node (its last status), so a monitor that starts late, or a rig waiting on a node whose
+# simulated clock is paused, still sees it; volatile subscribers (rqt, the aggregator) match it too.
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /clock as rclpy's TimeSource subscribes to it
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+# lockstep handshake (tip_tracker/frame_done): every answer counts, none may be lost
+HANDSHAKE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
+FRAME_DETECTED = "detected"  # frame_id of a frame_done whose deflection was published
 
 RIG_PRESET = "rig"
 
@@ -85,7 +95,7 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 
 
 class Diagnostics:
-    """One DiagnosticStatus ``flexarm/<node>`` on /diagnostics, every ``period_s`` and on demand.
+    """One DiagnosticStatus ``flexarm/<node>`` on /diagnostics, every ``period_s`` of the node's clock and on demand.
 
     ``report()`` returns (level, message, {key: value}); values are sent as strings.
     """
@@ -142,8 +152,17 @@ def gain_to_msg(gain_si) -> Float64MultiArray:
 
 
 def gain_from_msg(msg: Float64MultiArray) -> np.ndarray:
-    """[K_theta, K_w] of a contract gain message; GainError naming what is wrong otherwise."""
+    """[K_theta, K_w] of a contract gain message; GainError naming what is wrong otherwise.
+
+    An empty layout (what ``ros2 topic pub`` users type, and ros2_control's forward command
+    controllers' convention) is accepted when ``data`` holds exactly the two gains.
+    """
     dims = msg.layout.dim
+    if not dims and msg.layout.data_offset == 0:
+        if len(msg.data) != len(OUTPUTS):
+            raise GainError(f"with an empty layout, data must hold {len(OUTPUTS)} numbers [K_theta V/rad, K_w V/m], "
+                            f"got {len(msg.data)}")
+        return check_finite_gain(msg.data)
     got = [(d.label, d.size) for d in dims]
     if got != list(GAIN_LAYOUT):
         raise GainError(f"layout dims must be {list(GAIN_LAYOUT)} (label, size), got {got}")

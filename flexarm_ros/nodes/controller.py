@@ -3,18 +3,20 @@
 A lifecycle node (the ROS convention for an actuator-facing node) that configures
 and activates itself unless ``autostart`` is false. See docs/interface.md.
 
-Safe state (0 V, with the reason in the log and the diagnostics): not active; no
-valid gain; the last encoder sample older than ``encoder_timeout_s``; the last tip
-deflection older than ``tip_timeout_s`` while K_w != 0; an encoder that reads the
-same count for ``frozen_encoder_timeout_s`` while the command has pushed one way
-with at least ``frozen_check_voltage_v`` all that time (a live hub must move:
-on the rig 0.3 V turns it by ~25 counts in 0.5 s), latched until the reading
-changes. Non-finite samples, and joint states without a joint named ``hub``, are
-ignored (and so go stale). A 50 Hz watchdog publishes the 0 V when samples stop.
+The safe-state rules (0 V with the reasons in the log and the diagnostics, and the
+hold before leaving it) are ``flexarm_ros.safety.SafetyMonitor``'s; this node feeds
+it the samples and asks it. Non-finite samples, and joint states without a joint
+named ``hub``, are ignored (and so go stale). A watchdog publishes the 0 V when
+samples stop. A tip deflection updates the command for the current encoder sample
+at once. Every command computed from a sample is echoed, stamped with that sample,
+on ``controller/command`` (what the lockstep plant waits for). All times are the
+node's clock: simulated time under ``use_sim_time``.
 
 A gain is taken only if the model's loop sampled at ``check_rate_hz`` decays at
-least at ``min_decay_rate_per_s`` (common.SampledLoop); a setpoint only if it is
-finite and within +-``max_setpoint_rad``. Otherwise the previous one is kept.
+least at ``min_decay_rate_per_s`` (common.SampledLoop); among several publishers of
+``controller/gain`` the newest valid message (source timestamp) wins. A setpoint is
+taken only if it is finite and within +-``max_setpoint_rad``. Otherwise the previous
+one is kept.
 """
 
 from __future__ import annotations
@@ -27,23 +29,22 @@ from geometry_msgs.msg import PointStamped
 from rclpy.duration import Duration
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
+from rclpy.time import Time
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
+from .. import safety
+from ..safety import NOT_ACTIVE, SafetyLimits, SafetyMonitor
 from . import common
 
 HUB_JOINT = "hub"
 FINAL_ZERO_ACK_S = 0.2  # how long the last 0 V waits to be acknowledged before the publisher goes
 LOG_THROTTLE_S = 2.0
-
-# reasons for the safe state (the diagnostics' `reason`; details go to the log)
-NOT_ACTIVE = "not active"
-NO_GAIN = "no valid gain"
-NO_ENCODER = "no encoder sample yet"
-ENCODER_STALE = "encoder sample stale"
-NO_TIP = "no tip deflection yet"
-TIP_STALE = "tip deflection stale"
-ENCODER_FROZEN = "encoder frozen"
+# latched, and deep enough that every publisher's latched gain reaches the callback (depth 1 kept only the
+# last one delivered: a bad gain latched by hand could hide the designer's good one from a restarted controller)
+GAIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class Controller(LifecycleNode):
@@ -61,18 +62,23 @@ class Controller(LifecycleNode):
         vmax = self._config.motor.max_voltage_v
         self._vmax = common.declare(self, "max_voltage_v", vmax, "saturation of the commanded voltage, V "
                                     "(at most the motor's rating)", range=(0.0, vmax))
-        self._encoder_timeout = common.declare(self, "encoder_timeout_s", 0.05, "an encoder sample older than "
-                                               "this, s, commands 0 V", range=(0.001, 1.0))
-        self._tip_timeout = common.declare(self, "tip_timeout_s", 0.15, "a tip deflection older than this, s, "
-                                           "commands 0 V when K_w != 0 (camera 30 Hz + 10 ms latency)",
-                                           range=(0.001, 2.0))
-        self._frozen_timeout = common.declare(
-            self, "frozen_encoder_timeout_s", 0.5, "an encoder reading unchanged this long, s, while the command "
-            "pushes one way with at least frozen_check_voltage_v, is a frozen sensor: 0 V (0 = never)",
-            range=(0.0, 10.0))
-        self._frozen_voltage = common.declare(
-            self, "frozen_check_voltage_v", 0.3, "command magnitude, V, under which the frozen-encoder check rests",
-            range=(0.0, vmax))
+        self._limits = SafetyLimits(
+            encoder_timeout_s=common.declare(self, "encoder_timeout_s", 0.05, "an encoder sample older than "
+                                             "this, s, commands 0 V", range=(0.001, 1.0)),
+            tip_timeout_s=common.declare(self, "tip_timeout_s", 0.15, "a tip deflection older than this, s, "
+                                         "commands 0 V when K_w != 0 (camera 30 Hz + 10 ms latency)",
+                                         range=(0.001, 2.0)),
+            frozen_encoder_timeout_s=common.declare(
+                self, "frozen_encoder_timeout_s", 0.5, "an encoder reading unchanged this long, s, while the "
+                "command pushes one way with at least frozen_check_voltage_v, is a frozen sensor: 0 V (0 = never)",
+                range=(0.0, 10.0)),
+            frozen_check_voltage_v=common.declare(
+                self, "frozen_check_voltage_v", 0.3, "command magnitude, V, under which the frozen-encoder check "
+                "rests", range=(0.0, vmax)),
+            resume_hold_s=common.declare(
+                self, "resume_hold_s", 0.2, "leaving the safe state takes this long with every rule satisfied, "
+                "s: no switching on and off at a sensor's timeout (0 = at once)", range=(0.0, 10.0)),
+        )
         common.declare(self, "check_rate_hz", 200.0, "a gain must stabilise the model's loop sampled at this "
                        "rate, Hz: the slowest encoder rate the controller is meant to run at", read_only=True,
                        range=(1.0, 100000.0))
@@ -92,7 +98,6 @@ class Controller(LifecycleNode):
         autostart = common.declare(self, "autostart", True, "configure and activate at start-up", read_only=True)
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
-        self._active = False
         self._loop = None
         self._pub = None
         self._entities = []
@@ -105,19 +110,15 @@ class Controller(LifecycleNode):
     # ------------------------------------------------------------------ state
 
     def _reset_state(self):
+        self._safety = SafetyMonitor(self._limits)
         self._gain = None  # (K_theta, K_w) floats, the last good gain
+        self._gain_source_ns = -1  # source timestamp of the message it came in (0: the parameters)
         self._k_theta = self._k_w = 0.0
         self._setpoint = 0.0
         self._theta = 0.0
         self._encoder_ns = None
         self._w = 0.0
-        self._tip_ns = None
-        self._moved_ns = None  # when the encoder reading last changed
-        self._push_ns = None  # since when the command has pushed one way with at least frozen_check_voltage_v
-        self._push_positive = True
-        self._frozen = False
-        self._reason = NOT_ACTIVE
-        self._running = False
+        self._decision = safety.Decision(safe=True, reasons=(NOT_ACTIVE,))
         self._commands = 0
         self._safe_commands = 0
         self._rejected_gains = 0
@@ -130,20 +131,17 @@ class Controller(LifecycleNode):
         self._rate_mark = (0, None)  # (commands, ns) at the last diagnostics report
         self._rate_hz = 0.0
 
-    # run-time parameters and the attribute each one sets
-    _LIVE_PARAMETERS = {
-        "max_voltage_v": "_vmax",
-        "encoder_timeout_s": "_encoder_timeout",
-        "tip_timeout_s": "_tip_timeout",
-        "frozen_encoder_timeout_s": "_frozen_timeout",
-        "frozen_check_voltage_v": "_frozen_voltage",
-        "max_setpoint_rad": "_max_setpoint",
-    }
+    # run-time parameters: the controller's own, and the safety limits
+    _LIVE_PARAMETERS = {"max_voltage_v": "_vmax", "max_setpoint_rad": "_max_setpoint"}
+    _LIVE_LIMITS = ("encoder_timeout_s", "tip_timeout_s", "frozen_encoder_timeout_s", "frozen_check_voltage_v",
+                    "resume_hold_s")
 
     def _on_parameters_set(self, parameters):
         for p in parameters:
             if p.name in self._LIVE_PARAMETERS:
                 setattr(self, self._LIVE_PARAMETERS[p.name], p.value)
+            elif p.name in self._LIVE_LIMITS:
+                setattr(self._limits, p.name, p.value)
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -159,31 +157,32 @@ class Controller(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._reset_state()
         self._pub = self.create_publisher(Float64, "motor/voltage", common.COMMAND_QOS)
+        self._echo_pub = self.create_publisher(JointState, "controller/command", common.COMMAND_QOS)
         self._msg = Float64()
+        self._echo = JointState(name=[HUB_JOINT, "tip"], position=[0.0, 0.0], effort=[0.0, 0.0])
+        self._diagnostics = common.Diagnostics(self, self._report)
         self._entities = [
             self.create_subscription(JointState, "hub/joint_states", self._on_encoder, common.SENSOR_QOS),
             self.create_subscription(PointStamped, "tip/deflection", self._on_tip, common.SENSOR_QOS),
             self.create_subscription(Float64, "controller/setpoint", self._on_setpoint, common.LATCHED_QOS),
-            self.create_subscription(Float64MultiArray, "controller/gain", self._on_gain, common.LATCHED_QOS),
+            self.create_subscription(Float64MultiArray, "controller/gain", self._on_gain, GAIN_QOS),
         ]
         self._watchdog = self.create_timer(1.0 / self.get_parameter("watchdog_rate_hz").value, self._on_watchdog)
-        self._diagnostics = common.Diagnostics(self, self._report)
         k_theta = self.get_parameter("gain_v_per_rad").value
         k_w = self.get_parameter("gain_v_per_m").value
         if math.isfinite(k_theta) or math.isfinite(k_w):
-            self._offer_gain([k_theta, 0.0 if math.isnan(k_w) else k_w], "parameters gain_v_per_rad/gain_v_per_m")
+            self._offer_gain([k_theta, 0.0 if math.isnan(k_w) else k_w], "parameters gain_v_per_rad/gain_v_per_m", 0)
         self._publish_zero()
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
-        self._active = True
-        self._reason = None
+        self._safety.active = True
         self.get_logger().info("active")
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
-        self._active = False
-        self._go_safe(NOT_ACTIVE, "deactivated")
+        self._safety.active = False
+        self._go_safe(self._safety.check(self._now_ns()))
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: State) -> TransitionCallbackReturn:
@@ -200,11 +199,11 @@ class Controller(LifecycleNode):
 
     def on_exit(self):
         """Called by main() before the node is destroyed: leave the motor at 0 V."""
-        self._active = False
+        self._safety.active = False
         self._publish_final_zero()
 
     def _teardown(self):
-        self._active = False
+        self._safety.active = False
         if self._pub is None:
             return
         self._publish_final_zero()
@@ -212,6 +211,7 @@ class Controller(LifecycleNode):
             self.destroy_subscription(sub)
         self.destroy_timer(self._watchdog)
         self._diagnostics.destroy()
+        self.destroy_publisher(self._echo_pub)
         self.destroy_publisher(self._pub)
         self._entities, self._pub, self._diagnostics = [], None, None
 
@@ -229,13 +229,10 @@ class Controller(LifecycleNode):
         if len(position) <= index or not math.isfinite(position[index]):
             self._ignored_encoder += 1
             return
-        stamp_ns = common.stamp_ns(msg.header.stamp)
-        if position[index] != self._theta or self._moved_ns is None:
-            self._moved_ns = stamp_ns
-            self._frozen = False
         self._theta = position[index]
-        self._encoder_ns = stamp_ns
-        self._command()
+        self._encoder_ns = common.stamp_ns(msg.header.stamp)
+        self._safety.encoder(self._theta, self._encoder_ns)
+        self._command(from_encoder=True)
 
     def _on_tip(self, msg: PointStamped):
         w = msg.point.y
@@ -243,7 +240,9 @@ class Controller(LifecycleNode):
             self._ignored_tip += 1
             return
         self._w = w
-        self._tip_ns = common.stamp_ns(msg.header.stamp)
+        self._safety.tip(common.stamp_ns(msg.header.stamp))
+        if self._encoder_ns is not None:
+            self._command(from_encoder=False)  # the fresh deflection acts at once, not a sample later
 
     def _on_setpoint(self, msg: Float64):
         if not math.isfinite(msg.data):
@@ -256,103 +255,89 @@ class Controller(LifecycleNode):
                                     f"rad; keeping {self._setpoint} rad")
             return
         self._setpoint = msg.data
+        self._diagnostics.publish()
 
-    def _on_gain(self, msg: Float64MultiArray):
+    def _on_gain(self, msg: Float64MultiArray, info=None):
+        source_ns = info["source_timestamp"] if info is not None else 0
         try:
             gain = common.gain_from_msg(msg)
         except common.GainError as err:
             self._reject_gain(str(err))
             return
-        self._offer_gain(gain, "controller/gain")
+        if source_ns < self._gain_source_ns:
+            self.get_logger().info(f"gain {gain.tolist()} on controller/gain is older than the one in force "
+                                   f"(source stamps): not taken")
+            return
+        self._offer_gain(gain, "controller/gain", source_ns)
 
-    def _offer_gain(self, values, source: str) -> bool:
+    def _offer_gain(self, values, source: str, source_ns: int) -> bool:
         try:
             gain = common.check_stabilising(self._loop, values)
         except common.GainError as err:
             self._reject_gain(f"{err} (from {source})")
             return False
         self._gain = (float(gain[0]), float(gain[1]))
+        self._gain_source_ns = source_ns
         self._k_theta, self._k_w = self._gain
+        self._safety.has_gain = True
+        self._safety.uses_tip = self._k_w != 0.0
         self.get_logger().info(f"gain accepted from {source}: K_theta={gain[0]:.6g} V/rad, K_w={gain[1]:.6g} V/m")
+        self._diagnostics.publish()
         return True
 
     def _reject_gain(self, reason: str):
         self._rejected_gains += 1
         kept = "none" if self._gain is None else f"[{self._gain[0]:.6g}, {self._gain[1]:.6g}]"
         self.get_logger().error(f"rejected gain: {reason}; keeping the last good gain {kept}")
+        self._diagnostics.publish()
 
     # ------------------------------------------------------------------ output
 
-    def _unsafe(self, now_ns: int):
-        """The first reason to command 0 V now, or None."""
-        reasons = self._all_unsafe(now_ns)
-        return reasons[0] if reasons else None
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
 
-    def _all_unsafe(self, now_ns: int) -> list:
-        """Every reason for 0 V that holds now."""
-        reasons = []
-        if not self._active:
-            reasons.append(NOT_ACTIVE)
-        if self._gain is None:
-            reasons.append(NO_GAIN)
-        if self._encoder_ns is None:
-            reasons.append(NO_ENCODER)
-        elif abs(now_ns - self._encoder_ns) > self._encoder_timeout * 1e9:
-            reasons.append(ENCODER_STALE)
-        if self._frozen:
-            reasons.append(ENCODER_FROZEN)
-        if self._k_w != 0.0:
-            if self._tip_ns is None:
-                reasons.append(NO_TIP)
-            elif abs(now_ns - self._tip_ns) > self._tip_timeout * 1e9:
-                reasons.append(TIP_STALE)
-        return reasons
-
-    def _command(self):
-        now_ns = self.get_clock().now().nanoseconds
-        reason = self._unsafe(now_ns)
-        if reason is not None:
-            self._go_safe(reason, self._detail(reason, now_ns))
-            return
+    def _command(self, from_encoder: bool):
+        # judged at the sample's own time at the earliest: in lockstep the sample may arrive before its /clock
+        now_ns = max(self._now_ns(), self._encoder_ns)
         v = -(self._k_theta * (self._theta - self._setpoint) + self._k_w * self._w)
-        if self._encoder_frozen(v, now_ns):
-            self._frozen = True
-            self._go_safe(ENCODER_FROZEN, self._detail(ENCODER_FROZEN, now_ns))
-            return
-        vmax = self._vmax
-        self._msg.data = vmax if v > vmax else (-vmax if v < -vmax else v)
-        self._pub.publish(self._msg)
-        self._latency_s[self._latency_i % self._latency_s.size] = (
-            self.get_clock().now().nanoseconds - self._encoder_ns) * 1e-9
-        self._latency_i += 1
-        self._commands += 1
-        if not self._running:
-            self._running = True
-            self._reason = None
-            self.get_logger().info("running: commanding from fresh samples")
-
-    def _encoder_frozen(self, v: float, now_ns: int) -> bool:
-        if abs(v) < self._frozen_voltage or self._frozen_timeout == 0.0:
-            self._push_ns = None
-            return False
-        if self._push_ns is None or (v > 0) != self._push_positive:
-            self._push_ns, self._push_positive = now_ns, v > 0
-        still_since = max(self._push_ns, self._moved_ns)
-        return now_ns - still_since > self._frozen_timeout * 1e9
+        decision = self._safety.decide(now_ns, v)
+        if decision.safe:
+            v = 0.0
+            self._go_safe(decision)
+        else:
+            vmax = self._vmax
+            v = vmax if v > vmax else (-vmax if v < -vmax else v)
+            self._msg.data = v
+            self._pub.publish(self._msg)
+            self._commands += from_encoder
+            if self._decision.safe:
+                self.get_logger().info("running: commanding from fresh samples")
+                self._decision = decision
+                self._diagnostics.publish()
+        echo = self._echo
+        echo.header.stamp = Time(nanoseconds=self._encoder_ns).to_msg()
+        echo.position = [self._theta, self._w]
+        echo.effort = [v, 0.0]
+        self._echo_pub.publish(echo)
+        if from_encoder and not decision.safe:
+            self._latency_s[self._latency_i % self._latency_s.size] = (self._now_ns() - self._encoder_ns) * 1e-9
+            self._latency_i += 1
 
     def _on_watchdog(self):
-        now_ns = self.get_clock().now().nanoseconds
-        reason = self._unsafe(now_ns)
-        if reason is not None:
-            self._go_safe(reason, self._detail(reason, now_ns))
+        decision = self._safety.check(self._now_ns())
+        if decision.safe and not (decision.reasons == (safety.RESUMING,)):
+            self._go_safe(decision)
 
-    def _go_safe(self, reason: str, detail: str):
+    def _go_safe(self, decision: safety.Decision):
         self._publish_zero()
         self._safe_commands += 1
-        if self._running or reason != self._reason:
-            self.get_logger().warning(f"commanding 0 V: {detail}")
-        self._running = False
-        self._reason = reason
+        changed = decision.reasons != self._decision.reasons
+        if changed and decision.reason != safety.RESUMING:
+            self.get_logger().warning(f"commanding 0 V: {self._detail(decision)}")
+        was_running = not self._decision.safe
+        self._decision = decision
+        if was_running:
+            self._diagnostics.publish()
 
     def _publish_zero(self):
         if self._pub is not None:
@@ -366,28 +351,38 @@ class Controller(LifecycleNode):
             if not self._pub.wait_for_all_acked(Duration(seconds=FINAL_ZERO_ACK_S)):
                 self.get_logger().warning(f"the last 0 V was not acknowledged within {FINAL_ZERO_ACK_S} s")
 
-    def _detail(self, reason: str, now_ns: int) -> str:
-        if reason == ENCODER_STALE:
-            return f"{reason} ({(now_ns - self._encoder_ns) * 1e-9:.3f} s old > encoder_timeout_s {self._encoder_timeout} s)"
-        if reason == ENCODER_FROZEN:
-            return (f"{reason} (reading {self._theta} rad unchanged for {(now_ns - self._moved_ns) * 1e-9:.3f} s "
-                    f"while commanding at least {self._frozen_voltage} V one way; latched until it changes)")
-        if reason == TIP_STALE:
-            return f"{reason} ({(now_ns - self._tip_ns) * 1e-9:.3f} s old > tip_timeout_s {self._tip_timeout} s)"
-        return reason
+    def _detail(self, decision: safety.Decision) -> str:
+        now_ns, mon, lim = self._now_ns(), self._safety, self._limits
+        parts = []
+        for reason in decision.reasons:
+            if reason == safety.ENCODER_STALE:
+                parts.append(f"{reason} ({(now_ns - mon.encoder_ns) * 1e-9:.3f} s old > encoder_timeout_s "
+                             f"{lim.encoder_timeout_s} s)")
+            elif reason == safety.ENCODER_FROZEN:
+                parts.append(f"{reason} (reading {mon.theta} rad unchanged for {(now_ns - mon.moved_ns) * 1e-9:.3f} "
+                             f"s while commanding at least {lim.frozen_check_voltage_v} V one way; latched until it "
+                             f"changes)")
+            elif reason == safety.TIP_STALE:
+                parts.append(f"{reason} ({(now_ns - mon.tip_ns) * 1e-9:.3f} s old > tip_timeout_s "
+                             f"{lim.tip_timeout_s} s)")
+            else:
+                parts.append(reason)
+        return "; ".join(parts)
 
     # ------------------------------------------------------------------ diagnostics
 
     def _report(self):
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self._now_ns()
         marked, mark_ns = self._rate_mark
         if mark_ns is not None and now_ns > mark_ns:
             self._rate_hz = (self._commands - marked) / ((now_ns - mark_ns) * 1e-9)
         self._rate_mark = (self._commands, now_ns)
         lat = self._latency_s[np.isfinite(self._latency_s)]
         median, p95 = (np.percentile(lat, [50, 95]) * 1e3) if lat.size else (math.nan, math.nan)
-        # state: the last command's decision; reason: all causes that hold now (else the decision's)
-        reason = None if self._running else ("; ".join(self._all_unsafe(now_ns)) or self._reason or NOT_ACTIVE)
+        # state: the last command's decision; reason: every rule broken now (else the decision's reasons)
+        reason = None
+        if self._decision.safe:
+            reason = "; ".join(self._safety.violations(now_ns) or self._decision.reasons)
         k = self._gain or (math.nan, math.nan)
         values = {
             "state": "safe" if reason else "running",

@@ -1,42 +1,44 @@
 """plant: the rig emulator. Integrates the arm's physical model exactly and plays its encoder and camera.
 
-Each physics step integrates x' = A x + B v exactly (zero-order hold, simulation.zoh)
-over the MEASURED wall-clock time since the last step (on a 10 us grid, whose
-exponentials are cached; the remainder carries over), so the emulated arm keeps
-real time when the machine stalls (steps longer than ``max_step_s`` are cut to it
-and counted as stalls: the arm then lags real time by the difference). The input
-over a step is the one applied at its START (held, as a motor driver holds it):
-the latest ``motor/voltage`` at the previous step, saturated to ``max_voltage_v``,
-0 V when none came for ``command_timeout_s``; a command that arrives during a step
-takes effect from the next one, never over time before it arrived. A non-finite
-command is a fresh command of 0 V (and is counted).
+Two clocks (parameter ``lockstep``; docs/interface.md):
 
-Outputs: ``hub/joint_states`` every step (quantised to the encoder counts, stamp =
-the step's time); ``plant/ground_truth`` every step; at the camera rate a frame of
-the marker rendered at the true tip deflection of that instant, published
-``latency_s`` (+ ``added_latency_s``) later with the capture stamp, with its
-``camera/camera_info``. Fault injection: see the parameters.
+* **lockstep** (simulated time, the ROS way): the plant owns the clock. It publishes
+  ``/clock`` and advances the physics by fixed steps of 1/``physics_rate_hz``, each
+  only when the loop has answered the last one (``flexarm_ros.lockstep``) or when
+  ``lockstep_timeout_s`` of wall-clock time has passed (counted, reported). The
+  other nodes run with ``use_sim_time``. The input over a step is the voltage of the
+  controller's echo (``controller/command``) answering the step's encoder sample.
+  Same config and seed: the same recording, bit for bit, as fast as the loop answers.
+* **wall clock** (hardware-in-the-loop timing): each step integrates over the
+  MEASURED time since the last one (steps longer than ``max_step_s`` are cut to it
+  and counted as stalls); the input is the latest ``motor/voltage``.
+
+Either way the input is held over the step (as a motor driver holds it), saturated
+to ``max_voltage_v``, 0 V when no command came for ``command_timeout_s``; a
+non-finite command is a fresh command of 0 V (counted). Outputs: ``hub/joint_states``
+every step (encoder counts, stamp = the step's time), ``plant/ground_truth`` every
+step, and at the camera rate a frame of the marker at the true tip deflection of
+that instant, published ``latency_s`` (+ ``added_latency_s``) later with the capture
+stamp, with its ``camera/camera_info``. Fault injection: see the parameters.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
+import time
 from functools import partial
 
 import numpy as np
+from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Header
 
-from .. import vision
-from ..simulation import zoh
+from ..emulation import STEP_GRID_NS, CameraSchedule, EmulatedArm
+from ..lockstep import CONTROLLER, TRACKER, Command, LockstepGate
 from . import common
-
-
-STEP_GRID_NS = 10_000  # physics steps are whole multiples of 10 us (ZOH cache key)
-ZOH_CACHE_SIZE = 1024
 
 
 class Plant(Node):
@@ -57,8 +59,16 @@ class Plant(Node):
                                      "arm takes ('' = uniform beam)", read_only=True)
         rate = common.declare(self, "physics_rate_hz", 500.0, "physics step and encoder rate, Hz",
                               read_only=True, range=(10.0, 5000.0))
-        self._max_step_s = common.declare(self, "max_step_s", 0.1, "a longer measured step is a stall and is "
-                                          "cut to this, s", read_only=True, range=(0.001, 1.0))
+        self._lockstep = common.declare(self, "lockstep", False, "own the clock: publish /clock and advance by "
+                                        "fixed steps when the loop has answered (the others use_sim_time); "
+                                        "false = wall-clock time", read_only=True)
+        self._paused = common.declare(self, "paused", False, "lockstep only: hold simulated time (e.g. until "
+                                      "every node is up)")
+        lockstep_timeout_s = common.declare(self, "lockstep_timeout_s", 2.0, "lockstep only: wall-clock time "
+                                            "to wait for the loop's answers to a step before going on (counted), s",
+                                            read_only=True, range=(0.001, 60.0))
+        self._max_step_s = common.declare(self, "max_step_s", 0.1, "wall clock only: a longer measured step is "
+                                          "a stall and is cut to this, s", read_only=True, range=(0.001, 1.0))
         vmax = config.motor.max_voltage_v
         self._vmax = common.declare(self, "max_voltage_v", vmax, "motor voltage saturation, V", range=(0.0, vmax))
         self._command_timeout_s = common.declare(self, "command_timeout_s", 0.1, "0 V when no command came for "
@@ -82,23 +92,13 @@ class Plant(Node):
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         model = common.arm_model_for(self, config, n, discretization, design_file)
-        self._A, self._B, self._C = model.physical.A, model.physical.B[:, 0], model.physical.C
-        m = self._A.shape[0] // 2
-        self._C_pos, self._m = self._C[:, :m], m  # velocities of the outputs: C_pos @ x[m:]
-        self._x = angle * model.state_scale * model.rigid_rotation_state()
-        self._zoh_cache: dict[int, tuple] = {}
-
-        self._count_rad = 2 * math.pi / config.encoder.counts_per_rev
-        cam = config.camera
-        self._camera = vision.CameraModel.from_config(cam, vision.marker_distance_m(config))
-        self._camera_period_ns = int(round(1e9 / cam.rate_hz))
-        self._camera_latency_s = cam.latency_s
-        self._rng = np.random.default_rng(seed)
+        self._arm = EmulatedArm(model, config, np.random.default_rng(seed), angle)
+        self._camera_latency_s = config.camera.latency_s
         self._info = self._camera_info()
-        self._frames = deque()  # (due_ns, stamp msg, image msg)
+        self._step_ticks = max(1, int(round(1e9 / rate)) // STEP_GRID_NS)  # the lockstep step, on the grid
 
         self._voltage = 0.0
-        self._command_ns = None
+        self._command_ns = None  # when the latest command came (this plant's time)
         self._applied_v = 0.0  # the input held over the current step (taken at its start)
         self._nonfinite_commands = 0
         self._stalls = 0
@@ -111,63 +111,107 @@ class Plant(Node):
         self._truth_pub = self.create_publisher(JointState, "plant/ground_truth", common.SENSOR_QOS)
         self._image_pub = self.create_publisher(Image, "camera/image_raw", common.SENSOR_QOS)
         self._info_pub = self.create_publisher(CameraInfo, "camera/camera_info", common.SENSOR_QOS)
-        self.create_subscription(Float64, "motor/voltage", self._on_voltage, common.COMMAND_QOS)
         self._encoder_msg = JointState(name=["hub"], position=[0.0])
         self._truth_msg = JointState(name=["hub", "tip"], position=[0.0, 0.0], velocity=[0.0, 0.0])
-        self._last_ns = self._next_frame_ns = None
-        self._timer = self.create_timer(1.0 / rate, self._step)
+        self._gate = None
+        if self._lockstep:
+            self._sim_ns = 0
+            self._clock_pub = self.create_publisher(Clock, "/clock", common.CLOCK_QOS)
+            answers = {
+                CONTROLLER: self.create_subscription(JointState, "controller/command", self._on_command,
+                                                     common.COMMAND_QOS),
+                TRACKER: self.create_subscription(Header, "tip_tracker/frame_done", self._on_frame_done,
+                                                  common.HANDSHAKE_QOS),
+            }
+            self.create_subscription(PointStamped, "tip/deflection", self._on_deflection, common.SENSOR_QOS)
+            self._gate = LockstepGate(lockstep_timeout_s, lambda peer: answers[peer].get_publisher_count() > 0)
+            self._camera_schedule = CameraSchedule(config.camera.rate_hz, 0)
+            self._started = False
+        else:
+            self.create_subscription(Float64, "motor/voltage", self._on_voltage, common.COMMAND_QOS)
+            self._last_ns = None
+            self._camera_schedule = None  # started by the first tick
+        self._timer = self.create_timer(1.0 / rate, self._on_tick)  # wall clock: this node does not use sim time
         self._diagnostics = common.Diagnostics(self, self._report)
         self.get_logger().info(
             f"emulating {config_file or common.RIG_PRESET} ({discretization}, n={n}"
-            f"{', widths of ' + design_file if design_file else ', uniform beam'}) at {rate:g} Hz")
+            f"{', widths of ' + design_file if design_file else ', uniform beam'}) at {rate:g} Hz, "
+            f"{'lockstep (simulated time, /clock)' if self._lockstep else 'wall-clock time'}")
 
     # ------------------------------------------------------------------ inputs
 
     def _on_voltage(self, msg: Float64):
-        if math.isfinite(msg.data):
-            self._voltage = msg.data
+        self._take_command(msg.data, self.get_clock().now().nanoseconds)
+
+    def _take_command(self, volts: float, now_ns: int):
+        if math.isfinite(volts):
+            self._voltage = volts
         else:  # a broken command stops the motor: never keep driving on the previous one
             self._voltage = 0.0
             self._nonfinite_commands += 1
-            self.get_logger().warning(f"non-finite motor/voltage {msg.data}: 0 V", throttle_duration_sec=5.0)
-        self._command_ns = self.get_clock().now().nanoseconds
+            self.get_logger().warning(f"non-finite motor command {volts}: 0 V", throttle_duration_sec=5.0)
+        self._command_ns = now_ns
+
+    def _on_command(self, msg: JointState):
+        if len(msg.effort) < 1 or len(msg.position) < 2:
+            return
+        self._gate.on_command(Command(common.stamp_ns(msg.header.stamp), msg.position[1], msg.effort[0]))
+        self._try_advance()
+
+    def _on_frame_done(self, msg: Header):
+        self._gate.on_frame_done(common.stamp_ns(msg.stamp), msg.frame_id == common.FRAME_DETECTED)
+        self._try_advance()
+
+    def _on_deflection(self, msg: PointStamped):
+        self._gate.on_deflection(common.stamp_ns(msg.header.stamp), msg.point.y)
+        self._try_advance()
 
     def _on_parameters_set(self, parameters):
         for p in parameters:
             if p.name in self._faults:
                 self._faults[p.name] = p.value
                 self.get_logger().warning(f"fault injection: {p.name} = {p.value}")
-            elif p.name == "max_voltage_v":
-                self._vmax = p.value
-            elif p.name == "command_timeout_s":
-                self._command_timeout_s = p.value
+            elif p.name in ("max_voltage_v", "command_timeout_s", "paused"):
+                setattr(self, {"max_voltage_v": "_vmax", "command_timeout_s": "_command_timeout_s",
+                               "paused": "_paused"}[p.name], p.value)
         if not self._faults["encoder_frozen"]:
             self._frozen_theta = None
 
-    # ------------------------------------------------------------------ physics
+    # ------------------------------------------------------------------ time
 
-    def _input_v(self, now_ns: int) -> float:
-        if self._command_ns is None or now_ns - self._command_ns > self._command_timeout_s * 1e9:
-            return 0.0
-        return min(max(self._voltage, -self._vmax), self._vmax)
+    def _on_tick(self):
+        if self._lockstep:
+            self._try_advance()
+        else:
+            self._wall_step()
 
-    def _discretised(self, ticks: int):
-        """The exact ZOH over ``ticks`` * STEP_GRID_NS, cached: a matrix exponential costs 0.3-3 ms here,
-        and measured steps fall on a few hundred grid values, so after a second the cache answers all."""
-        cached = self._zoh_cache.get(ticks)
-        if cached is None:
-            ad, bd = zoh(self._A, self._B[:, None], ticks * STEP_GRID_NS * 1e-9)
-            cached = (ad, bd[:, 0])
-            if len(self._zoh_cache) >= ZOH_CACHE_SIZE:
-                self._zoh_cache.pop(next(iter(self._zoh_cache)))
-            self._zoh_cache[ticks] = cached
-        return cached
+    def _try_advance(self):
+        """Lockstep: the next step once the loop has answered this one (or the wait timed out)."""
+        if self._paused:
+            return
+        ready, given_up = self._gate.ready(time.monotonic_ns())
+        if not ready:
+            return
+        if given_up:
+            self.get_logger().warning(f"lockstep: no answer within the timeout from {'; '.join(given_up)}; going on "
+                                      f"without it until it answers", throttle_duration_sec=5.0)
+        if not self._started:  # t = 0: the arm at rest, published once the run starts (the loop is up)
+            self._started = True
+            self._publish_step(self._sim_ns)
+            return
+        command = self._gate.command
+        if command is not None:
+            self._take_command(command.voltage_v, command.stamp_ns)
+        self._applied_v = self._input_v(self._sim_ns)
+        self._arm.advance(self._step_ticks, self._applied_v)
+        self._sim_ns += self._step_ticks * STEP_GRID_NS
+        self._publish_step(self._sim_ns)
 
-    def _step(self):
-        now = self.get_clock().now()
-        now_ns = now.nanoseconds
+    def _wall_step(self):
+        now_ns = self.get_clock().now().nanoseconds
         if self._last_ns is None:  # the first tick starts the clock (construction may be long before spinning)
-            self._last_ns = self._next_frame_ns = now_ns
+            self._last_ns = now_ns
+            self._camera_schedule = CameraSchedule(self._config.camera.rate_hz, now_ns)
             return
         ticks = (now_ns - self._last_ns) // STEP_GRID_NS  # the measured step, on a 10 us grid
         if ticks <= 0:
@@ -181,49 +225,58 @@ class Plant(Node):
                                       throttle_duration_sec=5.0)
             ticks = int(self._max_step_s * 1e9) // STEP_GRID_NS
             self._last_ns = now_ns
-        ad, bd = self._discretised(ticks)
-        self._x = ad @ self._x + bd * self._applied_v  # held since the step's start
+        self._arm.advance(ticks, self._applied_v)  # held since the step's start
         self._applied_v = self._input_v(now_ns)  # the latest command, for the next step
+        self._publish_step(self._last_ns)
+
+    def _input_v(self, now_ns: int) -> float:
+        if self._command_ns is None or now_ns - self._command_ns > self._command_timeout_s * 1e9:
+            return 0.0
+        return min(max(self._voltage, -self._vmax), self._vmax)
+
+    # ------------------------------------------------------------------ outputs
+
+    def _publish_step(self, t_ns: int):
+        """The samples of the instant ``t_ns`` the state refers to, and the frames due by then."""
+        stamp = Time(nanoseconds=t_ns).to_msg()
+        if self._lockstep:
+            self._clock_pub.publish(Clock(clock=stamp))
         self._steps += 1
-        theta, w = self._C @ self._x
-        stamp = Time(nanoseconds=self._last_ns, clock_type=now.clock_type).to_msg()  # the instant x refers to
-        self._publish_encoder(theta, stamp)
+        theta, w = self._arm.outputs()
+        sample_ns = self._publish_encoder(theta, stamp)
         truth = self._truth_msg
         truth.header.stamp = stamp
-        truth.position = [float(theta), float(w)]
-        truth.velocity = (self._C_pos @ self._x[self._m:]).tolist()
+        truth.position = [theta, w]
+        truth.velocity = self._arm.output_rates()
         self._truth_pub.publish(truth)
-        if now_ns >= self._next_frame_ns:
-            self._capture(now_ns, stamp, float(w))
-        while self._frames and self._frames[0][0] <= now_ns:
-            _, image, info = self._frames.popleft()
+        schedule = self._camera_schedule
+        if schedule.capture_due(t_ns) and not self._faults["camera_dropout"]:
+            latency_s = self._camera_latency_s + self._faults["added_latency_s"]
+            schedule.deliver_later(t_ns, latency_s, (t_ns, self._image_msg(stamp, w)))
+        frames = []
+        for capture_ns, (image, info) in schedule.delivered(t_ns):
             self._image_pub.publish(image)
             self._info_pub.publish(info)
             self._frames_published += 1
+            frames.append(capture_ns)
+        if self._gate is not None:
+            self._gate.begin_step(sample_ns, frames, time.monotonic_ns())
 
     def _publish_encoder(self, theta: float, stamp):
+        """Publish the encoder's reading; its stamp in ns, or None when the dropout fault publishes nothing."""
         if self._faults["encoder_dropout"]:
-            return
+            return None
         if self._faults["encoder_frozen"] and self._frozen_theta is not None:
             value = self._frozen_theta
         else:
-            noise = self._faults["added_encoder_noise_rad"]
-            if noise > 0:
-                theta = theta + noise * self._rng.standard_normal()
-            value = round(theta / self._count_rad) * self._count_rad
-            self._frozen_theta = value
+            value = self._frozen_theta = self._arm.encoder_reading(theta, self._faults["added_encoder_noise_rad"])
         self._encoder_msg.header.stamp = stamp
         self._encoder_msg.position = [value]
         self._encoder_pub.publish(self._encoder_msg)
+        return common.stamp_ns(stamp)
 
-    def _capture(self, now_ns: int, stamp, w: float):
-        self._next_frame_ns += self._camera_period_ns
-        if self._next_frame_ns <= now_ns:  # fell behind (a stall): resynchronise rather than burst
-            self._next_frame_ns = now_ns + self._camera_period_ns
-        if self._faults["camera_dropout"]:
-            return
-        noise = math.hypot(self._config.camera.noise_std, self._faults["added_camera_noise"])
-        frame = vision.render_marker(self._camera, w, noise, self._rng)
+    def _image_msg(self, stamp, w: float):
+        frame = self._arm.frame(w, self._faults["added_camera_noise"])
         image = Image(height=frame.shape[0], width=frame.shape[1], encoding="mono8", is_bigendian=0,
                       step=frame.shape[1])
         image.header.stamp = stamp
@@ -233,11 +286,10 @@ class Plant(Node):
         info.header = image.header
         info.height, info.width, info.distortion_model = self._info.height, self._info.width, "plumb_bob"
         info.d, info.k, info.r, info.p = self._info.d, self._info.k, self._info.r, self._info.p
-        latency_s = self._camera_latency_s + self._faults["added_latency_s"]
-        self._frames.append((now_ns + int(latency_s * 1e9), image, info))
+        return image, info
 
     def _camera_info(self) -> CameraInfo:
-        cam = self._camera
+        cam = self._arm.camera
         f, cx, cy = cam.focal_length_px, cam.cx_px, cam.cy_px
         info = CameraInfo(height=cam.height_px, width=cam.width_px, distortion_model="plumb_bob")
         info.d = [0.0] * 5
@@ -248,10 +300,15 @@ class Plant(Node):
 
     # ------------------------------------------------------------------ diagnostics
 
+    def _now_ns(self) -> int:
+        return self._sim_ns if self._lockstep else self.get_clock().now().nanoseconds
+
     def _report(self):
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self._now_ns()
         commanded = self._command_ns is not None and now_ns - self._command_ns <= self._command_timeout_s * 1e9
         values = {
+            "clock": "lockstep" if self._lockstep else "wall",
+            "time_s": now_ns * 1e-9,
             "steps": self._steps,
             "stalls": self._stalls,
             "longest_step_ms": self._longest_step_s * 1e3,
@@ -261,9 +318,17 @@ class Plant(Node):
             "nonfinite_commands": self._nonfinite_commands,
             **{k: v for k, v in self._faults.items()},
         }
+        if self._lockstep:
+            values.update({"paused": self._paused, "waiting_for": "; ".join(self._gate.missing()),
+                           "lockstep_timeouts_controller": self._gate.timeouts[CONTROLLER],
+                           "lockstep_timeouts_tip_tracker": self._gate.timeouts[TRACKER],
+                           "given_up_on": ", ".join(sorted(self._gate.given_up))})
         faults = [k for k, v in self._faults.items() if v]
         if faults:
             return common.WARN, "fault injection: " + ", ".join(faults), values
+        if self._lockstep and (self._gate.given_up or any(self._gate.timeouts.values())):
+            return common.WARN, f"lockstep timeouts {self._gate.timeouts}, not waiting for " \
+                                f"{sorted(self._gate.given_up) or 'anyone'}", values
         return common.OK, "emulating" if commanded else "emulating, no command (0 V)", values
 
 

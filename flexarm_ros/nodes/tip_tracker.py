@@ -4,7 +4,9 @@ Focal length and principal point from ``camera/camera_info`` (k[0], k[2], k[5]) 
 one with a positive focal length has arrived, else the config's camera. A wrong
 encoding, a truncated buffer or an image of another size gives no output, a
 diagnostic and a throttled log line naming the problem; so does no detection.
-Never a made-up value.
+Never a made-up value. Every frame is answered on ``tip_tracker/frame_done`` (stamp =
+the frame's, frame_id = ``detected`` or why not), after its deflection when there is
+one: the lockstep plant waits for it before advancing simulated time.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from functools import partial
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
 
 from .. import vision
 from . import common
@@ -44,6 +47,8 @@ class TipTracker(Node):
         self._last_frame_ok = False
 
         self._pub = self.create_publisher(PointStamped, "tip/deflection", common.SENSOR_QOS)
+        self._done_pub = self.create_publisher(Header, "tip_tracker/frame_done", common.HANDSHAKE_QOS)
+        self._done = Header()
         self.create_subscription(Image, "camera/image_raw", self._on_image, common.SENSOR_QOS)
         self.create_subscription(CameraInfo, "camera/camera_info", self._on_info, common.SENSOR_QOS)
         self._msg = PointStamped()
@@ -70,6 +75,12 @@ class TipTracker(Node):
                                f"{msg.width}x{msg.height} px")
 
     def _on_image(self, msg: Image):
+        self._done.stamp = msg.header.stamp
+        self._done.frame_id = self._track(msg)
+        self._done_pub.publish(self._done)
+
+    def _track(self, msg: Image) -> str:
+        """Publish the frame's deflection if the marker is found; the outcome (frame_done's frame_id)."""
         self._counts["frames"] += 1
         try:
             image = vision.image_from_buffer(msg.encoding, msg.height, msg.width, msg.step, msg.data)
@@ -77,12 +88,12 @@ class TipTracker(Node):
         except vision.ImageError as err:
             self._last_frame_ok = False
             self._fail("bad_images", f"image refused: {err}")
-            return
+            return "bad image"
         if found is None:
             self._previous_u = None
             self._last_frame_ok = False
             self._fail("no_detection", "no marker detected in the image")
-            return
+            return "no detection"
         self._previous_u = found.u_px
         self._last_w = found.deflection_m
         self._msg.header.stamp = msg.header.stamp
@@ -90,6 +101,7 @@ class TipTracker(Node):
         self._pub.publish(self._msg)
         self._counts["published"] += 1
         self._last_frame_ok = True
+        return common.FRAME_DETECTED
 
     def _fail(self, counter: str, problem: str):
         self._counts[counter] += 1
