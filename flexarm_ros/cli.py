@@ -127,7 +127,8 @@ def cmd_rig(args) -> int:
     from . import rig
 
     summary = rig.run(args.config, step_rad=args.step, duration_s=args.duration, out_dir=args.out,
-                      install_dir=args.install_dir, control_rate_hz=args.rate, design_file=args.design_file)
+                      install_dir=args.install_dir, control_rate_hz=args.rate, design_file=args.design_file,
+                      clock=args.clock)
     _print(summary, args.json)
     return 0
 
@@ -135,13 +136,18 @@ def cmd_rig(args) -> int:
 def cmd_demo(args) -> int:
     from . import rig
 
-    rig.demo(out_dir=args.out, config=args.config)
+    rig.demo(out_dir=args.out, config=args.config, clock=args.clock)
     return 0
 
 
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="flexarm", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def clock_option(sp):
+        sp.add_argument("--clock", choices=("sim", "wall"), default="sim",
+                        help="sim: lockstep simulated time, the plant owns /clock (deterministic; default); "
+                             "wall: real time, as a hardware-in-the-loop rig runs")
 
     def common(sp, design_options: bool):
         sp.add_argument("--config", default="rig", help="config file, or preset name (rig, paper)")
@@ -177,11 +183,13 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--design-file", dest="design_file", help="use this design record instead of designing")
     g.add_argument("--install-dir", dest="install_dir", help="colcon install dir whose executables to run")
     g.add_argument("--json", action="store_true")
+    clock_option(g)
     g.set_defaults(run=cmd_rig)
 
     e = sub.add_parser("demo", help="the main job: design, run the emulated closed loop, report")
     e.add_argument("--config", default="rig")
     e.add_argument("--out", default="results/demo")
+    clock_option(e)
     e.set_defaults(run=cmd_demo)
     return p
 

@@ -64,6 +64,7 @@ class LockstepGate:
         self._wait = _Wait()
         self._since_ns: Optional[int] = None
         self._tip_m: Optional[float] = None  # the newest deflection the tracker reported
+        self._tip_ns: Optional[int] = None  # and its capture stamp (it may arrive before its frame_done)
         self.command: Optional[Command] = None  # the echo for the current sample, if any
 
     def _waits_for(self, peer: str) -> bool:
@@ -94,12 +95,12 @@ class LockstepGate:
         self.given_up.discard(TRACKER)
         if capture_ns in self._wait.frames:
             self._wait.frames.discard(capture_ns)
-            if detected:
+            if detected and capture_ns != self._tip_ns:
                 self._wait.detections.add(capture_ns)
 
     def on_deflection(self, capture_ns: int, tip_m: float) -> None:
         self.given_up.discard(TRACKER)
-        self._tip_m = tip_m
+        self._tip_m, self._tip_ns = tip_m, capture_ns
         self._wait.detections.discard(capture_ns)
 
     # ------------------------------------------------------------------ deciding

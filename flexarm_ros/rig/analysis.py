@@ -41,6 +41,53 @@ def emulated_trajectory(data: dict, t0_ns: int) -> dict:
     }
 
 
+def lockstep_trajectory(data: dict) -> dict:
+    """A lockstep recording as one row per physics step: the truth and the voltage held over the step.
+
+    The voltage of step k is the controller's last echo stamped with sample k (it re-commands when a
+    deflection arrives); a step without an echo holds 0 V, as the plant then would after its timeout.
+    """
+    gt, cmd = data["gt"], data["cmd"]
+    if len(gt) < 10:
+        raise RigError(f"only {len(gt)} ground-truth samples recorded: is the plant publishing plant/ground_truth?")
+    gt = gt[np.argsort(gt[:, 0], kind="stable")]
+    stamps = gt[:, 0].astype(np.int64)
+    voltage = np.zeros(len(gt))
+    index = {s: i for i, s in enumerate(stamps)}
+    for stamp, v in zip(cmd[:, 0].astype(np.int64), cmd[:, 4]):  # in arrival order: the last echo wins
+        i = index.get(stamp)
+        if i is not None:
+            voltage[i] = v
+    t = stamps * 1e-9
+    return {"t": t, "theta": gt[:, 2], "tip": gt[:, 3], "voltage": voltage, "start_rad": 0.0,
+            "voltage_t": t, "voltage_v": voltage, "stamps_ns": stamps}
+
+
+def lockstep_agreement(traj: dict, replica, rate_hz: float) -> dict:
+    """Sample-by-sample difference of a lockstep recording from the one-process replica of the same loop.
+
+    Both run the same arithmetic on the same inputs, so they agree to the last bit unless a message was
+    lost or taken out of order; the bound allows rounding only (1e-9 of each signal's range).
+    """
+    n = min(len(traj["t"]), len(replica.t))
+    steps_expected = len(replica.t)
+    missing = int(steps_expected - len(traj["t"]))
+    rows = {}
+    for key, emu, off in (("theta_rad", traj["theta"], replica.theta), ("tip_m", traj["tip"], replica.tip),
+                          ("voltage_v", traj["voltage"], replica.voltage)):
+        diff = float(np.max(np.abs(emu[:n] - off[:n]))) if n else math.nan
+        scale = float(np.max(np.abs(off))) or 1.0
+        rows[key] = {"max_abs_difference": diff, "tolerance": 1e-9 * scale,
+                     "agrees": bool(math.isfinite(diff) and diff <= 1e-9 * scale)}
+    times_ok = n > 0 and np.allclose(traj["t"][:n], replica.t[:n], rtol=0, atol=0.5e-9)
+    return {"samples": rows, "steps_recorded": int(len(traj["t"])), "steps_expected": steps_expected,
+            "steps_missing": missing, "same_times": bool(times_ok),
+            "agrees": bool(missing == 0 and times_ok and all(r["agrees"] for r in rows.values())),
+            "why": "The replica (flexarm_ros.emulated_loop) runs the same arm, encoder, camera schedule and noise, "
+                   "tracker and safety rules in one process; in lockstep nothing else differs, so the bound is "
+                   "rounding only: a larger difference means a message was lost, late or taken out of order."}
+
+
 def safe_episodes(data: dict, diag_events, t0_ns: int) -> dict:
     """How often the controller fell back to 0 V during the record, and why (from its diagnostics)."""
     volt = data["volt"]
@@ -151,9 +198,10 @@ def compare(emulated: dict, offline: dict, tolerance: dict) -> dict:
 def save_recording(out_dir: Path, data: dict, traj: dict, t0_ns: int) -> dict:
     npz = out_dir / "recording.npz"
     np.savez_compressed(npz, t0_ns=t0_ns, ground_truth=data["gt"], encoder=data["enc"], tip=data["tip"],
-                        voltage=data["volt"],
+                        voltage=data["volt"], command=data["cmd"],
                         columns=np.array(["gt: stamp_ns recv_ns theta tip theta_dot tip_dot", "enc: stamp_ns recv_ns theta",
-                                          "tip: stamp_ns recv_ns w", "voltage: recv_ns v"]))
+                                          "tip: stamp_ns recv_ns w", "voltage: recv_ns v",
+                                          "command: sample_stamp_ns recv_ns theta w v"]))
     csv = out_dir / "step_response.csv"
     np.savetxt(csv, np.column_stack((traj["t"], traj["theta"], traj["tip"], traj["voltage"])), delimiter=",",
                header="t_s,theta_rad,tip_m,voltage_v", comments="", fmt="%.9g")

@@ -74,18 +74,25 @@ class Recorder:
         self.node = rclpy.create_node(name, context=self.context)
         self.lock = threading.RLock()  # wait_for() holds it while its predicate reads the recorder
         self.recording = False
-        self.gt, self.enc, self.tip, self.volt = [], [], [], []  # rows of floats, times in ns (ROS system clock)
+        # rows of floats, times in ns: stamps of the rig's clock (simulated in lockstep), receipt on the system clock
+        self.gt, self.enc, self.tip, self.volt, self.cmd = [], [], [], [], []
+        self.last_gt_ns = None  # stamp of the newest ground truth, recording or not: how far the rig's time is
         self.diag_events = []  # (recv_ns, name, level, message, values) for every status received
         self.controller: dict | None = None
+        self.plant: dict | None = None
         self.gain: list[float] | None = None
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)  # a lockstep plant outruns depth 5
+        diagnostics = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)  # each node's last status, latched
         n = self.node
-        n.create_subscription(JointState, "plant/ground_truth", self._on_gt, qos_profile_sensor_data)
-        n.create_subscription(JointState, "hub/joint_states", self._on_enc, qos_profile_sensor_data)
-        n.create_subscription(PointStamped, "tip/deflection", self._on_tip, qos_profile_sensor_data)
+        n.create_subscription(JointState, "plant/ground_truth", self._on_gt, deep)
+        n.create_subscription(JointState, "hub/joint_states", self._on_enc, deep)
+        n.create_subscription(PointStamped, "tip/deflection", self._on_tip, deep)
         n.create_subscription(Float64, "motor/voltage", self._on_volt, reliable)
-        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
+        n.create_subscription(JointState, "controller/command", self._on_cmd, reliable)
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, diagnostics)
         n.create_subscription(Float64MultiArray, "controller/gain", self._on_gain, latched)
         self.setpoint_pub = n.create_publisher(Float64, "controller/setpoint", latched)
         self._Float64 = Float64
@@ -97,6 +104,7 @@ class Recorder:
         return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
     def _on_gt(self, msg):
+        self.last_gt_ns = self._stamp_ns(msg.header)
         if not self.recording or len(msg.position) < 2:
             return
         idx = {n: i for i, n in enumerate(msg.name)}
@@ -121,6 +129,12 @@ class Recorder:
             with self.lock:
                 self.volt.append((now, msg.data))
 
+    def _on_cmd(self, msg):
+        if self.recording and len(msg.position) >= 2 and msg.effort:
+            with self.lock:
+                self.cmd.append((self._stamp_ns(msg.header), time.time_ns(), msg.position[0], msg.position[1],
+                                 msg.effort[0]))
+
     def _on_diag(self, msg):
         now = time.time_ns()
         with self.lock:
@@ -131,6 +145,8 @@ class Recorder:
                                          status.message, values))
                 if status.name.endswith("controller"):
                     self.controller = values
+                elif status.name.endswith("plant"):
+                    self.plant = values
 
     def _on_gain(self, msg):
         with self.lock:
@@ -181,14 +197,14 @@ class Recorder:
 
     def start_recording(self):
         with self.lock:
-            self.gt, self.enc, self.tip, self.volt = [], [], [], []
+            self.gt, self.enc, self.tip, self.volt, self.cmd = [], [], [], [], []
             self.recording = True
 
     def snapshot(self) -> dict:
         """The recording so far as arrays (rows as in ``save_recording``); recording goes on."""
         with self.lock:
             return {k: np.array(getattr(self, k), dtype=float).reshape(-1, w)
-                    for k, w in (("gt", 6), ("enc", 3), ("tip", 3), ("volt", 2))}
+                    for k, w in (("gt", 6), ("enc", 3), ("tip", 3), ("volt", 2), ("cmd", 5))}
 
     def stop_recording(self) -> dict:
         with self.lock:
@@ -202,6 +218,20 @@ class Recorder:
     def controller_events_since(self, since_ns: int) -> list:
         with self.lock:
             return [e for e in self.diag_events if e[0] >= since_ns and e[1].endswith("controller")]
+
+    def wired(self, wiring: dict) -> bool:
+        """Whether every topic has the named nodes among its publishers and subscribers (as discovered here).
+
+        ``wiring``: topic -> (publisher node names, subscriber node names).
+        """
+        node = self.node
+        for topic, (publishers, subscribers) in wiring.items():
+            name = topic if topic.startswith("/") else "/" + topic
+            pubs = {i.node_name for i in node.get_publishers_info_by_topic(name)}
+            subs = {i.node_name for i in node.get_subscriptions_info_by_topic(name)}
+            if not (set(publishers) <= pubs and set(subscribers) <= subs):
+                return False
+        return True
 
     def close(self):
         self.spinner.close()

@@ -46,13 +46,28 @@ def report(summary: dict) -> str:
     for k, r in summary["agreement"].items():
         lines.append(f"{k:28s} {fmt(r['emulated']):>12s} {fmt(r['offline']):>12s} {fmt(r['difference']):>12s} "
                      f"{fmt(r['tolerance']):>12s}  {'yes' if r['agrees'] else 'NO'}")
-    cc = summary["recorder_cross_check"]
+    if summary.get("clock") == "sim":
+        samples = summary["samples_agreement"]
+        worst = ", ".join(f"{k} {r['max_abs_difference']:.3g}" for k, r in samples["samples"].items())
+        timeouts = {k: v for k, v in summary["plant_diagnostics"].items() if k.startswith("lockstep_timeouts")}
+        lines += [
+            f"clock: lockstep (simulated time); {summary['duration_s']} s simulated in "
+            f"{fmt(summary['lockstep_wall_time_s'], unit=' s')} of wall time "
+            f"({fmt(summary['real_time_factor'], unit='x')} real time); plant timeouts {timeouts}",
+            f"sample by sample against the one-process replica: {samples['steps_recorded']} of "
+            f"{samples['steps_expected']} steps recorded, largest differences {worst}",
+        ]
+    else:
+        cc = summary["recorder_cross_check"]
+        lines += [
+            "clock: wall (real time)",
+            f"achieved control rate: {fmt(summary['achieved_control_rate_hz'], unit=' Hz')} (controller), "
+            f"{fmt(cc.get('command_rate_hz'), unit=' Hz')} (commands seen at the recorder)",
+            f"sensor-to-command latency: median {fmt(summary['latency_median_ms'], unit=' ms')}, p95 "
+            f"{fmt(summary['latency_p95_ms'], unit=' ms')} (controller); median "
+            f"{fmt(cc.get('latency_median_ms'), unit=' ms')} at the recorder (upper estimate)",
+        ]
     lines += [
-        f"achieved control rate: {fmt(summary['achieved_control_rate_hz'], unit=' Hz')} (controller), "
-        f"{fmt(cc.get('command_rate_hz'), unit=' Hz')} (commands seen at the recorder)",
-        f"sensor-to-command latency: median {fmt(summary['latency_median_ms'], unit=' ms')}, p95 "
-        f"{fmt(summary['latency_p95_ms'], unit=' ms')} (controller); median {fmt(cc.get('latency_median_ms'), unit=' ms')} "
-        f"at the recorder (upper estimate)",
         f"safe-state (0 V) commands during the record: {summary['safe_state_during_record']['zero_commands']} of "
         f"{summary['safe_state_during_record']['commands']} in {summary['safe_state_during_record']['episodes']} "
         f"episode(s) {summary['safe_state_during_record']['reasons_in_diagnostics'] or ''}",

@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import design_record
-from .analysis import agreement_tolerance, compare, emulated_trajectory, recorder_latency, safe_episodes, save_recording
+from ..parameters import resolve_config
+from .analysis import (METRIC_KEYS, agreement_tolerance, compare, emulated_trajectory, lockstep_agreement,
+                       lockstep_trajectory, recorder_latency, safe_episodes, save_recording)
 from .errors import RigError
 from .processes import (Child, _signal_group, choose_domain_id, default_install_dir, node_command, package_prefix,
                         ros_environment, stale_install, start_process, stop_processes)
@@ -26,6 +28,16 @@ from .report import plot, report
 from .shm import ShmGuard
 
 NODES = ("designer", "plant", "tip_tracker", "controller")  # start order: the gain is latched before the controller
+CLOCKS = ("sim", "wall")
+# lockstep: who must be wired to whom before simulated time starts (topic: publishers, subscribers)
+LOCKSTEP_WIRING = {
+    "hub/joint_states": ({"plant"}, {"controller"}),
+    "camera/image_raw": ({"plant"}, {"tip_tracker"}),
+    "tip/deflection": ({"tip_tracker"}, {"controller", "plant"}),
+    "tip_tracker/frame_done": ({"tip_tracker"}, {"plant"}),
+    "controller/command": ({"controller"}, {"plant"}),
+    "/clock": ({"plant"}, {"controller", "tip_tracker"}),
+}
 
 
 def _controller_running(rec: Recorder):
@@ -34,6 +46,12 @@ def _controller_running(rec: Recorder):
     if c and c.get("state") == "running" and k is not None and math.isfinite(k) and k != 0.0:
         return c
     return None
+
+
+def _has_setpoint(rec: Recorder, setpoint_rad: float):
+    c = rec.controller or {}
+    k, sp = _float(c.get("gain_v_per_rad")), _float(c.get("setpoint_rad"))
+    return k is not None and math.isfinite(k) and sp == setpoint_rad
 
 
 def _float(text):
@@ -51,6 +69,11 @@ class RigSettings:
     control_rate_hz: float = 200.0
     install_dir: str | None = None
     node_params: dict = field(default_factory=dict)  # per node name: extra ROS parameters
+    clock: str = "sim"  # "sim": lockstep, the plant owns /clock; "wall": real time, as on hardware
+
+    def __post_init__(self):
+        if self.clock not in CLOCKS:
+            raise RigError(f"clock must be one of {CLOCKS}, got {self.clock!r}")
 
 
 def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
@@ -68,6 +91,10 @@ def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
         params["plant"]["design_file"] = design  # and emulate the beam of that design (its widths)
         params["controller"]["design_file"] = design  # and judge gains on that beam
     params["designer"]["design_file"] = str((Path(out_dir) / "designer_design.json").resolve())  # a redesign's record
+    if settings.clock == "sim":  # the plant starts paused; Rig.run_lockstep starts simulated time
+        params["plant"].update(lockstep=True, paused=True)
+        for name in ("designer", "tip_tracker", "controller"):
+            params[name]["use_sim_time"] = True
     for name, extra in settings.node_params.items():
         params.setdefault(name, {}).update(extra)
     return params
@@ -98,6 +125,7 @@ class Rig:
         self.recorder: Recorder | None = None
         self.shm: ShmGuard | None = None
         self.stop_report: dict = {}
+        self.lockstep_wall_s: float | None = None  # wall time of the last run_lockstep's simulated record
 
     # ---- lifecycle
 
@@ -179,6 +207,29 @@ class Rig:
     def set_plant(self, **values):
         return self.recorder.set_parameters("plant", **values)
 
+    def run_lockstep(self, duration_s: float, setpoint_rad: float, timeout_s: float = 120.0) -> tuple[dict, int]:
+        """Lockstep: the setpoint in force from t = 0, then ``duration_s`` of simulated time; arrays and t0 = 0.
+
+        Simulated time starts (the plant unpaused) once the controller reports the gain and the setpoint and
+        every node is wired to its peers, so that the run does not depend on when each process came up.
+        """
+        rec = self.recorder
+        self.step(setpoint_rad)
+        rec.wait_for(lambda r: _has_setpoint(r, setpoint_rad), 60.0,
+                     f"the controller to report a gain and the setpoint {setpoint_rad} rad", alive=self.check_alive)
+        rec.wait_for(lambda r: r.wired(LOCKSTEP_WIRING), 60.0, "every node wired to its lockstep peers",
+                     alive=self.check_alive)
+        rec.start_recording()
+        started = time.monotonic()
+        self.set_plant(paused=False)
+        end_ns = int(round(duration_s * 1e9))
+        rec.wait_for(lambda r: r.last_gt_ns is not None and r.last_gt_ns >= end_ns, timeout_s,
+                     f"{duration_s} s of simulated time", alive=self.check_alive)
+        self.set_plant(paused=True)
+        self.lockstep_wall_s = time.monotonic() - started
+        data = rec.stop_recording()
+        return {k: v[v[:, 0] <= end_ns] for k, v in data.items() if k != "volt"} | {"volt": data["volt"]}, 0
+
     def record(self, duration_s: float, setpoint_rad: float | None = None) -> tuple[dict, int]:
         """Record for ``duration_s``, publishing the setpoint at the start when given; returns arrays and t0 [ns]."""
         rec = self.recorder
@@ -205,83 +256,82 @@ def design_from(config_name: str, out_path: Path):
 
 
 def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_dir="results/rig", install_dir=None,
-        control_rate_hz: float = 200.0, design_file=None) -> dict:
+        control_rate_hz: float = 200.0, design_file=None, clock: str = "sim") -> dict:
     """Design (unless ``design_file``), run the emulated rig, apply the step, compare with offline; summary.json.
 
-    ``install_dir``: a colcon install whose executables to run (default $FLEXARM_INSTALL_DIR; none: from source).
+    ``clock``: "sim" (lockstep: deterministic, compared sample by sample with the one-process replica of the
+    same loop) or "wall" (real time, as on hardware: compared with the ideal sampled loop within a bound for
+    what the real-time loop adds). ``install_dir``: a colcon install whose executables to run (default
+    $FLEXARM_INSTALL_DIR; none: from source).
     """
-    from .. import arm_model, design_record, simulation
-    from ..parameters import resolve_config
+    from .. import design_record
 
     started = time.time()
     install_dir = default_install_dir(install_dir)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    config = resolve_config(str(config_path))
     if design_file is None:
         design_file = out_dir / "design.json"
         design_from(str(config_path), design_file)
     design = design_record.load(design_file)
-    gain_si = np.asarray(design["gain_si"], dtype=float)
     settings = RigSettings(config=str(config_path), design_file=str(design_file), control_rate_hz=control_rate_hz,
-                           install_dir=install_dir)
+                           install_dir=install_dir, clock=clock)
     with Rig(settings, out_dir) as rig:
-        status = rig.wait_running()
-        data, t0 = rig.record(duration_s, setpoint_rad=step_rad)
+        if clock == "sim":
+            data, t0 = rig.run_lockstep(duration_s, step_rad)
+        else:
+            rig.wait_running()
+            data, t0 = rig.record(duration_s, setpoint_rad=step_rad)
         with rig.recorder.lock:
-            status = dict(rig.recorder.controller or status)
-        safe = safe_episodes(data, rig.recorder.diag_events, t0)
+            status = dict(rig.recorder.controller or {})
+            plant_status = dict(rig.recorder.plant or {})
+        commanded = {"volt": data["cmd"][:, [0, 4]]} if clock == "sim" else data  # sim: by the sample stamps
+        safe = safe_episodes(commanded, rig.recorder.diag_events, t0)
         commands = [c.cmd for c in rig.children.values()]
         domain = rig.domain_id
-    stop_report = rig.stop_report
-
-    traj = emulated_trajectory(data, t0)
-    emu = simulation.step_metrics(traj["t"], traj["theta"], traj["tip"], traj["voltage"], step_rad, traj["start_rad"])
-    emu = {**emu.as_dict(), "peak_voltage_v": float(np.max(np.abs(traj["voltage_v"]))) if len(traj["voltage_v"]) else 0.0}
-    d = config.design
-    model = arm_model.build(config, n=d.n_segments, discretization=d.discretization, widths=design["widths"])
-    offline_traj = simulation.simulate_step(model, gain_si, step_rad, duration_s, control_rate_hz, config.motor.max_voltage_v)
-    offline = simulation.step_metrics(offline_traj.t, offline_traj.theta, offline_traj.tip, offline_traj.voltage, step_rad)
-    cam_rate = config.camera.rate_hz if config.camera else control_rate_hz
-    offline_cam_traj = simulation.simulate_step(model, gain_si, step_rad, duration_s, cam_rate, config.motor.max_voltage_v)
-    offline_cam = simulation.step_metrics(offline_cam_traj.t, offline_cam_traj.theta, offline_cam_traj.tip,
-                                          offline_cam_traj.voltage, step_rad)
-    cross = recorder_latency(data)
-    ctrl_latency_ms = _float(status.get("latency_median_ms"))
-    latency_s = (ctrl_latency_ms if ctrl_latency_ms is not None else cross.get("latency_median_ms", 0.0)) * 1e-3
-    agreement = agreement_tolerance(config, gain_si, offline, offline_cam, step_rad, control_rate_hz, latency_s,
-                                    offline_traj)
-    rows = compare(emu, offline.as_dict(), agreement["tolerance"])
+        lockstep_wall_s = rig.lockstep_wall_s
+    compared = (_compare_lockstep if clock == "sim" else _compare_wall)(
+        resolve_config(str(config_path)), design, data, t0, step_rad, duration_s, control_rate_hz, status)
+    traj, offline_traj, rows = compared["traj"], compared["offline_traj"], compared["rows"]
     files = save_recording(out_dir, data, traj, t0)
     files["plot"] = str(plot(out_dir / "step_response.png", traj, offline_traj, step_rad,
-                             f"{step_rad:g} rad hub step: emulated rig vs offline, {control_rate_hz:g} Hz"))
+                             f"{step_rad:g} rad hub step: emulated rig vs offline, {control_rate_hz:g} Hz, "
+                             f"{'lockstep' if clock == 'sim' else 'wall clock'}"))
     files["design"] = str(design_file)
     files["logs"] = str(out_dir / "logs")
+    cross = recorder_latency(data) if clock == "wall" else {}
     summary = {
-        "format": "flexarm_ros/rig-summary/1",
+        "format": "flexarm_ros/rig-summary/2",
         "config": str(config_path),
+        "clock": clock,
         "step_rad": step_rad,
         "duration_s": duration_s,
         "control_rate_hz_nominal": control_rate_hz,
         "ros_domain_id": domain,
         "install_dir": str(install_dir) if install_dir else None,
         "commands": commands,
-        "gain_si": gain_si.tolist(),
-        "emulated": emu,
-        "offline": offline.as_dict(),
+        "gain_si": list(design["gain_si"]),
+        "emulated": compared["emulated"],
+        "offline": compared["offline"],
+        "offline_is": compared["offline_is"],
         "difference": {k: r["difference"] for k, r in rows.items()},
         "tolerance": {k: r["tolerance"] for k, r in rows.items()},
         "agreement": rows,
-        "agreement_why": agreement["why"],
-        "agrees_with_offline": all(r["agrees"] for r in rows.values()),
+        "agreement_why": compared["why"],
+        "samples_agreement": compared.get("samples_agreement"),
+        "agrees_with_offline": all(r["agrees"] for r in rows.values()) and compared.get("samples_ok", True),
         "achieved_control_rate_hz": _float(status.get("control_rate_hz")),
-        "latency_median_ms": ctrl_latency_ms,
-        "latency_p95_ms": _float(status.get("latency_p95_ms")),
+        # in simulated time a command takes no time: latency is a wall-clock figure only
+        "latency_median_ms": _float(status.get("latency_median_ms")) if clock == "wall" else None,
+        "latency_p95_ms": _float(status.get("latency_p95_ms")) if clock == "wall" else None,
+        "lockstep_wall_time_s": lockstep_wall_s,
+        "real_time_factor": duration_s / lockstep_wall_s if lockstep_wall_s else None,
         "controller_diagnostics": status,
+        "plant_diagnostics": plant_status,
         "recorder_cross_check": cross,
         "safe_state_during_record": safe,
         "samples": {k: int(len(v)) for k, v in data.items()},
-        "shutdown": stop_report,
+        "shutdown": rig.stop_report,
         "files": files,
         "wall_time_s": time.time() - started,
     }
@@ -290,7 +340,59 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
     return summary
 
 
-def demo(out_dir="results/demo", config="rig", install_dir=None) -> dict:
+def _model_of(config, design):
+    from .. import arm_model
+
+    d = config.design
+    return arm_model.build(config, n=d.n_segments, discretization=d.discretization, widths=design["widths"])
+
+
+def _compare_lockstep(config, design, data, t0, step_rad, duration_s, rate_hz, status) -> dict:
+    """Lockstep: against the one-process replica of the same loop, sample by sample and per metric."""
+    from .. import emulated_loop, simulation
+
+    traj = lockstep_trajectory(data)
+    replica = emulated_loop.simulate_lockstep(_model_of(config, design), config, design["gain_si"], step_rad,
+                                              duration_s, rate_hz)
+    samples = lockstep_agreement(traj, replica, rate_hz)
+    emu = simulation.step_metrics(traj["t"], traj["theta"], traj["tip"], traj["voltage"], step_rad).as_dict()
+    off = simulation.step_metrics(replica.t, replica.theta, replica.tip, replica.voltage, step_rad).as_dict()
+    # a figure of equal samples is equal; times move by whole steps, so half a step tells equal from not
+    tolerance = {k: (0.5 / rate_hz if k.endswith("_s") else 1e-9 * max(abs(off[k]), 1e-12)) for k in METRIC_KEYS}
+    rows = compare(emu, off, tolerance)
+    offline_traj = simulation.Trajectory(t=replica.t, theta=replica.theta, tip=replica.tip, voltage=replica.voltage)
+    return {"traj": traj, "offline_traj": offline_traj, "rows": rows, "emulated": emu, "offline": off,
+            "offline_is": "flexarm_ros.emulated_loop.simulate_lockstep: the same loop in one process",
+            "why": samples["why"] + " Per metric: times within half a physics step (one sample), others 1e-9 "
+                   "relative.", "samples_agreement": samples, "samples_ok": samples["agrees"]}
+
+
+def _compare_wall(config, design, data, t0, step_rad, duration_s, rate_hz, status) -> dict:
+    """Wall clock: against the ideal sampled loop, within a bound for what the real-time loop adds."""
+    from .. import simulation
+
+    gain_si = np.asarray(design["gain_si"], dtype=float)
+    traj = emulated_trajectory(data, t0)
+    emu = simulation.step_metrics(traj["t"], traj["theta"], traj["tip"], traj["voltage"], step_rad, traj["start_rad"])
+    emu = {**emu.as_dict(), "peak_voltage_v": float(np.max(np.abs(traj["voltage_v"]))) if len(traj["voltage_v"]) else 0.0}
+    model = _model_of(config, design)
+    vmax = config.motor.max_voltage_v
+    offline_traj = simulation.simulate_step(model, gain_si, step_rad, duration_s, rate_hz, vmax)
+    offline = simulation.step_metrics(offline_traj.t, offline_traj.theta, offline_traj.tip, offline_traj.voltage, step_rad)
+    cam_rate = config.camera.rate_hz if config.camera else rate_hz
+    offline_cam_traj = simulation.simulate_step(model, gain_si, step_rad, duration_s, cam_rate, vmax)
+    offline_cam = simulation.step_metrics(offline_cam_traj.t, offline_cam_traj.theta, offline_cam_traj.tip,
+                                          offline_cam_traj.voltage, step_rad)
+    cross = recorder_latency(data)
+    ctrl_latency_ms = _float(status.get("latency_median_ms"))
+    latency_s = (ctrl_latency_ms if ctrl_latency_ms is not None else cross.get("latency_median_ms", 0.0)) * 1e-3
+    agreement = agreement_tolerance(config, gain_si, offline, offline_cam, step_rad, rate_hz, latency_s, offline_traj)
+    rows = compare(emu, offline.as_dict(), agreement["tolerance"])
+    return {"traj": traj, "offline_traj": offline_traj, "rows": rows, "emulated": emu, "offline": offline.as_dict(),
+            "offline_is": "simulation.simulate_step: the ideal sampled loop", "why": agreement["why"]}
+
+
+def demo(out_dir="results/demo", config="rig", install_dir=None, clock: str = "sim") -> dict:
     """The main job: design the rig's controller, run the emulated rig as four processes, step, report.
 
     The nodes run from the colcon install at ``install_dir`` (default $FLEXARM_INSTALL_DIR, else ./install) as
@@ -307,6 +409,6 @@ def demo(out_dir="results/demo", config="rig", install_dir=None) -> dict:
     if why_not and package_prefix(install_dir) is not None:
         print(f"not using the colcon install {install_dir}: {why_not}; running the nodes from the source tree")
     summary = run(config, step_rad=0.5, duration_s=12.0, out_dir=out_dir, control_rate_hz=200.0,
-                  design_file=design_file, install_dir=None if why_not else install_dir)
+                  design_file=design_file, install_dir=None if why_not else install_dir, clock=clock)
     print(report(summary))
     return summary
