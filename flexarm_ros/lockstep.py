@@ -62,7 +62,7 @@ class LockstepGate:
         self.given_up: set[str] = set()
         self.timeouts = {CONTROLLER: 0, TRACKER: 0}
         self._wait = _Wait()
-        self._since_ns: Optional[int] = None
+        self.since_ns: Optional[int] = None  # wall time the current step's samples went out
         self._tip_m: Optional[float] = None  # the newest deflection the tracker reported
         self._tip_ns: Optional[int] = None  # and its capture stamp (it may arrive before its frame_done)
         self.command: Optional[Command] = None  # the echo for the current sample, if any
@@ -80,7 +80,7 @@ class LockstepGate:
             self._wait.sample_ns = sample_ns
         if self._waits_for(TRACKER):
             self._wait.frames = set(frame_ns)
-        self._since_ns = wall_ns
+        self.since_ns = wall_ns
 
     # ------------------------------------------------------------------ what came back
 
@@ -105,6 +105,13 @@ class LockstepGate:
 
     # ------------------------------------------------------------------ deciding
 
+    def awaited_sample(self) -> Optional[int]:
+        """The stamp of the encoder sample whose command is still awaited, or None."""
+        w = self._wait
+        if w.sample_ns is None or (self.command is not None and self.command.stamp_ns == w.sample_ns):
+            return None
+        return w.sample_ns
+
     def missing(self) -> list[str]:
         """What the step still waits for (empty: it may advance)."""
         w = self._wait
@@ -126,7 +133,7 @@ class LockstepGate:
         missing = self.missing()
         if not missing:
             return True, []
-        if self._since_ns is None or wall_ns - self._since_ns < self.timeout_ns:
+        if self.since_ns is None or wall_ns - self.since_ns < self.timeout_ns:
             return False, []
         for peer in {m.split(":", 1)[0] for m in missing}:
             self.timeouts[peer] += 1

@@ -262,6 +262,24 @@ def single_threaded_blas() -> int:
 # --------------------------------------------------------------------------- main()
 
 
+def _executor_for(node, context):
+    """EventsExecutor in simulated time, SingleThreadedExecutor on the wall clock.
+
+    In lockstep every physics step costs each node a wakeup, and SingleThreadedExecutor's wait-set rebuild
+    (~0.3-1 ms of Python per wakeup for a node with services) made 12 s of simulated time take 14 s. On the
+    wall clock the EventsExecutor's timers ran late here (200 Hz -> 169 Hz, gaps to 116 ms;
+    bench/bench_executor_timers.py), and there the plant's physics and the controller's watchdog are timers;
+    in lockstep the physics is driven by the answers and the watchdog by /clock.
+    """
+    simulated = node.get_parameter("use_sim_time").value or (
+        node.has_parameter("lockstep") and node.get_parameter("lockstep").value)
+    if simulated:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
 def run(factory: Callable[..., "rclpy.node.Node"], args=None) -> int:
     """Create the node in a context of its own, spin it until SIGINT/SIGTERM, then shut down cleanly.
 
@@ -279,10 +297,7 @@ def run(factory: Callable[..., "rclpy.node.Node"], args=None) -> int:
     code = 0
     try:
         node = factory(context=context)
-        # Not rclpy.experimental.EventsExecutor: ~0.1-0.2 ms less latency per sample, but its timers here
-        # run late (200 Hz -> 169 Hz, gaps to 116 ms; see docs/benchmarks.md), and the plant's physics and
-        # the controller's watchdog are timers.
-        executor = SingleThreadedExecutor(context=context)
+        executor = _executor_for(node, context)
         executor.add_node(node)
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)

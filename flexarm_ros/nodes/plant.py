@@ -41,6 +41,9 @@ from ..lockstep import CONTROLLER, TRACKER, Command, LockstepGate
 from . import common
 
 
+RESEND_NS = 100_000_000  # lockstep: an unanswered encoder sample is sent again after 0.1 s of wall time
+
+
 class Plant(Node):
     def __init__(self, **kwargs):
         super().__init__("plant", **kwargs)
@@ -64,6 +67,10 @@ class Plant(Node):
                                         "false = wall-clock time", read_only=True)
         self._paused = common.declare(self, "paused", False, "lockstep only: hold simulated time (e.g. until "
                                       "every node is up)")
+        clock_rate_hz = common.declare(self, "clock_rate_hz", 50.0, "lockstep only: /clock is published every "
+                                       "physics step that falls on this rate, Hz (every wakeup costs each node "
+                                       "~0.3 ms of CPU; samples carry their own stamps)", read_only=True,
+                                       range=(1.0, 5000.0))
         lockstep_timeout_s = common.declare(self, "lockstep_timeout_s", 2.0, "lockstep only: wall-clock time "
                                             "to wait for the loop's answers to a step before going on (counted), s",
                                             read_only=True, range=(0.001, 60.0))
@@ -96,6 +103,7 @@ class Plant(Node):
         self._camera_latency_s = config.camera.latency_s
         self._info = self._camera_info()
         self._step_ticks = max(1, int(round(1e9 / rate)) // STEP_GRID_NS)  # the lockstep step, on the grid
+        self._clock_every = max(1, int(round(rate / clock_rate_hz)))  # /clock on every n-th lockstep step
 
         self._voltage = 0.0
         self._command_ns = None  # when the latest command came (this plant's time)
@@ -114,6 +122,7 @@ class Plant(Node):
         self._encoder_msg = JointState(name=["hub"], position=[0.0])
         self._truth_msg = JointState(name=["hub", "tip"], position=[0.0, 0.0], velocity=[0.0, 0.0])
         self._gate = None
+        self._resent_ns = None
         if self._lockstep:
             self._sim_ns = 0
             self._clock_pub = self.create_publisher(Clock, "/clock", common.CLOCK_QOS)
@@ -182,8 +191,23 @@ class Plant(Node):
     def _on_tick(self):
         if self._lockstep:
             self._try_advance()
+            self._resend_unanswered()
         else:
             self._wall_step()
+
+    def _resend_unanswered(self):
+        """Publish the step's encoder sample again (same stamp and value) while its command is awaited.
+
+        A best-effort sample can be lost, above all the first one of a run, sent while the controller's
+        subscription may not have matched yet; the controller answers a repeated sample as the first.
+        """
+        wall_ns = time.monotonic_ns()
+        if self._paused or self._gate.awaited_sample() is None or wall_ns - self._gate.since_ns < RESEND_NS:
+            return
+        if self._resent_ns is None or wall_ns - self._resent_ns >= RESEND_NS:
+            self._resent_ns = wall_ns
+            self._clock_pub.publish(Clock(clock=self._encoder_msg.header.stamp))
+            self._encoder_pub.publish(self._encoder_msg)
 
     def _try_advance(self):
         """Lockstep: the next step once the loop has answered this one (or the wait timed out)."""
@@ -239,7 +263,7 @@ class Plant(Node):
     def _publish_step(self, t_ns: int):
         """The samples of the instant ``t_ns`` the state refers to, and the frames due by then."""
         stamp = Time(nanoseconds=t_ns).to_msg()
-        if self._lockstep:
+        if self._lockstep and self._steps % self._clock_every == 0:
             self._clock_pub.publish(Clock(clock=stamp))
         self._steps += 1
         theta, w = self._arm.outputs()
@@ -261,6 +285,7 @@ class Plant(Node):
             frames.append(capture_ns)
         if self._gate is not None:
             self._gate.begin_step(sample_ns, frames, time.monotonic_ns())
+            self._resent_ns = None
 
     def _publish_encoder(self, theta: float, stamp):
         """Publish the encoder's reading; its stamp in ns, or None when the dropout fault publishes nothing."""

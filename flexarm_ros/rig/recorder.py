@@ -62,7 +62,9 @@ class SpinThread:
 class Recorder:
     """An rclpy node in a Context of its own, spun in a background thread; records the rig's topics."""
 
-    def __init__(self, domain_id: int, name: str = "rig_recorder"):
+    def __init__(self, domain_id: int, name: str = "rig_recorder", raw_sensors: bool = True):
+        """``raw_sensors`` False: no encoder and motor/voltage rows (in lockstep the echoes hold both, and each
+        subscription costs this process a wakeup per physics step)."""
         import rclpy
         from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data)
         from diagnostic_msgs.msg import DiagnosticArray
@@ -88,9 +90,11 @@ class Recorder:
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)  # each node's last status, latched
         n = self.node
         n.create_subscription(JointState, "plant/ground_truth", self._on_gt, deep)
-        n.create_subscription(JointState, "hub/joint_states", self._on_enc, deep)
+        if raw_sensors:
+            n.create_subscription(JointState, "hub/joint_states", self._on_enc, deep)
         n.create_subscription(PointStamped, "tip/deflection", self._on_tip, deep)
-        n.create_subscription(Float64, "motor/voltage", self._on_volt, reliable)
+        if raw_sensors:
+            n.create_subscription(Float64, "motor/voltage", self._on_volt, reliable)
         n.create_subscription(JointState, "controller/command", self._on_cmd, reliable)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, diagnostics)
         n.create_subscription(Float64MultiArray, "controller/gain", self._on_gain, latched)

@@ -132,7 +132,7 @@ class Rig:
     def __enter__(self):
         self.shm = ShmGuard(pids=self._pids)
         try:
-            self.recorder = Recorder(self.domain_id)
+            self.recorder = Recorder(self.domain_id, raw_sensors=self.settings.clock == "wall")
             for name in self.nodes:
                 if name == "controller":
                     if "designer" in self.nodes:
