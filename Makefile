@@ -37,6 +37,7 @@ bench: colcon
 	$(BIN)/python bench/bench_design.py
 	$(BIN)/python bench/bench_tracker.py
 	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_latency.py
+	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_lockstep.py
 
 reproduce: venv
 	$(BIN)/flexarm reproduce

@@ -64,7 +64,7 @@ class LockstepGate:
         self._wait = _Wait()
         self.since_ns: Optional[int] = None  # wall time the current step's samples went out
         self._tip_m: Optional[float] = None  # the newest deflection the tracker reported
-        self._tip_ns: Optional[int] = None  # and its capture stamp (it may arrive before its frame_done)
+        self._tips_seen: set[int] = set()  # capture stamps of this step's deflections (they may precede frame_done)
         self.command: Optional[Command] = None  # the echo for the current sample, if any
 
     def _waits_for(self, peer: str) -> bool:
@@ -75,6 +75,7 @@ class LockstepGate:
     def begin_step(self, sample_ns: Optional[int], frame_ns: list[int], wall_ns: int) -> None:
         """The step's encoder sample (None: none published) and the frames delivered, published at ``wall_ns``."""
         self._wait = _Wait()
+        self._tips_seen = set()
         self.command = None
         if sample_ns is not None and self._waits_for(CONTROLLER):
             self._wait.sample_ns = sample_ns
@@ -95,15 +96,20 @@ class LockstepGate:
         self.given_up.discard(TRACKER)
         if capture_ns in self._wait.frames:
             self._wait.frames.discard(capture_ns)
-            if detected and capture_ns != self._tip_ns:
+            if detected and capture_ns not in self._tips_seen:
                 self._wait.detections.add(capture_ns)
 
     def on_deflection(self, capture_ns: int, tip_m: float) -> None:
         self.given_up.discard(TRACKER)
-        self._tip_m, self._tip_ns = tip_m, capture_ns
+        self._tip_m = tip_m
+        self._tips_seen.add(capture_ns)
         self._wait.detections.discard(capture_ns)
 
     # ------------------------------------------------------------------ deciding
+
+    def awaits_frame(self, capture_ns: int) -> bool:
+        """Whether the tracker's frame_done for the frame captured at ``capture_ns`` is still awaited."""
+        return capture_ns in self._wait.frames
 
     def awaited_sample(self) -> Optional[int]:
         """The stamp of the encoder sample whose command is still awaited, or None."""

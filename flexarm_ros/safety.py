@@ -5,11 +5,13 @@ nanoseconds of the node's clock, which is simulated time under ``use_sim_time``)
 and asks it, for every command, whether to send it or 0 V. Rules (docs/interface.md):
 
 * 0 V while not active, without a valid gain, without an encoder sample or with
-  one older than ``encoder_timeout_s``, and, while the tip gain is non-zero,
-  without a tip deflection or with one older than ``tip_timeout_s``;
+  one older than ``encoder_timeout_s``;
 * 0 V, latched until the reading changes, when the encoder has read the same
   count for ``frozen_encoder_timeout_s`` while the command pushed one way with at
-  least ``frozen_check_voltage_v`` all that time (a live hub must move);
+  least ``frozen_check_voltage_v`` all that time (a live hub must move; time at
+  0 V does not count);
+* 0 V, while the tip gain is non-zero, without a tip deflection or with one older
+  than ``tip_timeout_s``;
 * leaving the safe state takes ``resume_hold_s`` with every rule satisfied: a
   sensor that hovers at its timeout must not switch the motor on and off at
   several hertz (measured once after a tracker restart: 19 switches in 13 s).
@@ -140,11 +142,13 @@ class SafetyMonitor:
         if reasons:
             self.running = False
             self._clear_since_ns = None
+            self._push_ns = None  # 0 V goes out: time at 0 V is no push against a frozen encoder
             return Decision(safe=True, reasons=tuple(reasons))
         if not self.running:
             if self._clear_since_ns is None:
                 self._clear_since_ns = now_ns
             if now_ns - self._clear_since_ns < self.limits.resume_hold_s * NS_PER_S:
+                self._push_ns = None
                 return Decision(safe=True, reasons=(RESUMING,))
             self.running = True
         return Decision(safe=False, reasons=())

@@ -14,7 +14,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
@@ -384,59 +384,87 @@ def test_given_a_running_loop_then_diagnostics_report_rate_and_latency(rig):
 # --------------------------------------------------------------------------- plant
 
 
-def test_given_a_constant_voltage_then_the_plant_follows_the_exact_physics_and_plays_its_sensors(rig):
+class ControllerProbe:
+    """Plays the controller to a lockstep plant: answers every encoder sample with an echo of ``volts``."""
+
+    ECHO_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)  # the contract's, typed out
+
+    def __init__(self, rig, volts):
+        self.volts, self.answering, self.answered = volts, True, 0
+        self.echo = rig.probe.create_publisher(JointState, "controller/command", self.ECHO_QOS)
+        rig.probe.create_subscription(JointState, "hub/joint_states", self._on_sample, common.SENSOR_QOS)
+
+    def _on_sample(self, msg):
+        if self.answering:
+            echo = JointState(name=["hub", "tip"], position=[msg.position[0], 0.0], effort=[self.volts, 0.0])
+            echo.header.stamp = msg.header.stamp
+            self.echo.publish(echo)
+            self.answered += 1
+
+
+def _lockstep_plant(rig, **parameters):
     from flexarm_ros.nodes.plant import Plant
 
-    # a long command timeout: this process's single executor may starve the probe's command timer
-    plant = rig.add(Plant(context=rig.context, parameter_overrides=[Parameter("command_timeout_s", value=10.0)]))
+    overrides = [Parameter("lockstep", value=True), Parameter("physics_rate_hz", value=200.0)]
+    overrides += [Parameter(k, value=v) for k, v in parameters.items()]
+    return rig.add(Plant(context=rig.context, parameter_overrides=overrides))
+
+
+def _seconds(msg):
+    return common.stamp_ns(msg.header.stamp) * 1e-9
+
+
+def test_given_a_constant_voltage_in_lockstep_then_the_plant_follows_the_exact_physics_and_plays_its_sensors(rig):
+    from scipy.integrate import solve_ivp
+
+    # Given: a lockstep plant and a controller (the probe) answering every sample with 2 V from t = 0
+    plant = _lockstep_plant(rig, paused=True)
     truth = rig.listen(JointState, "plant/ground_truth", DEEP_QOS)
     encoder = rig.listen(JointState, "hub/joint_states", DEEP_QOS)
-    images = rig.listen(Image, "camera/image_raw")
-    infos = rig.listen(CameraInfo, "camera/camera_info")
-    volts = rig.probe.create_publisher(Float64, "motor/voltage", common.COMMAND_QOS)
-    rig.spin_until(lambda: len(truth) > 20 and volts.get_subscription_count(), 3.0)
-    assert all(m.position.tolist() == [0.0, 0.0] for _, m in truth)  # at rest before any command
-    stalls = plant._stalls
-    sent_s = rig.now().nanoseconds * 1e-9
-    volts.publish(Float64(data=2.0))
-    rig.spin_for(1.2)
-
-    def seconds(msg):
-        return common.stamp_ns(msg.header.stamp) * 1e-9
-
-    at_rest = [m for _, m in truth if not any(m.velocity)]
-    moving = [m for _, m in truth if any(m.velocity)]
-    assert plant._stalls == stalls, "a stall of > 0.1 s: the emulated arm lags real time, the comparison below fails"
-    # the input held since the last sample at rest, so the state is the exact ZOH solution from there;
-    # the step the command arrived in still integrated 0 V (it is held from the next step on, never applied
-    # over time before it came), so that last sample at rest is stamped after the command was sent
-    t0, last = seconds(at_rest[-1]), moving[-1]
-    assert t0 > sent_s
+    images = rig.listen(Image, "camera/image_raw", DEEP_QOS)
+    infos = rig.listen(CameraInfo, "camera/camera_info", DEEP_QOS)
+    probe = ControllerProbe(rig, 2.0)
+    assert rig.spin_until(lambda: probe.echo.get_subscription_count() and plant._encoder_pub.get_subscription_count()
+                          >= 2, 5.0)
+    # When: simulated time runs for 1.2 s
+    assert plant.set_parameters([Parameter("paused", value=False)])[0].successful
+    assert rig.spin_until(lambda: truth and _seconds(truth[-1][1]) >= 1.2, 30.0)
+    plant.set_parameters([Parameter("paused", value=True)])
+    # Then: fixed steps of 5 ms from t = 0, each sample answered (no timeout), every sample delivered
+    stamps = [_seconds(m) for _, m in truth]
+    np.testing.assert_allclose(stamps, np.arange(len(stamps)) * 0.005, atol=1e-12)
+    assert plant._gate.timeouts == {"controller": 0, "tip_tracker": 0}
+    # ... the state is x' = A x + B 2 V from rest, integrated here independently of the plant's ZOH
     ss = MODEL.physical
-    ad, bd = simulation.zoh(ss.A, ss.B, seconds(last) - t0)
-    x = bd[:, 0] * 2.0
+    last = truth[-1][1]
+    t_end = _seconds(last)
+    sol = solve_ivp(lambda t, x: ss.A @ x + ss.B[:, 0] * 2.0, (0.0, t_end), np.zeros(ss.A.shape[0]),
+                    method="DOP853", rtol=1e-11, atol=1e-14)
+    x = sol.y[:, -1]
     m = ss.A.shape[0] // 2
-    np.testing.assert_allclose(last.position, ss.C @ x, rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(last.velocity, ss.C[:, :m] @ x[m:], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(last.position, ss.C @ x, rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(last.velocity, ss.C[:, :m] @ x[m:], rtol=1e-6, atol=1e-10)
     # ... and the hub turns at about the motor's steady speed r K_m V / (R B_m + K_m K_b) (beam sways around it)
     motor = RIG.motor
     steady = motor.gear_ratio * motor.torque_constant_n_m_per_a * 2.0 / (
         motor.resistance_ohm * motor.friction_n_m_s_per_rad + motor.torque_constant_n_m_per_a * motor.back_emf_v_s_per_rad)
-    late = [msg.velocity[0] for msg in moving if seconds(msg) > seconds(last) - 0.5]
+    late = [msg.velocity[0] for _, msg in truth if _seconds(msg) > t_end - 0.5]
     assert np.mean(late) == pytest.approx(steady, rel=0.2)
 
     # the encoder: every step, quantised to 4096 counts, within half a count of the truth at the same stamp
     count = 2 * math.pi / RIG.encoder.counts_per_rev
-    by_stamp = {seconds(msg): msg.position[0] for _, msg in truth}
-    samples = [(seconds(msg), msg.position[0]) for _, msg in encoder]
-    assert len(samples) > 0.8 * len(truth)
-    for t, theta in samples[-50:]:
+    by_stamp = {_seconds(msg): msg.position[0] for _, msg in truth}
+    samples = [(_seconds(msg), msg.position[0]) for _, msg in encoder if _seconds(msg) in by_stamp]
+    assert len(samples) >= len(by_stamp) - 2  # (the last sample or two may still be on their way)
+    for t, theta in samples:
         assert theta / count == pytest.approx(round(theta / count), abs=1e-9)
         assert abs(theta - by_stamp[t]) <= count / 2 + 1e-12
 
-    # the camera: ~30 Hz, capture stamps, published after the 10 ms latency, marker at the true deflection
-    span = seconds(images[-1][1]) - seconds(images[0][1])
-    assert (len(images) - 1) / span == pytest.approx(RIG.camera.rate_hz, rel=0.3)  # frames skipped only after a stall (resynchronised, not burst)
+    # the camera: captured on the first step at or after each 1/30 s, stamped at capture, marker at the truth
+    expected = [math.ceil(j / 30.0 / 0.005 - 1e-9) * 0.005 for j in range(40)]
+    captured = [_seconds(msg) for _, msg in images]
+    assert len(captured) >= 30
+    np.testing.assert_allclose(captured, expected[:len(captured)], atol=1e-12)
     frame = images[-1][1]
     assert (frame.encoding, frame.width, frame.height, frame.step) == ("mono8", 640, 480, 640)
     info = infos[-1][1]
@@ -445,16 +473,35 @@ def test_given_a_constant_voltage_then_the_plant_follows_the_exact_physics_and_p
     camera = vision.CameraModel.from_config(RIG.camera, vision.marker_distance_m(RIG))
     seen = vision.track_marker(vision.image_from_buffer("mono8", 480, 640, 640, frame.data), camera)
     assert seen is not None
-    tip_at = {seconds(msg): msg.position[1] for _, msg in truth}
-    assert seen.deflection_m == pytest.approx(tip_at[seconds(frame)], abs=2e-4)
+    tip_at = {_seconds(msg): msg.position[1] for _, msg in truth}
+    assert seen.deflection_m == pytest.approx(tip_at[_seconds(frame)], abs=2e-4)
 
-    # fault injection at run time: encoder dropout stops the encoder, not the physics
-    assert plant.set_parameters([Parameter("encoder_dropout", value=True)])[0].successful
-    rig.spin_for(0.05)
-    n_encoder, n_truth = len(encoder), len(truth)
-    rig.spin_for(0.2)
-    assert len(encoder) == n_encoder and len(truth) > n_truth + 5
-    print(f"plant in process: {plant._steps} steps, {plant._stalls} stalls, longest {plant._longest_step_s:.4f} s")
+
+def test_given_a_stalled_controller_in_lockstep_then_the_plant_waits_then_times_out_and_says_so(rig):
+    # Given: a lockstep plant whose controller answers, then stops answering
+    plant = _lockstep_plant(rig, lockstep_timeout_s=0.5)
+    truth = rig.listen(JointState, "plant/ground_truth", DEEP_QOS)
+    probe = ControllerProbe(rig, 1.0)
+    assert rig.spin_until(lambda: truth and _seconds(truth[-1][1]) >= 0.2, 30.0)
+    probe.answering = False
+    # When: the plant has published a sample that is not answered
+    assert rig.spin_until(lambda: plant._gate.awaited_sample() is not None, 5.0)
+    held_at = plant._sim_ns
+    waited_from = time.monotonic()
+    # Then: simulated time holds for lockstep_timeout_s, then goes on, counted, reported, not waited for again
+    assert rig.spin_until(lambda: plant._sim_ns > held_at, 10.0)
+    assert time.monotonic() - waited_from >= 0.5 - 0.15  # the re-sent sample went unanswered too
+    assert plant._gate.timeouts["controller"] == 1 and "controller" in plant._gate.given_up
+    status = plant._diagnostics.publish()
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == common.WARN and "not waiting for ['controller']" in status.message
+    assert (values["lockstep_timeouts_controller"], values["given_up_on"]) == ("1", "controller")
+    # ... and the input falls to 0 V once the last command is older than command_timeout_s (simulated)
+    assert rig.spin_until(lambda: plant._sim_ns > held_at + 0.2e9, 10.0)
+    assert plant._applied_v == 0.0
+    # ... until the controller answers again: then it is waited for once more
+    probe.answering = True
+    assert rig.spin_until(lambda: "controller" not in plant._gate.given_up, 5.0)
 
 
 def test_given_a_frozen_encoder_fault_then_the_plant_repeats_the_last_value_with_fresh_stamps(rig):
@@ -679,9 +726,10 @@ def test_given_the_launch_file_then_it_parses_and_names_the_four_executables_and
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)]
     declared = {c.args[0].value: {k.arg: k.value.value for k in c.keywords if k.arg == "default_value"}
                 for c in calls if c.func.id == "DeclareLaunchArgument"}
-    assert declared == {"design": {"default_value": ""}, "namespace": {"default_value": ""}}
+    assert declared == {"design": {"default_value": ""}, "namespace": {"default_value": ""},
+                        "clock": {"default_value": "sim"}}
     used = {c.args[0].value for c in calls if c.func.id == "LaunchConfiguration"}
-    assert used == {"design", "namespace"}
+    assert used == {"design", "namespace", "clock"}
     # every Node is namespaced; the design reaches designer load_design and plant/controller design_file
     (node,) = [c for c in calls if c.func.id == "Node"]
     namespace = {k.arg: k.value for k in node.keywords}["namespace"]
@@ -689,6 +737,9 @@ def test_given_the_launch_file_then_it_parses_and_names_the_four_executables_and
     (mapping,) = [n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "DESIGN_PARAMETER"]
     assert ast.literal_eval(mapping) == {"designer": "load_design", "controller": "design_file",
                                          "plant": "design_file"}
+    (clock,) = [n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "CLOCK_PARAMETER"]
+    assert ast.literal_eval(clock) == {"designer": "use_sim_time", "controller": "use_sim_time",
+                                       "tip_tracker": "use_sim_time", "plant": "lockstep"}
 
 
 def test_given_the_rig_params_file_then_it_lists_every_node_parameter_at_its_default(tmp_path, monkeypatch):
@@ -739,3 +790,77 @@ def test_given_a_pushing_command_when_the_encoder_reading_freezes_then_zero_volt
     assert "encoder frozen" in bench.report()["reason"]
     assert all(v == 0.0 for v in bench.send_encoder(0.0))  # latched while the reading stays put
     assert pytest.approx(0.98) in bench.send_encoder(0.01)  # a changed reading clears it
+
+
+# --------------------------------------------------------------------------- gain message, echo, hold
+
+def test_given_a_gain_with_an_empty_layout_then_it_is_taken_and_a_contradicting_layout_is_not(rig):
+    # Given: a running loop, then what a `ros2 topic pub` user types: data only, no layout
+    bench = ControllerBench(rig, GOOD_GAIN)
+    bench.send_gain(Float64MultiArray(data=OTHER_GAIN))
+    # Then: taken (data holds exactly [K_theta, K_w])
+    assert bench.report()["rejected_gains"] == "0"
+    bench.send_tip(0.0)
+    assert pytest.approx(-0.25) in bench.send_encoder(0.25)  # -1.0 * 0.25
+    # ... but an empty layout with three numbers, or a layout of three outputs, is refused; the gain stays
+    for bad in (Float64MultiArray(data=[1.0, 0.0, 0.0]), _message([1.0, 0.0, 0.0], (("input", 1), ("output", 3)))):
+        with pytest.raises(common.GainError):
+            common.gain_from_msg(bad)
+        bench.send_gain(bad)
+    assert bench.report()["rejected_gains"] == "2"
+    bench.send_tip(0.0)
+    assert pytest.approx(-0.25) in bench.send_encoder(0.25)
+
+
+def test_given_a_good_and_a_bad_latched_gain_on_the_topic_then_a_late_controller_takes_the_good_one(rig):
+    # Given: two latched publishers on controller/gain, the designer's good gain and a bad one typed by hand
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    good = rig.probe.create_publisher(Float64MultiArray, "controller/gain", latched)
+    bad = rig.probe.create_publisher(Float64MultiArray, "controller/gain", latched)
+    good.publish(common.gain_to_msg(GOOD_GAIN))
+    bad.publish(common.gain_to_msg([-1.0, 0.0]))  # destabilising, and newer
+    # When: a controller starts late, several times over (the delivery order may differ)
+    for _ in range(3):
+        node = rig.add(Controller(context=rig.context))
+        # Then: it runs on the good gain whichever arrived last, and refused the bad one
+        assert rig.spin_until(lambda: node._gain is not None and node._rejected_gains == 1, 5.0)
+        assert node._gain == tuple(GOOD_GAIN)
+        rig.executor.remove_node(node)
+        rig.nodes.remove(node)
+        node.destroy_node()
+
+
+def test_given_a_sample_then_the_controller_echoes_its_command_stamped_with_that_sample(rig):
+    bench = ControllerBench(rig, GOOD_GAIN)
+    echoes = rig.listen(JointState, "controller/command", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    assert rig.spin_until(lambda: bench.node._echo_pub.get_subscription_count() >= 1, 3.0)
+    bench.send_tip(0.01)
+    bench.send_encoder(0.3)
+    assert rig.spin_until(lambda: echoes, 2.0)
+    echo = echoes[-1][1]
+    assert common.stamp_ns(echo.header.stamp) == bench.node._encoder_ns
+    assert list(echo.name) == ["hub", "tip"] and echo.position.tolist() == [0.3, 0.01]
+    assert echo.effort[0] == pytest.approx(-(2.0 * 0.3 - 4.0 * 0.01))
+
+
+def test_given_a_tip_that_hovers_at_its_timeout_then_the_controller_does_not_chatter(rig):
+    # Given: a running loop with the default 0.2 s resume hold and a short tip timeout
+    bench = ControllerBench(rig, GOOD_GAIN, resume_hold_s=0.2, tip_timeout_s=0.05)
+    bench.send_tip(0.0)
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:  # fresh samples for longer than the hold: running
+        bench.send_tip(0.0)
+        bench.send_encoder(0.1)
+    assert bench.report()["state"] == "running"
+    # When: the tip goes stale, then fresh again for less than the hold, several times
+    volts = []
+    for _ in range(4):
+        stale_until = time.monotonic() + 0.08
+        while time.monotonic() < stale_until:
+            volts += bench.send_encoder(0.1)
+        bench.send_tip(0.0)
+        volts += bench.send_encoder(0.1)  # fresh again, within the hold
+    # Then: once it dropped to 0 V, it stays at 0 V: no switching on and off
+    first_zero = volts.index(0.0)
+    assert all(v == 0.0 for v in volts[first_zero:])
+    assert "resuming" in bench.report()["reason"] or "stale" in bench.report()["reason"]

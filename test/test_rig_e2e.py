@@ -1,8 +1,11 @@
 """End-to-end: the rig's four nodes as separate processes over DDS, driven and watched by an in-test recorder.
 
-One rig (flexarm_ros.rig.Rig) serves the checks of this module, in order: it is
-started with the controller *late* (after the designer's gain is latched), then a
-hub step, then encoder, camera and tracker outages, each undone before the next.
+Lockstep (simulated time, the plant owns /clock): two runs of the same step, which
+must agree with each other and with the one-process replica of the loop sample by
+sample. Wall clock (as a hardware-in-the-loop rig runs): one rig
+(flexarm_ros.rig.Rig) serves the remaining checks, in order: it is started with the
+controller *late* (after the designer's gain is latched), then encoder, camera and
+tracker outages, each undone before the next.
 Every process runs with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID
 the rig chooses itself; teardown checks that no process and no Fast DDS shm file of
 the run is left. Set FLEXARM_INSTALL_DIR to run a colcon install's executables
@@ -94,11 +97,66 @@ def offline(design):
 
 
 @pytest.fixture(scope="module")
+def lockstep_runs(design, tmp_path_factory):
+    """Two lockstep runs of the same 0.5 rad step with the same design and seed: their summaries."""
+    path, _ = design
+    return [rig.run(CONFIG, step_rad=STEP_RAD, duration_s=RECORD_S, out_dir=tmp_path_factory.mktemp(f"lockstep{i}"),
+                    install_dir=INSTALL_DIR, control_rate_hz=RATE_HZ, design_file=path, clock="sim")
+            for i in range(2)]
+
+
+def _stamped_rows(summary):
+    """A lockstep recording without its receipt times (wall clock): the ground truth, and per sample the
+    controller's last echo (a sample re-sent after a stall is answered again, with the same values)."""
+    with np.load(summary["files"]["npz"]) as f:
+        truth, echoes = np.delete(f["ground_truth"], 1, axis=1), np.delete(f["command"], 1, axis=1)
+    last = {row[0]: row for row in echoes}  # in arrival order: the last echo of each sample wins
+    return truth, np.array([last[k] for k in sorted(last)])
+
+
+@pytest.mark.e2e
+def test_given_two_lockstep_runs_of_the_same_step_then_their_recordings_are_identical(lockstep_runs):
+    first, second = (_stamped_rows(s) for s in lockstep_runs)
+    for a, b, what in zip(first, second, ("ground truth", "controller echoes")):
+        assert a.shape == b.shape and a.shape[0] > RECORD_S * RATE_HZ, what
+        np.testing.assert_array_equal(a, b, err_msg=what)  # every sample equal, to the bit
+
+
+@pytest.mark.e2e
+def test_given_a_lockstep_run_then_it_matches_the_one_process_loop_sample_by_sample(lockstep_runs):
+    for summary in lockstep_runs:
+        samples = summary["samples_agreement"]
+        assert samples["steps_missing"] == 0 and samples["same_times"], samples
+        # the same arithmetic on the same inputs: rounding at most (0.5 rad, 45 mm and 0.5 V full scale)
+        bounds = {"theta_rad": 1e-12, "tip_m": 1e-13, "voltage_v": 1e-12}
+        assert set(samples["samples"]) == set(bounds)
+        for key, bound in bounds.items():
+            assert samples["samples"][key]["max_abs_difference"] <= bound, (key, samples["samples"][key])
+        timeouts = {k: v for k, v in summary["plant_diagnostics"].items() if k.startswith("lockstep_timeouts")}
+        assert set(timeouts.values()) == {"0"}, timeouts  # every step was answered: nothing given up on
+        assert summary["agrees_with_offline"]
+
+
+@pytest.mark.e2e
+def test_given_a_lockstep_step_then_it_settles_as_the_ideal_sampled_loop_predicts(lockstep_runs, offline):
+    # independent of the replica: the ideal loop (exact y, no camera, no encoder counts, no start-up hold)
+    got = lockstep_runs[0]["emulated"]
+    assert got["settling_time_s"] is not None, f"theta never settled within 2 % in {RECORD_S} s: {got}"
+    assert got["settling_time_s"] <= TIME_MARGIN * offline.settling_time_s + 0.3, (got, offline)
+    assert got["rise_time_s"] <= TIME_MARGIN * offline.rise_time_s + 0.3, (got, offline)
+    assert got["overshoot_percent"] <= offline.overshoot_percent + 2.0
+    assert abs(got["final_error_rad"]) <= 0.02 * STEP_RAD
+    assert got["residual_tip_vibration_m"] <= max(3 * offline.residual_tip_vibration_m, 1e-3), (got, offline)
+    assert got["peak_tip_m"] == pytest.approx(offline.peak_tip_m, rel=0.25)
+
+
+@pytest.fixture(scope="module")
 def running_rig(design, tmp_path_factory):
-    """The rig with the controller started late: 1 s after the designer's gain is latched."""
+    """The wall-clock rig with the controller started late: 1 s after the designer's gain is latched."""
     path, _ = design
     out = tmp_path_factory.mktemp("rig")
-    settings = rig.RigSettings(config=CONFIG, design_file=str(path), control_rate_hz=RATE_HZ, install_dir=INSTALL_DIR)
+    settings = rig.RigSettings(config=CONFIG, design_file=str(path), control_rate_hz=RATE_HZ, install_dir=INSTALL_DIR,
+                               clock="wall")
     the_rig = rig.Rig(settings, out, start_controller=False)
     with the_rig:
         time.sleep(1.0)  # the gain was published (and latched) before the controller exists
@@ -139,21 +197,6 @@ def test_late_starting_controller_gets_the_latched_gain(running_rig, design):
     assert float(status["gain_v_per_m"]) == pytest.approx(record["gain_si"][1], rel=1e-5)
 
 
-@pytest.mark.e2e
-def test_closed_loop_reaches_the_setpoint_and_damps_the_tip_within_the_predicted_times(running_rig, offline):
-    data, t0 = running_rig.record(RECORD_S, setpoint_rad=STEP_RAD)
-    traj = rig.emulated_trajectory(data, t0)
-    got = simulation.step_metrics(traj["t"], traj["theta"], traj["tip"], traj["voltage"], STEP_RAD, traj["start_rad"])
-    assert math.isfinite(got.settling_time_s), f"theta never settled within 2 % in {RECORD_S} s: {got}"
-    assert got.settling_time_s <= TIME_MARGIN * offline.settling_time_s + 0.3, (got, offline)
-    assert got.rise_time_s <= TIME_MARGIN * offline.rise_time_s + 0.3, (got, offline)
-    assert got.overshoot_percent <= offline.overshoot_percent + 2.0
-    assert abs(got.final_error_rad) <= 0.02 * STEP_RAD
-    # the tip is damped: its vibration over the last 20 % of the record is a few times the offline figure at most
-    assert got.residual_tip_vibration_m <= max(3 * offline.residual_tip_vibration_m, 1e-3), (got, offline)
-    assert got.peak_tip_m == pytest.approx(offline.peak_tip_m, rel=0.25)
-
-
 def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     """Start an outage, check 0 V within ``timeout_s`` of the last sample (+ slack) and only 0 V, end it, check resume.
 
@@ -177,8 +220,13 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     sensor = data[sensor_rows]
     last_sample_ns = sensor[sensor[:, 0] <= first_zero, 0].max()  # stamps: what the controller judges age by
     assert not np.any(sensor[:, 1] > first_zero + 50_000_000), f"{sensor_rows} samples still arriving in the outage"
-    assert (first_zero - last_sample_ns) * 1e-9 <= timeout_s + SLACK_S, (
-        f"0 V came {(first_zero - last_sample_ns) * 1e-9:.3f} s after the last sample; timeout {timeout_s} s")
+    if sensor_rows == "enc":  # no sample, no echo: the watchdog's 0 V, on time within this machine's slack
+        assert (first_zero - last_sample_ns) * 1e-9 <= timeout_s + SLACK_S, (
+            f"0 V came {(first_zero - last_sample_ns) * 1e-9:.3f} s after the last sample; timeout {timeout_s} s")
+    else:  # the rule itself, whatever the scheduling: no command from an encoder sample when the tip was too old
+        echoes = data["cmd"]
+        late = echoes[(echoes[:, 0] > last_sample_ns + timeout_s * 1e9) & (echoes[:, 4] != 0.0)]
+        assert late.size == 0, f"{len(late)} non-zero commands from samples > {timeout_s} s after the last tip"
     after = data["volt"][data["volt"][:, 0] > first_zero + 50_000_000]
     assert after.size and np.all(after[:, 1] == 0.0), "non-zero commands during the outage"
     events = the_rig.recorder.controller_events_since(t_start)

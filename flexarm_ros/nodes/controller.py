@@ -157,7 +157,7 @@ class Controller(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._reset_state()
         self._pub = self.create_publisher(Float64, "motor/voltage", common.COMMAND_QOS)
-        self._echo_pub = self.create_publisher(JointState, "controller/command", common.COMMAND_QOS)
+        self._echo_pub = self.create_publisher(JointState, "controller/command", common.ECHO_QOS)
         self._msg = Float64()
         self._echo = JointState(name=[HUB_JOINT, "tip"], position=[0.0, 0.0], effort=[0.0, 0.0])
         self._diagnostics = common.Diagnostics(self, self._report)

@@ -123,12 +123,14 @@ class Plant(Node):
         self._truth_msg = JointState(name=["hub", "tip"], position=[0.0, 0.0], velocity=[0.0, 0.0])
         self._gate = None
         self._resent_ns = None
+        self._delivered = []  # the frames published at the current step: (capture_ns, (image, info))
+        self._newest_frames = []  # those of the last step that published any
         if self._lockstep:
             self._sim_ns = 0
             self._clock_pub = self.create_publisher(Clock, "/clock", common.CLOCK_QOS)
             answers = {
                 CONTROLLER: self.create_subscription(JointState, "controller/command", self._on_command,
-                                                     common.COMMAND_QOS),
+                                                     common.ECHO_QOS),
                 TRACKER: self.create_subscription(Header, "tip_tracker/frame_done", self._on_frame_done,
                                                   common.HANDSHAKE_QOS),
             }
@@ -199,15 +201,23 @@ class Plant(Node):
         """Publish the step's encoder sample again (same stamp and value) while its command is awaited.
 
         A best-effort sample can be lost, above all the first one of a run, sent while the controller's
-        subscription may not have matched yet; the controller answers a repeated sample as the first.
+        subscription may not have matched yet; the controller answers a repeated sample as the first. So
+        are the frames whose answers are still awaited (the tracker measures a repeat alike).
         """
         wall_ns = time.monotonic_ns()
-        if self._paused or self._gate.awaited_sample() is None or wall_ns - self._gate.since_ns < RESEND_NS:
+        if self._paused or not self._gate.missing() or wall_ns - self._gate.since_ns < RESEND_NS:
             return
         if self._resent_ns is None or wall_ns - self._resent_ns >= RESEND_NS:
             self._resent_ns = wall_ns
             self._clock_pub.publish(Clock(clock=self._encoder_msg.header.stamp))
-            self._encoder_pub.publish(self._encoder_msg)
+            if self._gate.awaited_sample() is not None:
+                self._encoder_pub.publish(self._encoder_msg)
+            # the frames still awaited, or, when only a command using the newest deflection is missing (the
+            # controller may have matched the tracker too late for it), the newest frames, measured again
+            frames = [f for f in self._delivered if self._gate.awaits_frame(f[0])] or self._newest_frames
+            for _, (image, info) in frames:
+                self._image_pub.publish(image)
+                self._info_pub.publish(info)
 
     def _try_advance(self):
         """Lockstep: the next step once the loop has answered this one (or the wait timed out)."""
@@ -278,7 +288,9 @@ class Plant(Node):
             latency_s = self._camera_latency_s + self._faults["added_latency_s"]
             schedule.deliver_later(t_ns, latency_s, (t_ns, self._image_msg(stamp, w)))
         frames = []
-        for capture_ns, (image, info) in schedule.delivered(t_ns):
+        self._delivered = schedule.delivered(t_ns)
+        self._newest_frames = self._delivered or self._newest_frames
+        for capture_ns, (image, info) in self._delivered:
             self._image_pub.publish(image)
             self._info_pub.publish(info)
             self._frames_published += 1

@@ -79,6 +79,7 @@ class Recorder:
         # rows of floats, times in ns: stamps of the rig's clock (simulated in lockstep), receipt on the system clock
         self.gt, self.enc, self.tip, self.volt, self.cmd = [], [], [], [], []
         self.last_gt_ns = None  # stamp of the newest ground truth, recording or not: how far the rig's time is
+        self.last_cmd_ns = None  # stamp of the newest controller echo
         self.diag_events = []  # (recv_ns, name, level, message, values) for every status received
         self.controller: dict | None = None
         self.plant: dict | None = None
@@ -95,7 +96,8 @@ class Recorder:
         n.create_subscription(PointStamped, "tip/deflection", self._on_tip, deep)
         if raw_sensors:
             n.create_subscription(Float64, "motor/voltage", self._on_volt, reliable)
-        n.create_subscription(JointState, "controller/command", self._on_cmd, reliable)
+        echoes = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        n.create_subscription(JointState, "controller/command", self._on_cmd, echoes)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, diagnostics)
         n.create_subscription(Float64MultiArray, "controller/gain", self._on_gain, latched)
         self.setpoint_pub = n.create_publisher(Float64, "controller/setpoint", latched)
@@ -134,6 +136,7 @@ class Recorder:
                 self.volt.append((now, msg.data))
 
     def _on_cmd(self, msg):
+        self.last_cmd_ns = self._stamp_ns(msg.header)
         if self.recording and len(msg.position) >= 2 and msg.effort:
             with self.lock:
                 self.cmd.append((self._stamp_ns(msg.header), time.time_ns(), msg.position[0], msg.position[1],

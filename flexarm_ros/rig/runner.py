@@ -223,9 +223,12 @@ class Rig:
         started = time.monotonic()
         self.set_plant(paused=False)
         end_ns = int(round(duration_s * 1e9))
-        rec.wait_for(lambda r: r.last_gt_ns is not None and r.last_gt_ns >= end_ns, timeout_s,
+        rec.wait_for(lambda r: r.last_gt_ns is not None and r.last_gt_ns > end_ns, timeout_s,
                      f"{duration_s} s of simulated time", alive=self.check_alive)
         self.set_plant(paused=True)
+        # the recorder may lag the loop: an echo stamped past the end means it has every earlier one (in order)
+        rec.wait_for(lambda r: r.last_cmd_ns is not None and r.last_cmd_ns > end_ns, 30.0,
+                     "the controller's echoes up to the end of the record", alive=self.check_alive)
         self.lockstep_wall_s = time.monotonic() - started
         data = rec.stop_recording()
         return {k: v[v[:, 0] <= end_ns] for k, v in data.items() if k != "volt"} | {"volt": data["volt"]}, 0

@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""Benchmark: how fast the lockstep rig runs a 12 s hub step, and whether repeated runs are identical.
+
+Runs ``flexarm_ros.rig.run(..., clock="sim")`` (the four nodes as processes, the plant
+owning /clock) ``--runs`` times on one design and prints, per run, the wall time of the
+simulated record (from unpause to the last sample), the real-time factor, the plant's
+lockstep timeouts and the largest sample difference from the one-process replica; then
+whether all runs' recordings (ground truth and the controller's last echo per sample)
+are equal. Target (issue 6): 12 s simulated in at most 4 s of wall time (>= 3x real time).
+Not a test: it measures, with the load it ran under. Usage: bench/bench_lockstep.py [--runs 3] [--duration 12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # the rig sets its own domain for every process
+
+from flexarm_ros import rig  # noqa: E402
+
+
+def recording(summary) -> tuple[np.ndarray, np.ndarray]:
+    with np.load(summary["files"]["npz"]) as f:
+        truth, echoes = np.delete(f["ground_truth"], 1, axis=1), np.delete(f["command"], 1, axis=1)
+    last = {row[0]: row for row in echoes}
+    return truth, np.array([last[k] for k in sorted(last)])
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=int, default=3)
+    p.add_argument("--duration", type=float, default=12.0)
+    p.add_argument("--install-dir", default=os.environ.get(rig.INSTALL_ENV))
+    args = p.parse_args()
+    print(f"# bench_lockstep: {platform.machine()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} "
+          f"at the start, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+    with tempfile.TemporaryDirectory() as tmp:
+        design = Path(tmp) / "design.json"
+        rig.design_from("rig", design)
+        summaries = []
+        print("| run | simulated s | wall s | x real time | timeouts (controller, tracker) | max diff theta, tip, V |")
+        print("|---:|---:|---:|---:|---|---|")
+        for i in range(args.runs):
+            s = rig.run("rig", duration_s=args.duration, out_dir=Path(tmp) / f"run{i}", design_file=design,
+                        install_dir=args.install_dir, clock="sim")
+            summaries.append(s)
+            d = s["plant_diagnostics"]
+            diffs = ", ".join(f"{r['max_abs_difference']:.2g}" for r in s["samples_agreement"]["samples"].values())
+            print(f"| {i + 1} | {args.duration:g} | {s['lockstep_wall_time_s']:.2f} | {s['real_time_factor']:.2f} | "
+                  f"{d.get('lockstep_timeouts_controller')}, {d.get('lockstep_timeouts_tip_tracker')} | {diffs} |")
+        first = recording(summaries[0])
+        same = all(all(np.array_equal(a, b) for a, b in zip(first, recording(s))) for s in summaries[1:])
+        print(f"\nall {args.runs} recordings identical (every sample): {same}; "
+              f"load average {os.getloadavg()[0]:.2f} at the end")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
