@@ -44,6 +44,7 @@
     physics_rate_hz: 500.0
     lockstep: false                     # true: own /clock, step when the loop has answered (others use_sim_time)
     paused: false                       # lockstep: hold simulated time
+    clock_rate_hz: 50.0                 # lockstep: /clock on the physics steps that fall on this rate
     lockstep_timeout_s: 2.0             # lockstep: wall-clock wait for a step's answers before going on
     max_step_s: 0.1
     max_voltage_v: 12.0
