@@ -38,6 +38,7 @@ bench: colcon
 	$(BIN)/python bench/bench_tracker.py
 	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_latency.py
 	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_lockstep.py
+	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_node_restart.py
 
 reproduce: venv
 	$(BIN)/flexarm reproduce

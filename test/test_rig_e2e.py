@@ -47,21 +47,6 @@ def test_ros_environment_sets_localhost_and_domain_itself(monkeypatch):
     assert rig.ros_environment(73)["ROS_DOMAIN_ID"] == "73"
 
 
-def test_given_the_rig_environment_then_fast_dds_drops_a_dead_participant_within_seconds(monkeypatch):
-    import xml.etree.ElementTree as ET
-
-    monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
-    profile = rig.ros_environment(72)["FASTDDS_DEFAULT_PROFILES_FILE"]
-    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
-    participant = ET.parse(profile).getroot().find("f:participant", ns)
-    assert participant.get("is_default_profile") == "true"
-    lease = participant.find("f:rtps/f:builtin/f:discovery_config/f:leaseDuration", ns)
-    assert float(lease.find("f:sec", ns).text) + float(lease.find("f:nanosec", ns).text) * 1e-9 <= 5.0
-    assert participant.find("f:rtps/f:userTransports", ns) is None  # no transport: LOCALHOST stays rmw's
-    monkeypatch.setenv("FASTDDS_DEFAULT_PROFILES_FILE", "/my/own.xml")
-    assert rig.ros_environment(72)["FASTDDS_DEFAULT_PROFILES_FILE"] == "/my/own.xml"
-
-
 def test_node_command_without_install_is_python_m_with_ros_args(tmp_path):
     cmd = rig.node_command("plant", tmp_path / "no-install", {"encoder_dropout": True, "rate": 200.0, "config_file": "rig"})
     assert cmd[1:3] == ["-m", "flexarm_ros.nodes.plant"]

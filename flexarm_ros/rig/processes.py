@@ -81,16 +81,6 @@ def _dsv_environment(prefix: Path, env: dict) -> None:
     prepend("COLCON_PREFIX_PATH", str(prefix.parent))
 
 
-FASTDDS_PROFILES_ENV = "FASTDDS_DEFAULT_PROFILES_FILE"
-
-
-def fastdds_profile() -> Path:
-    """config/fastdds_rig.xml: a 2 s participant lease, so a killed node's endpoints go within seconds."""
-    from ..parameters import config_dir
-
-    return config_dir() / "fastdds_rig.xml"
-
-
 def ros_environment(domain_id: int | None = None, install_dir=None) -> dict:
     """os.environ with localhost discovery, this run's domain and, with a colcon install, its package paths."""
     env = dict(os.environ)
@@ -98,8 +88,6 @@ def ros_environment(domain_id: int | None = None, install_dir=None) -> dict:
     env.pop("ROS_STATIC_PEERS", None)
     env["ROS_DOMAIN_ID"] = str(choose_domain_id() if domain_id is None else int(domain_id))
     env["PYTHONUNBUFFERED"] = "1"
-    if not env.get(FASTDDS_PROFILES_ENV):  # the caller's own Fast DDS profile wins
-        env[FASTDDS_PROFILES_ENV] = str(fastdds_profile())
     prefix = package_prefix(install_dir)
     if prefix is not None:
         _dsv_environment(prefix, env)

@@ -169,6 +169,9 @@ class Rig:
             self.shm.track([child.popen.pid])  # what it holds now, it will leave behind
             _signal_group(child, signal.SIGKILL)
             child.popen.wait(timeout=5)
+            # its shm segments are zombies now; a restarted node reusing them got ~6 of the camera's 30 frames/s
+            # (bench: the tracker killed and restarted), so they go at once, as `fastdds shm clean` would
+            self.shm.remove_zombies()
             return f"sigkill -> {child.popen.returncode}"
         return stop_processes([child])[name]
 

@@ -88,9 +88,8 @@ class ShmGuard:
         # the process's mmap lock and stall it (measured: encoder gaps > 50 ms in the plant, 0 V blips)
         self.owned |= {_segment(n) for n in _shm_mapped_by(pids, fds_only=True)}
 
-    def cleanup(self) -> dict:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
+    def remove_zombies(self) -> tuple[set, set, list]:
+        """Remove the run's segments no live process owns; (the run's files, live segments, removed names)."""
         mine = {n for n in _shm_files() - self.before if _segment(n) in self.owned}
         alive = {_segment(n) for n in _shm_mapped_by(fds_only=True) if n.endswith("_el")}
         removed = []
@@ -102,6 +101,12 @@ class ShmGuard:
                 pass
             except OSError:
                 continue
+        return mine, alive, removed
+
+    def cleanup(self) -> dict:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        mine, alive, removed = self.remove_zombies()
         present = mine & _shm_files()
         shared = sorted(n for n in present if _segment(n) in alive)  # e.g. a port file another run listens on
         remaining = sorted(n for n in present if _segment(n) not in alive)  # zombies that could not be removed
