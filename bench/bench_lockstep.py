@@ -5,7 +5,7 @@ Runs ``flexarm_ros.rig.run(..., clock="sim")`` (the four nodes as processes, the
 owning /clock) ``--runs`` times on one design and prints, per run, the wall time of the
 simulated record (from unpause to the last sample), the real-time factor, the plant's
 lockstep timeouts and the largest sample difference from the one-process replica; then
-whether all runs' recordings (ground truth and the controller's last echo per sample)
+whether all runs' recordings (ground truth with the voltage of every step)
 are equal. Target (issue 6): 12 s simulated in at most 4 s of wall time (>= 3x real time).
 Not a test: it measures, with the load it ran under. Usage: bench/bench_lockstep.py [--runs 3] [--duration 12]
 """
@@ -28,11 +28,9 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # the rig sets its ow
 from flexarm_ros import rig  # noqa: E402
 
 
-def recording(summary) -> tuple[np.ndarray, np.ndarray]:
+def recording(summary) -> np.ndarray:
     with np.load(summary["files"]["npz"]) as f:
-        truth, echoes = np.delete(f["ground_truth"], 1, axis=1), np.delete(f["command"], 1, axis=1)
-    last = {row[0]: row for row in echoes}
-    return truth, np.array([last[k] for k in sorted(last)])
+        return np.delete(f["ground_truth"], 1, axis=1)  # without the receipt times (wall clock)
 
 
 def main() -> int:
@@ -58,7 +56,7 @@ def main() -> int:
             print(f"| {i + 1} | {args.duration:g} | {s['lockstep_wall_time_s']:.2f} | {s['real_time_factor']:.2f} | "
                   f"{d.get('lockstep_timeouts_controller')}, {d.get('lockstep_timeouts_tip_tracker')} | {diffs} |")
         first = recording(summaries[0])
-        same = all(all(np.array_equal(a, b) for a, b in zip(first, recording(s))) for s in summaries[1:])
+        same = all(np.array_equal(first, recording(s)) for s in summaries[1:])
         print(f"\nall {args.runs} recordings identical (every sample): {same}; "
               f"load average {os.getloadavg()[0]:.2f} at the end")
     return 0

@@ -120,7 +120,7 @@ class Plant(Node):
         self._image_pub = self.create_publisher(Image, "camera/image_raw", common.SENSOR_QOS)
         self._info_pub = self.create_publisher(CameraInfo, "camera/camera_info", common.SENSOR_QOS)
         self._encoder_msg = JointState(name=["hub"], position=[0.0])
-        self._truth_msg = JointState(name=["hub", "tip"], position=[0.0, 0.0], velocity=[0.0, 0.0])
+        self._truth_msg = JointState(name=["hub", "tip"], position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0])
         self._gate = None
         self._resent_ns = None
         self._delivered = []  # the frames published at the current step: (capture_ns, (image, info))
@@ -260,8 +260,8 @@ class Plant(Node):
             ticks = int(self._max_step_s * 1e9) // STEP_GRID_NS
             self._last_ns = now_ns
         self._arm.advance(ticks, self._applied_v)  # held since the step's start
-        self._applied_v = self._input_v(now_ns)  # the latest command, for the next step
         self._publish_step(self._last_ns)
+        self._applied_v = self._input_v(now_ns)  # the latest command, for the next step
 
     def _input_v(self, now_ns: int) -> float:
         if self._command_ns is None or now_ns - self._command_ns > self._command_timeout_s * 1e9:
@@ -282,6 +282,7 @@ class Plant(Node):
         truth.header.stamp = stamp
         truth.position = [theta, w]
         truth.velocity = self._arm.output_rates()
+        truth.effort = [self._applied_v, 0.0]  # the voltage held over the step that ended at this instant
         self._truth_pub.publish(truth)
         schedule = self._camera_schedule
         if schedule.capture_due(t_ns) and not self._faults["camera_dropout"]:

@@ -44,22 +44,17 @@ def emulated_trajectory(data: dict, t0_ns: int) -> dict:
 def lockstep_trajectory(data: dict) -> dict:
     """A lockstep recording as one row per physics step: the truth and the voltage held over the step.
 
-    The voltage of step k is the controller's last echo stamped with sample k (it re-commands when a
-    deflection arrives); a step without an echo holds 0 V, as the plant then would after its timeout.
+    The plant's ground truth at t[k+1] carries the voltage it held over [t[k], t[k+1]) (``effort[0]``),
+    so the last row, whose voltage is not recorded, is dropped.
     """
-    gt, cmd = data["gt"], data["cmd"]
+    gt = data["gt"]
     if len(gt) < 10:
         raise RigError(f"only {len(gt)} ground-truth samples recorded: is the plant publishing plant/ground_truth?")
     gt = gt[np.argsort(gt[:, 0], kind="stable")]
-    stamps = gt[:, 0].astype(np.int64)
-    voltage = np.zeros(len(gt))
-    index = {s: i for i, s in enumerate(stamps)}
-    for stamp, v in zip(cmd[:, 0].astype(np.int64), cmd[:, 4]):  # in arrival order: the last echo wins
-        i = index.get(stamp)
-        if i is not None:
-            voltage[i] = v
+    stamps = gt[:-1, 0].astype(np.int64)
+    voltage = gt[1:, 6]
     t = stamps * 1e-9
-    return {"t": t, "theta": gt[:, 2], "tip": gt[:, 3], "voltage": voltage, "start_rad": 0.0,
+    return {"t": t, "theta": gt[:-1, 2], "tip": gt[:-1, 3], "voltage": voltage, "start_rad": 0.0,
             "voltage_t": t, "voltage_v": voltage, "stamps_ns": stamps}
 
 
@@ -199,7 +194,8 @@ def save_recording(out_dir: Path, data: dict, traj: dict, t0_ns: int) -> dict:
     npz = out_dir / "recording.npz"
     np.savez_compressed(npz, t0_ns=t0_ns, ground_truth=data["gt"], encoder=data["enc"], tip=data["tip"],
                         voltage=data["volt"], command=data["cmd"],
-                        columns=np.array(["gt: stamp_ns recv_ns theta tip theta_dot tip_dot", "enc: stamp_ns recv_ns theta",
+                        columns=np.array(["gt: stamp_ns recv_ns theta tip theta_dot tip_dot voltage_held_over_the_step_before",
+                                          "enc: stamp_ns recv_ns theta",
                                           "tip: stamp_ns recv_ns w", "voltage: recv_ns v",
                                           "command: sample_stamp_ns recv_ns theta w v"]))
     csv = out_dir / "step_response.csv"

@@ -63,8 +63,8 @@ class Recorder:
     """An rclpy node in a Context of its own, spun in a background thread; records the rig's topics."""
 
     def __init__(self, domain_id: int, name: str = "rig_recorder", raw_sensors: bool = True):
-        """``raw_sensors`` False: no encoder and motor/voltage rows (in lockstep the echoes hold both, and each
-        subscription costs this process a wakeup per physics step)."""
+        """``raw_sensors`` False: no encoder, motor/voltage or echo rows (in lockstep the ground truth holds the
+        voltage of each step, and each subscription costs this process a wakeup per physics step)."""
         import rclpy
         from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data)
         from diagnostic_msgs.msg import DiagnosticArray
@@ -79,7 +79,6 @@ class Recorder:
         # rows of floats, times in ns: stamps of the rig's clock (simulated in lockstep), receipt on the system clock
         self.gt, self.enc, self.tip, self.volt, self.cmd = [], [], [], [], []
         self.last_gt_ns = None  # stamp of the newest ground truth, recording or not: how far the rig's time is
-        self.last_cmd_ns = None  # stamp of the newest controller echo
         self.diag_events = []  # (recv_ns, name, level, message, values) for every status received
         self.controller: dict | None = None
         self.plant: dict | None = None
@@ -96,8 +95,9 @@ class Recorder:
         n.create_subscription(PointStamped, "tip/deflection", self._on_tip, deep)
         if raw_sensors:
             n.create_subscription(Float64, "motor/voltage", self._on_volt, reliable)
-        echoes = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        n.create_subscription(JointState, "controller/command", self._on_cmd, echoes)
+        if raw_sensors:
+            echoes = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+            n.create_subscription(JointState, "controller/command", self._on_cmd, echoes)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, diagnostics)
         n.create_subscription(Float64MultiArray, "controller/gain", self._on_gain, latched)
         self.setpoint_pub = n.create_publisher(Float64, "controller/setpoint", latched)
@@ -110,14 +110,17 @@ class Recorder:
         return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
     def _on_gt(self, msg):
-        self.last_gt_ns = self._stamp_ns(msg.header)
         if not self.recording or len(msg.position) < 2:
+            self.last_gt_ns = self._stamp_ns(msg.header)
             return
         idx = {n: i for i, n in enumerate(msg.name)}
         h, t = idx.get("hub", 0), idx.get("tip", 1)
         vel = list(msg.velocity) if len(msg.velocity) >= 2 else [math.nan, math.nan]
+        volts = msg.effort[h] if len(msg.effort) > h else math.nan
         with self.lock:
-            self.gt.append((self._stamp_ns(msg.header), time.time_ns(), msg.position[h], msg.position[t], vel[h], vel[t]))
+            self.gt.append((self._stamp_ns(msg.header), time.time_ns(), msg.position[h], msg.position[t], vel[h], vel[t],
+                            volts))
+            self.last_gt_ns = self.gt[-1][0]  # after the row: a wait on it finds the row recorded
 
     def _on_enc(self, msg):
         if self.recording and msg.position:
@@ -136,7 +139,6 @@ class Recorder:
                 self.volt.append((now, msg.data))
 
     def _on_cmd(self, msg):
-        self.last_cmd_ns = self._stamp_ns(msg.header)
         if self.recording and len(msg.position) >= 2 and msg.effort:
             with self.lock:
                 self.cmd.append((self._stamp_ns(msg.header), time.time_ns(), msg.position[0], msg.position[1],
@@ -211,7 +213,7 @@ class Recorder:
         """The recording so far as arrays (rows as in ``save_recording``); recording goes on."""
         with self.lock:
             return {k: np.array(getattr(self, k), dtype=float).reshape(-1, w)
-                    for k, w in (("gt", 6), ("enc", 3), ("tip", 3), ("volt", 2), ("cmd", 5))}
+                    for k, w in (("gt", 7), ("enc", 3), ("tip", 3), ("volt", 2), ("cmd", 5))}
 
     def stop_recording(self) -> dict:
         with self.lock:

@@ -229,12 +229,11 @@ class Rig:
         rec.wait_for(lambda r: r.last_gt_ns is not None and r.last_gt_ns > end_ns, timeout_s,
                      f"{duration_s} s of simulated time", alive=self.check_alive)
         self.set_plant(paused=True)
-        # the recorder may lag the loop: an echo stamped past the end means it has every earlier one (in order)
-        rec.wait_for(lambda r: r.last_cmd_ns is not None and r.last_cmd_ns > end_ns, 30.0,
-                     "the controller's echoes up to the end of the record", alive=self.check_alive)
         self.lockstep_wall_s = time.monotonic() - started
         data = rec.stop_recording()
-        return {k: v[v[:, 0] <= end_ns] for k, v in data.items() if k != "volt"} | {"volt": data["volt"]}, 0
+        step_ns = int(round(1e9 / self.settings.control_rate_hz))
+        # ground truth one step past the end: a row carries the voltage held over the step before it
+        return {k: v[v[:, 0] <= end_ns + (step_ns if k == "gt" else 0)] for k, v in data.items()}, 0
 
     def record(self, duration_s: float, setpoint_rad: float | None = None) -> tuple[dict, int]:
         """Record for ``duration_s``, publishing the setpoint at the start when given; returns arrays and t0 [ns]."""
@@ -291,7 +290,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         with rig.recorder.lock:
             status = dict(rig.recorder.controller or {})
             plant_status = dict(rig.recorder.plant or {})
-        commanded = {"volt": data["cmd"][:, [0, 4]]} if clock == "sim" else data  # sim: by the sample stamps
+        commanded = {"volt": data["gt"][:, [0, 6]]} if clock == "sim" else data  # sim: per step
         safe = safe_episodes(commanded, rig.recorder.diag_events, t0)
         commands = [c.cmd for c in rig.children.values()]
         domain = rig.domain_id
