@@ -6,7 +6,8 @@ import os
 from pathlib import Path
 
 
-def plot(path: Path, traj: dict, offline, step_rad: float, title: str) -> Path:
+def plot(path: Path, traj: dict, offline, step_rad: float, title: str,
+         offline_label: str = "offline (ideal sampled loop)") -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -15,7 +16,7 @@ def plot(path: Path, traj: dict, offline, step_rad: float, title: str) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     series = (("theta [rad]", traj["theta"], offline.theta), ("tip w [mm]", traj["tip"] * 1e3, offline.tip * 1e3))
     for ax, (label, emu, off) in zip(axes, series):
-        ax.plot(offline.t, off, "k--", lw=1.2, label="offline (ideal sampled loop)")
+        ax.plot(offline.t, off, "k--", lw=1.2, label=offline_label)
         ax.plot(traj["t"], emu, "C0", lw=1.0, label="emulated rig (4 processes)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)

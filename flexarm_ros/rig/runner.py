@@ -301,7 +301,9 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
     files = save_recording(out_dir, data, traj, t0)
     files["plot"] = str(plot(out_dir / "step_response.png", traj, offline_traj, step_rad,
                              f"{step_rad:g} rad hub step: emulated rig vs offline, {control_rate_hz:g} Hz, "
-                             f"{'lockstep' if clock == 'sim' else 'wall clock'}"))
+                             f"{'lockstep' if clock == 'sim' else 'wall clock'}",
+                             offline_label="offline: the same loop in one process" if clock == "sim"
+                             else "offline (ideal sampled loop)"))
     files["design"] = str(design_file)
     files["logs"] = str(out_dir / "logs")
     cross = recorder_latency(data) if clock == "wall" else {}
