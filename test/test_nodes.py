@@ -18,7 +18,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from flexarm_ros import arm_model, design_record, simulation, vision
+from flexarm_ros import arm_model, design_record, gain_check, vision
 from flexarm_ros.nodes import common
 from flexarm_ros.nodes.controller import Controller
 from flexarm_ros.parameters import preset
@@ -30,7 +30,7 @@ MODEL = arm_model.build(RIG)
 GOOD_GAIN = [2.0, -4.0]  # V/rad, V/m
 OTHER_GAIN = [1.0, -4.0]
 DEMO_GAIN = [1.0242, -5.2809]  # the rig demo's designed gain
-LOOP = common.SampledLoop(MODEL.physical, 200.0, 0.05)  # the controller's default check
+LOOP = gain_check.SampledLoop(MODEL.physical, 200.0, 0.05)  # the controller's default check
 
 
 class Rig:
@@ -290,8 +290,8 @@ def test_given_a_gain_only_the_continuous_loop_accepts_when_checked_then_the_sam
     # Given: the continuous-time loop calls it stable (the old check accepted it)
     assert _continuous_abscissa(gain) < 0
     # When: it is checked as the controller does, sampled at 200 Hz with a 0.05 /s decay margin
-    with pytest.raises(common.GainError, match=r"spectral radius .* >= 0\.9997500\d* = exp\(-0\.05 /s / 200 Hz\)"):
-        common.check_stabilising(LOOP, gain)
+    with pytest.raises(gain_check.GainError, match=r"spectral radius .* >= 0\.9997500\d* = exp\(-0\.05 /s / 200 Hz\)"):
+        gain_check.check_stabilising(LOOP, gain)
     # Then: refused, and rightly so
     radius = LOOP.spectral_radius(gain)
     assert radius == pytest.approx(2.0149, abs=1e-3) if gain[0] == 1e4 else radius > LOOP.bound
@@ -300,8 +300,8 @@ def test_given_a_gain_only_the_continuous_loop_accepts_when_checked_then_the_sam
 @pytest.mark.parametrize("gain", [GOOD_GAIN, DEMO_GAIN, [5.0, 0.0]])
 def test_given_a_gain_with_margin_then_the_sampled_check_accepts_it_at_200_and_500_hz(gain):
     for rate in (200.0, 500.0):
-        loop = common.SampledLoop(MODEL.physical, rate, 0.05)
-        assert common.check_stabilising(loop, gain).tolist() == gain
+        loop = gain_check.SampledLoop(MODEL.physical, rate, 0.05)
+        assert gain_check.check_stabilising(loop, gain).tolist() == gain
         assert -math.log(loop.spectral_radius(gain)) * rate == pytest.approx(-_continuous_abscissa(gain), rel=5e-3)
 
 
@@ -316,8 +316,8 @@ def test_given_a_gain_with_margin_then_the_sampled_check_accepts_it_at_200_and_5
 ])
 def test_given_a_good_gain_when_a_bad_one_arrives_then_it_is_rejected_and_the_good_one_stays(rig, bad, why):
     bench = ControllerBench(rig, GOOD_GAIN)
-    with pytest.raises(common.GainError, match=why):
-        common.gain_from_msg(bad) if why != "does not stabilise" else common.check_stabilising(
+    with pytest.raises(gain_check.GainError, match=why):
+        common.gain_from_msg(bad) if why != "does not stabilise" else gain_check.check_stabilising(
             LOOP, common.gain_from_msg(bad))
     bench.send_gain(bad)
     report = bench.report()
@@ -671,7 +671,7 @@ def test_given_the_designer_then_a_late_subscriber_gets_the_designed_gain_and_a_
     record = design_record.load(path)  # written atomically before the gain went out
     assert previous.read_text() == "an older design\n"
     assert _late_gain(rig) == [pytest.approx(record["gain_si"])]
-    common.check_stabilising(LOOP, record["gain_si"])
+    gain_check.check_stabilising(LOOP, record["gain_si"])
 
     files = {path: path.read_bytes(), previous: previous.read_bytes()}
     assert designer.set_parameters([Parameter("load_design", value=str(tmp_path / "missing.json"))])[0].successful
@@ -804,7 +804,7 @@ def test_given_a_gain_with_an_empty_layout_then_it_is_taken_and_a_contradicting_
     assert pytest.approx(-0.25) in bench.send_encoder(0.25)  # -1.0 * 0.25
     # ... but an empty layout with three numbers, or a layout of three outputs, is refused; the gain stays
     for bad in (Float64MultiArray(data=[1.0, 0.0, 0.0]), _message([1.0, 0.0, 0.0], (("input", 1), ("output", 3)))):
-        with pytest.raises(common.GainError):
+        with pytest.raises(gain_check.GainError):
             common.gain_from_msg(bad)
         bench.send_gain(bad)
     assert bench.report()["rejected_gains"] == "2"

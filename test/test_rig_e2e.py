@@ -14,7 +14,6 @@ the run is left. Set FLEXARM_INSTALL_DIR to run a colcon install's executables
 
 from __future__ import annotations
 
-import math
 import os
 import time
 

@@ -8,7 +8,6 @@ wall clock.
 
 from __future__ import annotations
 
-import pytest
 
 from flexarm_ros.safety import (
     ENCODER_FROZEN,

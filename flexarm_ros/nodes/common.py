@@ -21,9 +21,9 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from .. import arm_model, design_record
-from ..arm_model import OUTPUTS, StateSpace
+from ..arm_model import OUTPUTS
 from ..parameters import ArmConfig, ConfigError, resolve_config  # noqa: F401 - ConfigError re-exported
-from ..simulation import zoh
+from ..gain_check import GainError, check_finite_gain
 
 # --------------------------------------------------------------------------- QoS of the contract
 
@@ -136,10 +136,6 @@ def _text(value) -> str:
 GAIN_LAYOUT = (("input", 1), ("output", len(OUTPUTS)))  # data = [K_theta V/rad, K_w V/m]
 
 
-class GainError(ValueError):
-    """A gain message or value that must not reach the motor; the message names the problem."""
-
-
 def gain_to_msg(gain_si) -> Float64MultiArray:
     gain = np.asarray(gain_si, dtype=float).reshape(-1)
     if gain.size != len(OUTPUTS):
@@ -178,53 +174,6 @@ def gain_from_msg(msg: Float64MultiArray) -> np.ndarray:
     if len(msg.data) != len(OUTPUTS):
         raise GainError(f"data must hold {len(OUTPUTS)} numbers [K_theta V/rad, K_w V/m], got {len(msg.data)}")
     return check_finite_gain(msg.data)
-
-
-def check_finite_gain(values) -> np.ndarray:
-    gain = np.array(values, dtype=float).reshape(-1)
-    if gain.size != len(OUTPUTS):
-        raise GainError(f"gain must have {len(OUTPUTS)} entries [V/rad, V/m], got {gain.size}")
-    if not np.all(np.isfinite(gain)):
-        raise GainError(f"gain has non-finite entries {gain.tolist()}")
-    return gain
-
-
-class SampledLoop:
-    """The model's loop v = -K y sampled at ``rate_hz`` (ZOH), and the decay a gain must give it.
-
-    Ad, Bd are computed once here (a matrix exponential), not per gain. A gain is
-    accepted when the spectral radius of Ad - Bd K C is below exp(-min_decay_rate_per_s
-    / rate_hz): every mode of the sampled loop decays at least that fast. The
-    continuous-time loop is not enough: a large gain that stabilises it can make the
-    sampled one diverge, and a tiny one leaves it decaying over days.
-    """
-
-    def __init__(self, ss: StateSpace, rate_hz: float, min_decay_rate_per_s: float):
-        if not (rate_hz > 0 and min_decay_rate_per_s >= 0):
-            raise ValueError(f"need rate_hz > 0 and min_decay_rate_per_s >= 0, got {rate_hz}, {min_decay_rate_per_s}")
-        self.Ad, self.Bd = zoh(ss.A, ss.B, 1.0 / rate_hz)
-        self.C = ss.C
-        self.rate_hz = rate_hz
-        self.min_decay_rate_per_s = min_decay_rate_per_s
-        self.bound = math.exp(-min_decay_rate_per_s / rate_hz)
-
-    def spectral_radius(self, gain_si) -> float:
-        """max |eig(Ad - Bd K C)| under v = -K y."""
-        k = np.asarray(gain_si, dtype=float).reshape(1, -1)
-        return float(np.max(np.abs(np.linalg.eigvals(self.Ad - self.Bd @ k @ self.C))))
-
-
-def check_stabilising(loop: SampledLoop, gain_si) -> np.ndarray:
-    """The finite gain if the sampled loop decays fast enough, else GainError naming the radius and the bound."""
-    gain = check_finite_gain(gain_si)
-    radius = loop.spectral_radius(gain)
-    if not radius < loop.bound:
-        raise GainError(
-            f"gain {gain.tolist()} does not stabilise the rig model sampled at {loop.rate_hz:g} Hz with margin: "
-            f"spectral radius of Ad - Bd K C = {radius:.8g} >= {loop.bound:.8g} = "
-            f"exp(-{loop.min_decay_rate_per_s:g} /s / {loop.rate_hz:g} Hz)"
-        )
-    return gain
 
 
 # --------------------------------------------------------------------------- BLAS threads

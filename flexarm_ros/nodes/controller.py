@@ -13,7 +13,7 @@ on ``controller/command`` (what the lockstep plant waits for). All times are the
 node's clock: simulated time under ``use_sim_time``.
 
 A gain is taken only if the model's loop sampled at ``check_rate_hz`` decays at
-least at ``min_decay_rate_per_s`` (common.SampledLoop); among several publishers of
+least at ``min_decay_rate_per_s`` (gain_check.SampledLoop); among several publishers of
 ``controller/gain`` the newest valid message (source timestamp) wins. A setpoint is
 taken only if it is finite and within +-``max_setpoint_rad``. Otherwise the previous
 one is kept.
@@ -34,7 +34,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from .. import safety
+from .. import gain_check, safety
 from ..safety import NOT_ACTIVE, SafetyLimits, SafetyMonitor
 from . import common
 
@@ -150,7 +150,7 @@ class Controller(LifecycleNode):
             model = common.arm_model_for(self, self._config, self.get_parameter("n_segments").value,
                                          self.get_parameter("discretization").value,
                                          self.get_parameter("design_file").value)
-            self._loop = common.SampledLoop(model.physical, self.get_parameter("check_rate_hz").value,
+            self._loop = gain_check.SampledLoop(model.physical, self.get_parameter("check_rate_hz").value,
                                             self.get_parameter("min_decay_rate_per_s").value)
         except Exception as err:  # noqa: BLE001 - rclpy would swallow it; say why configure failed
             self.get_logger().error(f"configure failed: cannot build the rig model: {err}")
@@ -261,7 +261,7 @@ class Controller(LifecycleNode):
         source_ns = info["source_timestamp"] if info is not None else 0
         try:
             gain = common.gain_from_msg(msg)
-        except common.GainError as err:
+        except gain_check.GainError as err:
             self._reject_gain(str(err))
             return
         if source_ns < self._gain_source_ns:
@@ -272,8 +272,8 @@ class Controller(LifecycleNode):
 
     def _offer_gain(self, values, source: str, source_ns: int) -> bool:
         try:
-            gain = common.check_stabilising(self._loop, values)
-        except common.GainError as err:
+            gain = gain_check.check_stabilising(self._loop, values)
+        except gain_check.GainError as err:
             self._reject_gain(f"{err} (from {source})")
             return False
         self._gain = (float(gain[0]), float(gain[1]))

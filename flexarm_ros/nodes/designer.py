@@ -21,7 +21,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .. import codesign, design_record
+from .. import codesign, design_record, gain_check
 from ..arm_model import DISCRETIZATIONS, parse_outputs
 from . import common
 
@@ -98,7 +98,7 @@ class Designer(Node):
         """Design (or load) and publish; on failure the last published gain stays. (success, message)."""
         try:
             gain_si, record, done = self._design()
-            gain = common.check_finite_gain(gain_si)
+            gain = gain_check.check_finite_gain(gain_si)
         except Exception as err:  # noqa: BLE001 - config, model, design and file errors alike: report, keep the gain
             self._failures += 1
             self._problem = f"{type(err).__name__}: {err}"

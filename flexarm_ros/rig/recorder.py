@@ -66,7 +66,7 @@ class Recorder:
         """``raw_sensors`` False: no encoder, motor/voltage or echo rows (in lockstep the ground truth holds the
         voltage of each step, and each subscription costs this process a wakeup per physics step)."""
         import rclpy
-        from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data)
+        from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy)
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PointStamped
         from sensor_msgs.msg import JointState
