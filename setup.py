@@ -19,7 +19,8 @@ setup(
     zip_safe=True,
     maintainer="flexarm developers",
     maintainer_email="dev@flexarm.invalid",
-    description="Co-design of a flexible arm's beam shape and output-feedback LQR, and a ROS 2 rig with a plant emulator.",
+    description=("Co-design of a flexible arm's beam shape and output-feedback LQR, "
+                 "and a ROS 2 rig with a plant emulator."),
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={

@@ -71,7 +71,8 @@ def _problem(config, widths):
 
 def inner_loop(repeat):
     print("(a) inner loop, rig, feedback theta+tip, median of", repeat)
-    print(f"{'n':>3} {'disc':>4} {'states':>6} {'method':>15} {'cold ms':>8} {'evals':>5} {'warm ms':>8} {'evals':>5}  J")
+    print(f"{'n':>3} {'disc':>4} {'states':>6} {'method':>15} {'cold ms':>8} {'evals':>5} "
+          f"{'warm ms':>8} {'evals':>5}  J")
     for n, disc in INNER_CASES:
         config = preset("rig").with_design(n_segments=n, discretization=disc)
         uniform = np.ones(n)
@@ -106,13 +107,15 @@ def inner_loop(repeat):
 
     print(f"one evaluate() at n = 12 (26 states): {1e6 * per_call(lambda: design.evaluate(problem, K)):.0f} us")
     ev = design.evaluate(problem, K)
-    print(f"one cost_hessian() at n = 12 (2 gain entries): {1e6 * per_call(lambda: design.cost_hessian(problem, ev)):.0f} us")
+    print("one cost_hessian() at n = 12 (2 gain entries): "
+          f"{1e6 * per_call(lambda: design.cost_hessian(problem, ev)):.0f} us")
 
 
 def outer_loop(ihr_evaluations):
     print()
     print("(b) outer loop, rig, feedback theta+tip, inner method bfgs")
-    print(f"{'n':>3} {'optimizer':>9} {'J':>12} {'uniform J':>12} {'J evals':>7} {'Lyap pairs':>10} {'seconds':>8}  J at 10/25/50 % of evals")
+    print(f"{'n':>3} {'optimizer':>9} {'J':>12} {'uniform J':>12} {'J evals':>7} {'Lyap pairs':>10} {'seconds':>8}  "
+          "J at 10/25/50 % of evals")
     for n in (6, 12):
         config = preset("rig").with_design(n_segments=n)
         runs = [codesign.improving_hit_and_run(config, seed=0, max_evaluations=ihr_evaluations),

@@ -45,8 +45,10 @@ def main():
     parser.add_argument("--seconds", type=float, default=3.0)
     args = parser.parse_args()
     print(f"$ {' '.join([Path(sys.executable).name, *sys.argv])}")
-    print(f"python {platform.python_version()}, rclpy from {Path(rclpy.__file__).parent}, domain {os.environ['ROS_DOMAIN_ID']}")
-    print(f"{'executor':16s} {'timer Hz':>8s} {'achieved Hz':>12s} {'gap p50 ms':>11s} {'gap p99 ms':>11s} {'gap max ms':>11s}")
+    print(f"python {platform.python_version()}, rclpy from {Path(rclpy.__file__).parent}, "
+          f"domain {os.environ['ROS_DOMAIN_ID']}")
+    print(f"{'executor':16s} {'timer Hz':>8s} {'achieved Hz':>12s} {'gap p50 ms':>11s} "
+          f"{'gap p99 ms':>11s} {'gap max ms':>11s}")
     for name, executor_type in (("SingleThreaded", SingleThreadedExecutor), ("Events", EventsExecutor)):
         for rate in (200.0, 500.0):
             achieved, p50, p99, worst = measure(executor_type, rate, args.seconds)

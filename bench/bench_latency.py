@@ -94,7 +94,8 @@ class Probe:
 
         self.context = rig.open_context(domain_id)
         self.node = rclpy.create_node("latency_probe", context=self.context)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.sample_pub = self.node.create_publisher(JointState, "hub/joint_states", qos_profile_sensor_data)
         self.tip_pub = self.node.create_publisher(PointStamped, "tip/deflection", qos_profile_sensor_data)
         self.gain_pub = self.node.create_publisher(Float64MultiArray, "controller/gain", latched)
@@ -311,7 +312,8 @@ def main(argv=None) -> int:
     print(text)
     print("\n".join(notes))
     print(f"ROS domain {domain} (localhost discovery); {elapsed:.0f} s; shm files left by the run: "
-          f"{len(cleanup['left_by_run'])}, removed {len(cleanup['removed'])}, zombies remaining {cleanup['remaining']}, "
+          f"{len(cleanup['left_by_run'])}, removed {len(cleanup['removed'])}, "
+          f"zombies remaining {cleanup['remaining']}, "
           f"held by other live processes {cleanup['held_by_live_processes']}")
     if args.markdown:
         append_section(Path(args.markdown), command, text, notes + args.note, args, elapsed)

@@ -3,8 +3,8 @@
 
 Three variants side by side, one rig each: the killed node's shared-memory segments kept; removed
 right after the kill (what ``Rig.stop(hard=True)`` does); removed, with a 2 s Fast DDS participant
-lease (the default is 20 s) so the dead participant is dropped sooner. Per variant: seconds from the restart to the first
-deflection the recorder sees, then the deflections per second and their age (receipt - stamp)
+lease (the default is 20 s) so the dead participant is dropped sooner. Per variant: seconds from the restart to the
+first deflection the recorder sees, then the deflections per second and their age (receipt - stamp)
 over the following seconds. Not a test: it measures, with the load it ran under.
 Usage: bench/bench_node_restart.py [--design FILE] [--seconds 10]
 """

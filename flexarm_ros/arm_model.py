@@ -114,7 +114,8 @@ def _modal_decomposition(mass: np.ndarray, stiffness: np.ndarray, discretization
     bad = ~np.isfinite(lam) | (np.abs(lam.imag) > 1e-8 * scale) | (lam.real < -1e-9 * scale)
     if np.any(bad):
         raise ModelError(
-            f"the {discretization} model with n={mass.shape[0] - 1 if discretization == 'fd' else (mass.shape[0] - 1) // 2} "
+            f"the {discretization} model with "
+            f"n={mass.shape[0] - 1 if discretization == 'fd' else (mass.shape[0] - 1) // 2} "
             f"has {int(bad.sum())} spurious mode(s) (eigenvalue {lam[bad][0]:.4g} of Mbar^-1 K): its mass matrix is "
             "indefinite. "
             + ("Use fewer segments or discretization 'fe'." if discretization == "fd" else
@@ -142,7 +143,8 @@ def build(config: ArmConfig, n: int | None = None, discretization: str | None = 
     # One rigid rotation: lambda_0 ~ 0 next to the first flexible lambda_1 (lambda_max grows like n^4, so
     # comparing with it would call a soft flexible mode rigid at large n).
     if not (lam.size > 1 and abs(lam[0]) < 1e-6 * lam[1]):
-        raise ModelError(f"expected exactly one rigid-body mode; lowest eigenvalues of Mbar^-1 K are {lam[:2].tolist()}")
+        raise ModelError("expected exactly one rigid-body mode; lowest eigenvalues of Mbar^-1 K are "
+                         f"{lam[:2].tolist()}")
     omega = np.sqrt(np.clip(lam, 0.0, None))
     omega[0] = 0.0
     stiffness_term = np.linalg.solve(mbar, so.stiffness)  # Mbar^-1 K

@@ -307,7 +307,8 @@ def stabilizing_gain(problem: Problem, K0=None) -> np.ndarray:
 
 
 def _accept(problem: Problem, ev: Evaluation, direction: np.ndarray, step: float = 1.0, max_halvings: int = 40):
-    """Backtrack along ``direction`` from ``step`` until Ac stays stable, the cost checks pass and J decreases (Armijo)."""
+    """Backtrack along ``direction`` from ``step`` until Ac stays stable, the cost checks pass and J decreases
+    (Armijo)."""
     slope = float(np.sum(ev.gradient * direction))
     if slope >= 0:
         return None, 0, step
@@ -376,7 +377,8 @@ def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise
             if exact is not None:
                 inverse_hessian = exact
             elif inverse_hessian is None:
-                inverse_hessian = np.eye(ev.K.size) / max(np.linalg.norm(ev.gradient), 1e-300) * max(1.0, np.linalg.norm(ev.K))
+                inverse_hessian = (np.eye(ev.K.size) / max(np.linalg.norm(ev.gradient), 1e-300)
+                                   * max(1.0, np.linalg.norm(ev.K)))
             direction = -(inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
             # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
             # (quadratic convergence puts K at the rounding of J) unless J's rounding refuses it.
@@ -404,7 +406,8 @@ def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise
             if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
                 rho = 1.0 / sy
                 eye = np.eye(s.size)
-                inverse_hessian = (eye - rho * np.outer(s, yv)) @ inverse_hessian @ (eye - rho * np.outer(yv, s)) + rho * np.outer(s, s)
+                inverse_hessian = ((eye - rho * np.outer(s, yv)) @ inverse_hessian @ (eye - rho * np.outer(yv, s))
+                                   + rho * np.outer(s, s))
         improvement = (ev.J - trial.J) / ev.J
         ev = trial
         if improvement < rtol:

@@ -20,8 +20,8 @@ beta is their harmonic mean, because the moment is continuous across a
 width step while the curvature jumps, and the central difference sees the
 mean curvature m (1/beta_l + 1/beta_r) / 2. (The arithmetic mean would let
 the optimiser "stiffen" the beam with a saw-tooth of wide and narrow
-segments, a discretisation artefact.) End nodes take their one segment's. The tip node carries no distributed mass (eq 22), as in the paper:
-the scheme is first-order accurate there.
+segments, a discretisation artefact.) End nodes take their one segment's. The tip node carries no
+distributed mass (eq 22), as in the paper: the scheme is first-order accurate there.
 
 For large n the tip closure (eqs 21-22) produces a spurious negative or
 complex "frequency"; ``arm_model`` detects and refuses it.

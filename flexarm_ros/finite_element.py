@@ -72,7 +72,8 @@ def _assemble(element_matrices: np.ndarray, dof_map: np.ndarray, size: int) -> n
 
 
 def _free_free_dof_map(n: int) -> np.ndarray:
-    """Element i -> global DOFs [z_i, z'_i, z_{i+1}, z'_{i+1}] of the unconstrained layout (z_0, z'_0, ..., z_n, z'_n)."""
+    """Element i -> global DOFs [z_i, z'_i, z_{i+1}, z'_{i+1}] of the unconstrained layout
+    (z_0, z'_0, ..., z_n, z'_n)."""
     left = 2 * np.arange(n)
     return left[:, None] + np.arange(4)[None, :]
 

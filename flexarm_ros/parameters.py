@@ -77,7 +77,8 @@ class Motor(_Strict):
     @property
     def viscous_n_m_s_per_rad(self) -> float:
         """Rotor-side viscous coefficient incl. electrical damping, B_m + K_b K_m / R (eq 24)."""
-        return self.friction_n_m_s_per_rad + self.back_emf_v_s_per_rad * self.torque_constant_n_m_per_a / self.resistance_ohm
+        return (self.friction_n_m_s_per_rad
+                + self.back_emf_v_s_per_rad * self.torque_constant_n_m_per_a / self.resistance_ohm)
 
 
 class Dimensionless(_Strict):

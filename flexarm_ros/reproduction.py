@@ -324,7 +324,8 @@ def _results_tables(results: dict, cases) -> tuple[str, str]:
             label = f"{_case_label(fb, n, q)}, {shape}"
             j_rows.append([label, cells[idx], _g(ours["A"].J, 6), _rel(ours["A"].J, paper[idx]),
                            _g(ours["B"].J, 6), _rel(ours["B"].J, paper[idx])])
-            k_rows.append([label, cells[2 + idx], _gain(ours["A"].result.K), _rel_gain(ours["A"].result.K, paper[2 + idx]),
+            k_rows.append([label, cells[2 + idx], _gain(ours["A"].result.K),
+                           _rel_gain(ours["A"].result.K, paper[2 + idx]),
                            _gain(ours["B"].result.K), _rel_gain(ours["B"].result.K, paper[2 + idx])])
     head = ["case", "paper", "ours (A)", "A vs paper", "ours (B)", "B vs paper"]
     return _table(head, j_rows), _table(head, k_rows)
@@ -393,7 +394,8 @@ def step_figure(path: Path, columns: list[tuple[str, dict]], suptitle: str):
     plt = _pyplot()
     fig, axes = plt.subplots(2, len(columns), figsize=(5.0 * len(columns), 6.0), squeeze=False)
     for col, (title, trajs) in enumerate(columns):
-        for row, (attr, label, scale) in enumerate((("theta", "hub angle θ [rad]", 1.0), ("tip", "tip deflection w(L) [mm]", 1e3))):
+        for row, (attr, label, scale) in enumerate((("theta", "hub angle θ [rad]", 1.0),
+                                                     ("tip", "tip deflection w(L) [mm]", 1e3))):
             ax = axes[row, col]
             for shape, style in (("uniform", "k--"), ("optimal", "C0-")):
                 tr = trajs[shape]
@@ -514,7 +516,8 @@ def main(out_dir: str | Path = "docs") -> Path:
         ["eq (5): tip moment condition has J_p v̈' + a_c M_p v̈, no parallel-axis term M_p a_c²",
          f"with the printed κ = {kappa_p} < μζ² = {mu_zeta2:.5f} the tip's kinetic energy is indefinite, giving a "
          f"spurious mode: arm_model.build on preset('paper') refuses FD from n = {fd_n} and FE from n = {fe_n} "
-         f"(with the tip inertia about its centroid, FE {'builds every n up to 64' if fe_c_n is None else f'is refused from n = {fe_c_n}'})",
+         "(with the tip inertia about its centroid, FE "
+         f"{'builds every n up to 64' if fe_c_n is None else f'is refused from n = {fe_c_n}'})",
          "parameters.Tip.inertia_about (`centroid` adds μζ² in dimensionless.constants; the paper preset keeps "
          "`beam_end`); arm_model._modal_decomposition refuses"],
         ["IHR step 8: keeps the step 'if J(A_j + S D_j) > J_j'", "keep it if J decreased (a minimiser)",
@@ -530,7 +533,8 @@ def main(out_dir: str | Path = "docs") -> Path:
          "Beam.min_width_ratio = 0.25, max_width_ratio = 2.0 (relative widths)"],
         ["Table 1: E in 'kg/m²'", "a modulus is N/m²; E is not needed (D0 given)", "not used"],
         ["after eq (33): the closed-loop system 'given by Eq. (34)'", "eq (32)", "design.evaluate (stability check)"],
-        [f"Tables 2 vs 4: J = {PAPER[THETA, 4, 100.0][0]} (Q = 100 I) but {PAPER[THETA, 4, 50.0][0]} (Q = 50 I), {{θ}}, n = 4",
+        [f"Tables 2 vs 4: J = {PAPER[THETA, 4, 100.0][0]} (Q = 100 I) but {PAPER[THETA, 4, 50.0][0]} (Q = 50 I), "
+         f"{{θ}}, n = 4",
          "impossible for any fixed model: J*(2Q) ≤ 2 J*(Q) (proof below); computed check in §3",
          "test/test_reproduction.py"],
         [f"Table 5: {{θ}}, Q = 50 I, uniform gain {PAPER[THETA, 4, 50.0][2][0]}",
@@ -601,7 +605,8 @@ def main(out_dir: str | Path = "docs") -> Path:
     for reading in READINGS:
         for fb, n, q in TABLE23_CASES + TABLE45_CASES:
             out_ = paper_results[reading, fb, n, q]
-            shape_rows.append([reading, _case_label(fb, n, q), f"{100 * out_.improvement:.4g} %", _widths(out_.best.widths)])
+            shape_rows.append([reading, _case_label(fb, n, q), f"{100 * out_.improvement:.4g} %",
+                               _widths(out_.best.widths)])
     add("\n**Optimal relative widths (hub → tip) and improvement of J over the uniform beam**\n")
     add(_table(["reading", "case", "improvement", "widths"], shape_rows))
 
@@ -644,7 +649,8 @@ def main(out_dir: str | Path = "docs") -> Path:
         return paper_results[reading, THETA, 4, q].uniform.result.K.ravel()[0]
 
     scaling = {name: (k(100.0) / k(50.0), k(50.0) / k(10.0)) for name, k in (
-        ("paper", lambda q: PAPER[THETA, 4, q][2][0]), ("A", lambda q: gain_of("A", q)), ("B", lambda q: gain_of("B", q)))}
+        ("paper", lambda q: PAPER[THETA, 4, q][2][0]), ("A", lambda q: gain_of("A", q)),
+        ("B", lambda q: gain_of("B", q)))}
     add("\n### Why ours differ from the paper\n")
     add(f"* **Magnitudes.** J/Q is ∫|q|² dt in dimensionless time (plus the control term): the paper's J/Q "
         f"is {PAPER[THETA, 4, 100.0][0] / 100:.0f} at Q = 100 I, {PAPER[THETA, 4, 50.0][0] / 50:.1f} at 50 I and "
@@ -654,7 +660,8 @@ def main(out_dir: str | Path = "docs") -> Path:
         f"{'yes' if bounds_hold else 'NO (a bug)'}. The printed Table 2 values are {min(t2_ratios):.1f} to "
         f"{max(t2_ratios):.0f} times ours, the printed Table 4 values {min(t4_ratios):.2f} to {max(t4_ratios):.2f} "
         "times ours.\n"
-        f"* **n-dependence.** Under reading A the uniform-beam J changes with n ({', '.join(_g(v, 5) for v in a_theta)} "
+        "* **n-dependence.** Under reading A the uniform-beam J changes with n "
+        f"({', '.join(_g(v, 5) for v in a_theta)} "
         "for n = 4, 6, 12, {θ}): the literal q(0) puts all the bend in the first segment (curvature ~ n) and Q = qI "
         "weights n+1 total displacements, each carrying the rigid rotation. Under reading B it is practically "
         f"independent of n ({', '.join(_g(v, 7) for v in b_theta)}), as the paper claims for its numbers: J is then "
@@ -674,7 +681,8 @@ def main(out_dir: str | Path = "docs") -> Path:
         "Q = 50 I to 100 I and from 10 I to 50 I it grows by "
         + "; ".join(f"{a:.2f}, {b:.2f} ({name})" for name, (a, b) in scaling.items())
         + f", against √2 = {math.sqrt(2):.2f} and √5 = {math.sqrt(5):.2f} for a heavily damped rigid rotor "
-        f"(K ∝ √Q). The paper's large negative tip gain ({PAPER[BOTH, 4, 100.0][2][1]} on the uniform beam) is not reproduced: with this plant the tip "
+        f"(K ∝ √Q). The paper's large negative tip gain ({PAPER[BOTH, 4, 100.0][2][1]} on the uniform beam) "
+        "is not reproduced: with this plant the tip "
         "deflection is barely felt at the hub and its optimal gain is small. Part of the gain difference may come "
         "from the paper's inconsistent input map (§1), which cannot be reproduced.\n")
 
@@ -720,7 +728,8 @@ def main(out_dir: str | Path = "docs") -> Path:
         f"{max(float(r[8]) for r in metric_rows):.2g} V. The "
         f"voltage step excites the flexible modes (peak tip deflection {pm['B', 'uniform'][6]} mm uniform, "
         f"{pm['B', 'optimal'][6]} mm optimal under reading B), which ring down at the 1 % structural damping, not "
-        f"through the controller. Reading A's optimal {{θ, w}} beam ({_widths(paper_results['A', BOTH, 4, 100.0].best.widths)}) "
+        f"through the controller. Reading A's optimal {{θ, w}} beam "
+        f"({_widths(paper_results['A', BOTH, 4, 100.0].best.widths)}) "
         f"swings its tip by {pm['A', 'optimal'][6]} mm against {pm['A', 'uniform'][6]} mm: its lower J is bought "
         "with a softer root that the literal initial state rewards. The paper's Figs 9-10 (faster rise of the hub and "
         "faster settling of the tip for the optimal shape) are not reproduced with its motor.\n")
@@ -743,7 +752,8 @@ def main(out_dir: str | Path = "docs") -> Path:
     add(_table(["feedback (n = 12)", "J uniform", "gain uniform", "J optimal", "gain optimal", "improvement",
                 "optimal widths"], rows))
     shape_figure(out / "fig_shapes_rig.png",
-                 [(f"rig, {_case_label(fb, 12, 100.0)}", rig_results["rig", fb, 12].best.widths) for fb in (THETA, BOTH)],
+                 [(f"rig, {_case_label(fb, 12, 100.0)}", rig_results["rig", fb, 12].best.widths)
+                  for fb in (THETA, BOTH)],
                  lo, hi, "Optimal widths, rig preset, reading B (solid: optimal, dashed: uniform)", ncols=2)
     add("\n![Optimal shapes, rig](fig_shapes_rig.png)\n")
     rate_rig = 200.0

@@ -35,7 +35,8 @@ def test_given_a_width_profile_when_model_is_built_then_a_wider_root_segment_rai
 
 def test_given_the_rig_when_designing_then_json_has_gain_in_both_unit_systems_and_the_file_is_written(tmp_path):
     out_file = tmp_path / "design.json"
-    run = flexarm("design", "--n", "6", "--feedback", "theta,tip", "--shape", "gradient", "--out", str(out_file), "--json")
+    run = flexarm("design", "--n", "6", "--feedback", "theta,tip", "--shape", "gradient", "--out", str(out_file),
+                  "--json")
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout)
     for key in ("J", "gain", "gain_si", "widths", "evaluations", "seconds", "residual", "A", "B", "C", "Q", "R", "X"):
@@ -45,7 +46,8 @@ def test_given_the_rig_when_designing_then_json_has_gain_in_both_unit_systems_an
     assert sum(out["widths"]) == pytest.approx(6.0)
     # the SI gain is the dimensionless one through the voltage and length scales of eq (27)
     model = json.loads(flexarm("model", "--n", "6", "--json").stdout)["constants"]
-    np.testing.assert_allclose(out["gain_si"], np.array(out["gain"]) / model["u_per_volt"] / np.array([1.0, model["length_m"]]))
+    np.testing.assert_allclose(out["gain_si"],
+                               np.array(out["gain"]) / model["u_per_volt"] / np.array([1.0, model["length_m"]]))
     saved = json.loads(out_file.read_text())
     assert saved["gain_si"] == out["gain_si"]
 

@@ -345,11 +345,13 @@ def test_exact_hessian_matches_differences_of_the_gradient_and_the_hand_derived_
         e = np.zeros(K.size)
         e[j] = h
         e = e.reshape(K.shape)
-        numeric[:, j] = ((design.evaluate(problem, K + e).gradient - design.evaluate(problem, K - e).gradient) / (2 * h)).ravel()
+        numeric[:, j] = ((design.evaluate(problem, K + e).gradient - design.evaluate(problem, K - e).gradient)
+                         / (2 * h)).ravel()
     np.testing.assert_allclose(hessian, numeric, rtol=1e-6, atol=1e-8 * np.abs(numeric).max())
     oscillator = design.Problem.of(*velocity_feedback_problem())
     for k in (0.5, K_STAR, 3.0):
-        assert design.cost_hessian(oscillator, design.evaluate(oscillator, [[k]]))[0, 0] == pytest.approx((Q1 + Q2) / k**3, rel=1e-9)
+        assert design.cost_hessian(oscillator, design.evaluate(oscillator, [[k]]))[0, 0] == pytest.approx(
+            (Q1 + Q2) / k**3, rel=1e-9)
 
 
 def test_the_stabilising_search_finds_a_gain_for_a_full_state_plant_from_zero():

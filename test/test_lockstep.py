@@ -143,7 +143,7 @@ def test_given_two_detected_frames_when_both_deflections_come_before_their_frame
     assert gate.ready(W0) == GO
 
 
-# ---------------------------------------------------------------------------------------- a command using the newest deflection
+# -------------------------------------------------------------------------------- a command using the newest deflection
 
 
 @pytest.mark.parametrize("deflection_first", [False, True], ids=["frame_done_first", "deflection_first"])

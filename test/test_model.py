@@ -25,7 +25,8 @@ def undamped(config):
 
 
 @pytest.mark.parametrize("discretization", ["fd", "fe"])
-def test_given_a_constant_voltage_when_the_arm_has_settled_into_rotation_then_hub_speed_is_the_motor_steady_state(rig, discretization):
+def test_given_a_constant_voltage_when_the_arm_has_settled_into_rotation_then_hub_speed_is_the_motor_steady_state(
+        rig, discretization):
     """Steady rotation: no beam bending, so tau = 0 and b theta_m' = K_m v / R (eq 24): theta' = r K_m v / (R b)."""
     model = arm_model.build(rig, n=8, discretization=discretization)
     ss = model.physical

@@ -1,4 +1,5 @@
-"""The rig's nodes, in process, as Given/When/Then tests: a fresh rclpy.Context per test (see conftest.py for the domain)."""
+"""The rig's nodes, in process, as Given/When/Then tests: a fresh rclpy.Context per test
+(see conftest.py for the domain)."""
 
 import ast
 import math
@@ -447,7 +448,8 @@ def test_given_a_constant_voltage_in_lockstep_then_the_plant_follows_the_exact_p
     # ... and the hub turns at about the motor's steady speed r K_m V / (R B_m + K_m K_b) (beam sways around it)
     motor = RIG.motor
     steady = motor.gear_ratio * motor.torque_constant_n_m_per_a * 2.0 / (
-        motor.resistance_ohm * motor.friction_n_m_s_per_rad + motor.torque_constant_n_m_per_a * motor.back_emf_v_s_per_rad)
+        motor.resistance_ohm * motor.friction_n_m_s_per_rad
+        + motor.torque_constant_n_m_per_a * motor.back_emf_v_s_per_rad)
     late = [msg.velocity[0] for _, msg in truth if _seconds(msg) > t_end - 0.5]
     assert np.mean(late) == pytest.approx(steady, rel=0.2)
 

@@ -59,7 +59,8 @@ def test_optimal_cost_lies_between_one_and_two_times_when_q_doubles(rig4):
     j100 = reproduction.optimal_cost(rig4.with_design(q_scale=100.0)).J
     assert j50 <= j100 <= 2 * j50
     # the printed Tables 2 and 4 violate it
-    printed_100, printed_50 = reproduction.PAPER[reproduction.THETA, 4, 100.0][0], reproduction.PAPER[reproduction.THETA, 4, 50.0][0]
+    printed_100, printed_50 = (reproduction.PAPER[reproduction.THETA, 4, 100.0][0],
+                               reproduction.PAPER[reproduction.THETA, 4, 50.0][0])
     assert printed_100 > 2 * printed_50
 
 

@@ -47,7 +47,8 @@ def test_ros_environment_sets_localhost_and_domain_itself(monkeypatch):
 
 
 def test_node_command_without_install_is_python_m_with_ros_args(tmp_path):
-    cmd = rig.node_command("plant", tmp_path / "no-install", {"encoder_dropout": True, "rate": 200.0, "config_file": "rig"})
+    cmd = rig.node_command("plant", tmp_path / "no-install",
+                           {"encoder_dropout": True, "rate": 200.0, "config_file": "rig"})
     assert cmd[1:3] == ["-m", "flexarm_ros.nodes.plant"]
     assert cmd[3:] == ["--ros-args", "-p", "encoder_dropout:=true", "-p", "rate:=200.0", "-p", "config_file:=rig"]
 
@@ -208,7 +209,8 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     assert np.any(_commands_since(the_rig, before - 400_000_000)[:, 1] != 0.0), "no non-zero command before the outage"
     start()
     t_start = time.time_ns()
-    _wait_commands(the_rig, lambda: any(e[4].get("state") == "safe" for e in the_rig.recorder.controller_events_since(t_start)),
+    _wait_commands(the_rig,
+                   lambda: any(e[4].get("state") == "safe" for e in the_rig.recorder.controller_events_since(t_start)),
                    RECOVERY_S, "the controller to report 'safe'")
     time.sleep(0.3)  # the outage goes on: only 0 V may come now
     data = the_rig.recorder.snapshot()
@@ -231,7 +233,8 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     t_stop = time.time_ns()
     _wait_commands(the_rig, lambda: np.any(_commands_since(the_rig, t_stop)[:, 1] != 0.0) if len(
         _commands_since(the_rig, t_stop)) else False, 30.0, "non-zero commands after the outage")
-    _wait_commands(the_rig, lambda: _controller(the_rig).get("state") == "running", RECOVERY_S, "'running' after the outage")
+    _wait_commands(the_rig, lambda: _controller(the_rig).get("state") == "running", RECOVERY_S,
+                   "'running' after the outage")
     the_rig.recorder.stop_recording()
     return events
 

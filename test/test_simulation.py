@@ -30,7 +30,8 @@ def test_given_a_first_order_response_when_measured_then_rise_and_settling_are_t
 def test_given_the_rig_and_a_stabilising_gain_when_stepped_then_the_hub_reaches_the_reference_without_error():
     """The rigid rotation integrates the motor torque, so a proportional hub loop has no steady-state error."""
     model = arm_model.build(preset("rig"), n=6)
-    run = simulation.simulate_step(model, [1.0, -3.0], reference_rad=0.5, duration_s=30.0, rate_hz=200, max_voltage_v=12)
+    run = simulation.simulate_step(model, [1.0, -3.0], reference_rad=0.5, duration_s=30.0, rate_hz=200,
+                                   max_voltage_v=12)
     assert run.theta[-1] == pytest.approx(0.5, abs=1e-4)
     assert abs(run.tip[-1]) < 1e-5 and abs(run.voltage[-1]) < 1e-3
 

@@ -178,7 +178,8 @@ def gain_from_msg(msg: Float64MultiArray) -> np.ndarray:
 
 # --------------------------------------------------------------------------- BLAS threads
 
-_BLAS_THREAD_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads")
+_BLAS_THREAD_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+                        "openblas_set_num_threads")
 
 
 def single_threaded_blas() -> int:

@@ -10,8 +10,8 @@ recorder), ``analysis`` (emulated vs offline), ``report`` (text and figure) and
 from .analysis import (METRIC_KEYS, agreement_tolerance, compare, emulated_trajectory, recorder_latency, safe_episodes,
                        save_recording)
 from .errors import RigError
-from .processes import (INSTALL_ENV, PACKAGE, Child, choose_domain_id, default_install_dir, node_command, package_prefix,
-                        ros_environment, stale_install, start_process, stop_processes)
+from .processes import (INSTALL_ENV, PACKAGE, Child, choose_domain_id, default_install_dir, node_command,
+                        package_prefix, ros_environment, stale_install, start_process, stop_processes)
 from .recorder import Recorder, SpinThread, open_context
 from .report import plot, report
 from .runner import NODES, Rig, RigSettings, demo, design_from, node_parameters, run

@@ -152,7 +152,8 @@ def agreement_tolerance(config, gain_si, offline, offline_camera_rate, reference
 
     off = offline.as_dict()
     cam_d = {k: abs(v - offline_camera_rate.as_dict()[k]) for k, v in off.items()}
-    progress = lambda level: float(t[np.flatnonzero((theta / reference_rad) >= level)[0]]) if np.any(theta / reference_rad >= level) else math.nan  # noqa: E731
+    progress = lambda level: (float(t[np.flatnonzero((theta / reference_rad) >= level)[0]])  # noqa: E731
+                              if np.any(theta / reference_rad >= level) else math.nan)
     tol = {
         "rise_time_s": 2 * cam_d["rise_time_s"] + 2 * dt_origin + shift_at(progress(0.1)) + shift_at(progress(0.9))
         + 0.02 * off["rise_time_s"],
@@ -166,14 +167,17 @@ def agreement_tolerance(config, gain_si, offline, offline_camera_rate, reference
         + 0.02 * off["peak_voltage_v"],
     }
     why = (
-        f"The offline loop is an ideal sampled loop at {rate_hz:g} Hz with y=[theta, w] exact and instant. The emulated "
+        f"The offline loop is an ideal sampled loop at {rate_hz:g} Hz with y=[theta, w] exact and instant. "
+        "The emulated "
         f"one measures w with a {cam.rate_hz if cam else 0:g} Hz camera ({(cam.latency_s if cam else 0) * 1e3:g} ms "
-        f"exposure-to-image latency, then tracking and transport), theta with a {config.encoder.counts_per_rev if config.encoder else 0}"
+        "exposure-to-image latency, then tracking and transport), theta with a "
+        f"{config.encoder.counts_per_rev if config.encoder else 0}"
         f"-count encoder (q = {q * 1e3:.3g} mrad), runs on wall-clock time, and knows the step's origin to "
         f"~{dt_origin * 1e3:.3g} ms. Bound per metric = 2 x (offline at {rate_hz:g} Hz vs offline at the camera rate: "
         f"the sample-and-hold effect, doubled for a delay of the same order) + the crossing shift of one encoder count "
         f"(q / |dtheta/dt| at that crossing) + 2 x the origin uncertainty (times) + 3 sigma of the tracker's noise "
-        f"({sigma_w * 1e6:.3g} um) through K_w (tip, voltage) + a 2 % floor for timing jitter. The settling time has the "
+        f"({sigma_w * 1e6:.3g} um) through K_w (tip, voltage) + a 2 % floor for timing jitter. "
+        "The settling time has the "
         f"widest bound: the 2 % band is crossed on a slow tail where one count moves the crossing most."
     )
     return {"tolerance": tol, "why": why, "encoder_quantum_rad": q, "origin_uncertainty_s": dt_origin,
@@ -194,10 +198,11 @@ def save_recording(out_dir: Path, data: dict, traj: dict, t0_ns: int) -> dict:
     npz = out_dir / "recording.npz"
     np.savez_compressed(npz, t0_ns=t0_ns, ground_truth=data["gt"], encoder=data["enc"], tip=data["tip"],
                         voltage=data["volt"], command=data["cmd"],
-                        columns=np.array(["gt: stamp_ns recv_ns theta tip theta_dot tip_dot voltage_held_over_the_step_before",
-                                          "enc: stamp_ns recv_ns theta",
-                                          "tip: stamp_ns recv_ns w", "voltage: recv_ns v",
-                                          "command: sample_stamp_ns recv_ns theta w v"]))
+                        columns=np.array([
+                            "gt: stamp_ns recv_ns theta tip theta_dot tip_dot voltage_held_over_the_step_before",
+                            "enc: stamp_ns recv_ns theta",
+                            "tip: stamp_ns recv_ns w", "voltage: recv_ns v",
+                            "command: sample_stamp_ns recv_ns theta w v"]))
     csv = out_dir / "step_response.csv"
     np.savetxt(csv, np.column_stack((traj["t"], traj["theta"], traj["tip"], traj["voltage"])), delimiter=",",
                header="t_s,theta_rad,tip_m,voltage_v", comments="", fmt="%.9g")

@@ -72,7 +72,8 @@ def _dsv_environment(prefix: Path, env: dict) -> None:
             name, _, values = rest.partition(";")
             for value in values.split(";") if values else [""]:
                 path = str(prefix / value) if value else str(prefix)
-                if kind == "prepend-non-duplicate" or (kind == "prepend-non-duplicate-if-exists" and Path(path).exists()):
+                if (kind == "prepend-non-duplicate"
+                        or (kind == "prepend-non-duplicate-if-exists" and Path(path).exists())):
                     prepend(name, path)
                 elif kind == "set" or (kind == "set-if-unset" and name not in env):
                     env[name] = value
@@ -155,7 +156,8 @@ def start_process(name: str, cmd: list[str], env: dict, log_dir: Path, cwd=None)
         log.write(f"$ {' '.join(cmd)}\n".encode())
         log.flush()
         popen = subprocess.Popen(cmd, env=env, cwd=cwd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                 start_new_session=True, preexec_fn=_die_with_parent)  # a process group of its own, signalled as a whole
+                                 # a process group of its own, signalled as a whole
+                                 start_new_session=True, preexec_fn=_die_with_parent)
     return Child(name, cmd, log_path, popen)
 
 

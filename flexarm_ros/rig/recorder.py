@@ -83,7 +83,8 @@ class Recorder:
         self.controller: dict | None = None
         self.plant: dict | None = None
         self.gain: list[float] | None = None
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)  # a lockstep plant outruns depth 5
         diagnostics = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
@@ -118,8 +119,8 @@ class Recorder:
         vel = list(msg.velocity) if len(msg.velocity) >= 2 else [math.nan, math.nan]
         volts = msg.effort[h] if len(msg.effort) > h else math.nan
         with self.lock:
-            self.gt.append((self._stamp_ns(msg.header), time.time_ns(), msg.position[h], msg.position[t], vel[h], vel[t],
-                            volts))
+            self.gt.append((self._stamp_ns(msg.header), time.time_ns(), msg.position[h], msg.position[t],
+                            vel[h], vel[t], volts))
             self.last_gt_ns = self.gt[-1][0]  # after the row: a wait on it finds the row recorded
 
     def _on_enc(self, msg):
@@ -179,7 +180,8 @@ class Recorder:
             client = self._param_clients[service] = self.node.create_client(SetParameters, service)
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise RigError(f"{service} is not available")
-        request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+        request = SetParameters.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
         future = client.call_async(request)
         deadline = time.monotonic() + timeout_s
         while not future.done():

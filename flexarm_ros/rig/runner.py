@@ -78,7 +78,8 @@ class RigSettings:
 
 def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
     """The ROS parameters each node starts with (see config/rig_params.yaml and docs/interface.md)."""
-    config = str(Path(settings.config).resolve()) if Path(settings.config).suffix in (".yaml", ".yml") else settings.config
+    config = (str(Path(settings.config).resolve()) if Path(settings.config).suffix in (".yaml", ".yml")
+              else settings.config)
     params = {
         "designer": {"config_file": config},
         "plant": {"config_file": config, "physics_rate_hz": float(settings.control_rate_hz)},  # = encoder rate
@@ -190,7 +191,8 @@ class Rig:
         for name in names or [n for n in self.children if n not in self.stopped]:
             child = self.children[name]
             if not child.alive:
-                raise RigError(f"{name} exited with {child.popen.returncode}; end of {child.log_path}:\n{child.log_tail()}")
+                raise RigError(f"{name} exited with {child.popen.returncode}; "
+                               f"end of {child.log_path}:\n{child.log_tail()}")
 
     # ---- waiting and acting
 
@@ -381,11 +383,13 @@ def _compare_wall(config, design, data, t0, step_rad, duration_s, rate_hz, statu
     gain_si = np.asarray(design["gain_si"], dtype=float)
     traj = emulated_trajectory(data, t0)
     emu = simulation.step_metrics(traj["t"], traj["theta"], traj["tip"], traj["voltage"], step_rad, traj["start_rad"])
-    emu = {**emu.as_dict(), "peak_voltage_v": float(np.max(np.abs(traj["voltage_v"]))) if len(traj["voltage_v"]) else 0.0}
+    emu = {**emu.as_dict(),
+           "peak_voltage_v": float(np.max(np.abs(traj["voltage_v"]))) if len(traj["voltage_v"]) else 0.0}
     model = _model_of(config, design)
     vmax = config.motor.max_voltage_v
     offline_traj = simulation.simulate_step(model, gain_si, step_rad, duration_s, rate_hz, vmax)
-    offline = simulation.step_metrics(offline_traj.t, offline_traj.theta, offline_traj.tip, offline_traj.voltage, step_rad)
+    offline = simulation.step_metrics(offline_traj.t, offline_traj.theta, offline_traj.tip, offline_traj.voltage,
+                                      step_rad)
     cam_rate = config.camera.rate_hz if config.camera else rate_hz
     offline_cam_traj = simulation.simulate_step(model, gain_si, step_rad, duration_s, cam_rate, vmax)
     offline_cam = simulation.step_metrics(offline_cam_traj.t, offline_cam_traj.theta, offline_cam_traj.tip,
