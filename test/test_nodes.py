@@ -113,9 +113,16 @@ class ControllerBench:
             self.send_gain(gain)
 
     def send_gain(self, msg_or_values):
+        """Publish a gain; wait until the controller has taken it or refused it (a deadline, not a fixed time)."""
         msg = msg_or_values if isinstance(msg_or_values, Float64MultiArray) else common.gain_to_msg(msg_or_values)
+        node, rejected = self.node, self.node._rejected_gains
+        try:
+            wanted = tuple(common.gain_from_msg(msg).tolist())
+        except gain_check.GainError:
+            wanted = None
         self.gain.publish(msg)
-        self.rig.spin_for(0.1)
+        self.rig.spin_until(
+            lambda: node._rejected_gains > rejected or (wanted is not None and node._gain == wanted), 3.0)
 
     def send_setpoint(self, rad):
         self.setpoint.publish(Float64(data=rad))
