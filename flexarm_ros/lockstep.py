@@ -5,7 +5,8 @@ until the loop has answered them before it advances simulated time:
 
 * for an encoder sample stamped t: the controller's ``controller/command`` echo
   stamped t (the voltage it commanded from that sample);
-* for a camera frame captured at t_c: the tip tracker's ``tip_tracker/frame_done``
+* for a camera frame captured at t_c, which the plant delivers only once the step's sample
+  is answered: the tip tracker's ``tip_tracker/frame_done``
   stamped t_c; when it reports a detection, the deflection stamped t_c too, and then
   a controller echo for the current sample computed with that deflection (the
   controller re-commands when a deflection arrives), so the camera's answer is used
@@ -83,6 +84,12 @@ class LockstepGate:
             self._wait.frames = set(frame_ns)
         self.since_ns = wall_ns
 
+    def add_frames(self, frame_ns: list[int], wall_ns: int) -> None:
+        """Frames delivered once the step's sample was answered (the plant sends them second); wait for them."""
+        if frame_ns and self._waits_for(TRACKER):
+            self._wait.frames |= set(frame_ns)
+            self.since_ns = wall_ns
+
     # ------------------------------------------------------------------ what came back
 
     def on_command(self, command: Command) -> None:
@@ -110,6 +117,10 @@ class LockstepGate:
     def awaits_frame(self, capture_ns: int) -> bool:
         """Whether the tracker's frame_done for the frame captured at ``capture_ns`` is still awaited."""
         return capture_ns in self._wait.frames
+
+    def awaits_tip_match(self) -> bool:
+        """Whether all that is missing is a controller command using the newest deflection."""
+        return any(m.startswith(f"{CONTROLLER}: a command using") for m in self.missing())
 
     def awaited_sample(self) -> Optional[int]:
         """The stamp of the encoder sample whose command is still awaited, or None."""

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PointStamped
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
@@ -98,6 +99,9 @@ class ControllerBench:
         parameters.setdefault("watchdog_rate_hz", 1.0)  # so no watchdog 0 V comes between a sample and its command
         parameters.setdefault("frozen_encoder_timeout_s", 0.0)  # the probe repeats readings; tested on its own below
         parameters.setdefault("resume_hold_s", 0.0)  # a sample's command at once; the hold is test_safety's
+        # sensor timeouts far above this process's stalls on a loaded machine; the tests of a timeout set it
+        parameters.setdefault("encoder_timeout_s", 1.0)
+        parameters.setdefault("tip_timeout_s", 1.0)
         overrides = [Parameter(k, value=v) for k, v in parameters.items()]
         self.rig = rig
         self.node = rig.add(Controller(context=rig.context, parameter_overrides=overrides))
@@ -128,9 +132,9 @@ class ControllerBench:
         self.setpoint.publish(Float64(data=rad))
         self.rig.spin_for(0.05)
 
-    def send_tip(self, w):
+    def send_tip(self, w, age_s=0.0):
         msg = PointStamped()
-        msg.header.stamp = self.rig.now().to_msg()
+        msg.header.stamp = (self.rig.now() - Duration(nanoseconds=int(age_s * 1e9))).to_msg()
         msg.header.frame_id = "hub"
         msg.point.y = w
         self.tip.publish(msg)
@@ -161,6 +165,11 @@ class ControllerBench:
         return {kv.key: kv.value for kv in self.node._diagnostics.publish().values}
 
 
+def only_zeros(volts) -> bool:
+    """Commands arrived, and every one was 0 V (an empty list would prove nothing)."""
+    return bool(volts) and all(v == 0.0 for v in volts)
+
+
 def test_given_no_gain_when_encoder_samples_arrive_then_the_controller_commands_zero_volts_and_says_why(rig):
     bench = ControllerBench(rig)
     volts = []
@@ -188,7 +197,7 @@ def test_given_a_gain_and_samples_then_the_voltage_is_minus_k_times_the_error_sa
 
 
 def test_given_a_running_loop_when_the_encoder_stops_then_zero_volts_follow_within_the_timeout(rig):
-    bench = ControllerBench(rig, GOOD_GAIN, watchdog_rate_hz=50.0)
+    bench = ControllerBench(rig, GOOD_GAIN, watchdog_rate_hz=50.0, encoder_timeout_s=0.05)
     bench.send_tip(0.0)
     assert pytest.approx(-0.6) in bench.send_encoder(0.3)
     last_sample = time.monotonic() - 0.03
@@ -205,12 +214,12 @@ def test_given_a_tip_gain_when_the_tip_deflection_is_stale_then_zero_volts(rig):
     bench.send_tip(0.0)
     assert any(v != 0.0 for v in bench.send_encoder(0.1))
     rig.spin_for(0.1)
-    assert all(v == 0.0 for v in bench.send_encoder(0.1))
+    assert only_zeros(bench.send_encoder(0.1))
     assert "tip deflection stale" in bench.report()["reason"]
 
 
 def test_given_non_finite_samples_then_they_are_ignored_counted_and_go_stale(rig):
-    bench = ControllerBench(rig, GOOD_GAIN, watchdog_rate_hz=50.0)
+    bench = ControllerBench(rig, GOOD_GAIN, watchdog_rate_hz=50.0, encoder_timeout_s=0.05)
     bench.send_tip(0.0)
     assert pytest.approx(-0.4) in bench.send_encoder(0.2)
     assert all(v == 0.0 for v in bench.send_encoder(math.nan))  # no command computed from it
@@ -361,7 +370,7 @@ def test_given_autostart_false_then_it_waits_unconfigured_and_publishes_zero_on_
     bench.node.trigger_deactivate()
     rig.spin_for(0.05)
     assert bench.volts[-1][1].data == 0.0
-    assert all(v == 0.0 for v in bench.send_encoder(0.1))
+    assert only_zeros(bench.send_encoder(0.1))
     assert "not active" in bench.report()["reason"]
 
 
@@ -369,7 +378,7 @@ def test_given_a_destabilising_initial_gain_parameter_then_it_is_refused_and_no_
     bench = ControllerBench(rig, gain_v_per_rad=-1.0)
     assert bench.report()["rejected_gains"] == "1"
     bench.send_tip(0.0)
-    assert all(v == 0.0 for v in bench.send_encoder(0.1))
+    assert only_zeros(bench.send_encoder(0.1))
 
 
 def test_given_a_running_loop_then_diagnostics_report_rate_and_latency(rig):
@@ -471,7 +480,7 @@ def test_given_a_constant_voltage_in_lockstep_then_the_plant_follows_the_exact_p
 
     # the camera: captured on the first step at or after each 1/30 s, stamped at capture, marker at the truth
     expected = [math.ceil(j / 30.0 / 0.005 - 1e-9) * 0.005 for j in range(40)]
-    captured = [_seconds(msg) for _, msg in images]
+    captured = sorted({_seconds(msg) for _, msg in images})
     assert len(captured) >= 30
     np.testing.assert_allclose(captured, expected[:len(captured)], atol=1e-12)
     frame = images[-1][1]
@@ -711,7 +720,10 @@ def test_given_an_invalid_design_file_to_load_then_the_designer_publishes_nothin
     bad.write_text('{"format": "flexarm_ros/design/1", "gain_si": [1.0, "x"]}')
     designer = rig.add(Designer(context=rig.context, parameter_overrides=[Parameter("load_design", value=str(bad))]))
     got = rig.listen(Float64MultiArray, "controller/gain", common.LATCHED_QOS)
-    rig.spin_for(0.5)
+    # the designer's gain publisher and the probe have matched, so a latched gain would be delivered now;
+    # an absence can only be shown over a window: 0.3 s, against sub-millisecond delivery in process
+    assert rig.spin_until(lambda: designer._pub.get_subscription_count() >= 1, 3.0)
+    rig.spin_for(0.3)
     assert got == []
     status = designer._diagnostics.publish()
     assert status.level == common.ERROR and "gain_si must be" in status.message
@@ -797,7 +809,7 @@ def test_given_a_pushing_command_when_the_encoder_reading_freezes_then_zero_volt
     pushing = [v for v in volts if v != 0.0]  # (a late 0 V from start-up may come first)
     assert pushing and all(v == pytest.approx(1.0) for v in pushing) and volts[-1] == 0.0
     assert "encoder frozen" in bench.report()["reason"]
-    assert all(v == 0.0 for v in bench.send_encoder(0.0))  # latched while the reading stays put
+    assert only_zeros(bench.send_encoder(0.0))  # latched while the reading stays put
     assert pytest.approx(0.98) in bench.send_encoder(0.01)  # a changed reading clears it
 
 
@@ -852,24 +864,20 @@ def test_given_a_sample_then_the_controller_echoes_its_command_stamped_with_that
     assert echo.effort[0] == pytest.approx(-(2.0 * 0.3 - 4.0 * 0.01))
 
 
-def test_given_a_tip_that_hovers_at_its_timeout_then_the_controller_does_not_chatter(rig):
-    # Given: a running loop with the default 0.2 s resume hold and a short tip timeout
-    bench = ControllerBench(rig, GOOD_GAIN, resume_hold_s=0.2, tip_timeout_s=0.05)
+@pytest.mark.parametrize("hold_s", [0.0, 10.0])
+def test_given_a_stale_tip_when_a_fresh_one_comes_then_the_motor_waits_for_the_resume_hold(rig, hold_s):
+    # Given: a running loop (tip timeout 1 s)
+    bench = ControllerBench(rig, GOOD_GAIN, resume_hold_s=hold_s)
     bench.send_tip(0.0)
-    end = time.monotonic() + 0.3
-    while time.monotonic() < end:  # fresh samples for longer than the hold: running
-        bench.send_tip(0.0)
-        bench.send_encoder(0.1)
-    assert bench.report()["state"] == "running"
-    # When: the tip goes stale, then fresh again for less than the hold, several times
-    volts = []
-    for _ in range(4):
-        stale_until = time.monotonic() + 0.08
-        while time.monotonic() < stale_until:
-            volts += bench.send_encoder(0.1)
-        bench.send_tip(0.0)
-        volts += bench.send_encoder(0.1)  # fresh again, within the hold
-    # Then: once it dropped to 0 V, it stays at 0 V: no switching on and off
-    first_zero = volts.index(0.0)
-    assert all(v == 0.0 for v in volts[first_zero:])
-    assert "resuming" in bench.report()["reason"] or "stale" in bench.report()["reason"]
+    assert pytest.approx(-0.2) in bench.send_encoder(0.1) or hold_s > 0
+    # When: the tip goes stale (a deflection 2 s old), then a fresh one comes
+    bench.send_tip(0.0, age_s=2.0)
+    assert only_zeros(bench.send_encoder(0.1))
+    assert "tip deflection stale" in bench.report()["reason"]
+    bench.send_tip(0.0)
+    volts = bench.send_encoder(0.1)
+    # Then: with a hold, 0 V until the rules have held for resume_hold_s; without one, the command at once
+    if hold_s:
+        assert only_zeros(volts) and "resuming" in bench.report()["reason"]
+    else:
+        assert pytest.approx(-0.2) in volts and bench.report()["state"] == "running"

@@ -124,6 +124,7 @@ class Plant(Node):
         self._gate = None
         self._resent_ns = None
         self._delivered = []  # the frames published at the current step: (capture_ns, (image, info))
+        self._held_frames = []  # lockstep: the step's frames, until its sample is answered
         self._newest_frames = []  # those of the last step that published any
         if self._lockstep:
             self._sim_ns = 0
@@ -135,7 +136,8 @@ class Plant(Node):
                                                   common.HANDSHAKE_QOS),
             }
             self.create_subscription(PointStamped, "tip/deflection", self._on_deflection, common.SENSOR_QOS)
-            self._gate = LockstepGate(lockstep_timeout_s, lambda peer: answers[peer].get_publisher_count() > 0)
+            self._answers = answers
+            self._gate = LockstepGate(lockstep_timeout_s, self._connected)
             self._camera_schedule = CameraSchedule(config.camera.rate_hz, 0)
             self._started = False
         else:
@@ -177,6 +179,10 @@ class Plant(Node):
         self._gate.on_deflection(common.stamp_ns(msg.header.stamp), msg.point.y)
         self._try_advance()
 
+    def _connected(self, peer: str) -> bool:
+        """Whether ``peer``'s answering topic has a publisher matched here (then its answers are awaited)."""
+        return self._answers[peer].get_publisher_count() > 0
+
     def _on_parameters_set(self, parameters):
         for p in parameters:
             if p.name in self._faults:
@@ -214,7 +220,9 @@ class Plant(Node):
                 self._encoder_pub.publish(self._encoder_msg)
             # the frames still awaited, or, when only a command using the newest deflection is missing (the
             # controller may have matched the tracker too late for it), the newest frames, measured again
-            frames = [f for f in self._delivered if self._gate.awaits_frame(f[0])] or self._newest_frames
+            frames = [f for f in self._delivered if self._gate.awaits_frame(f[0])]
+            if not frames and self._gate.awaits_tip_match():
+                frames = self._newest_frames
             for _, (image, info) in frames:
                 self._image_pub.publish(image)
                 self._info_pub.publish(info)
@@ -229,6 +237,12 @@ class Plant(Node):
         if given_up:
             self.get_logger().warning(f"lockstep: no answer within the timeout from {'; '.join(given_up)}; going on "
                                       f"without it until it answers", throttle_duration_sec=5.0)
+        if self._held_frames:  # the sample is answered (or given up on): now the frames, and their answers
+            frames, self._held_frames = self._held_frames, []
+            self._publish_frames(frames)
+            self._gate.add_frames([capture_ns for capture_ns, _ in frames], time.monotonic_ns())
+            self._try_advance()  # nothing to wait for if the tracker is not there
+            return
         if not self._started:  # t = 0: the arm at rest, published once the run starts (the loop is up)
             self._started = True
             self._publish_step(self._sim_ns)
@@ -288,17 +302,24 @@ class Plant(Node):
         if schedule.capture_due(t_ns) and not self._faults["camera_dropout"]:
             latency_s = self._camera_latency_s + self._faults["added_latency_s"]
             schedule.deliver_later(t_ns, latency_s, (t_ns, self._image_msg(stamp, w)))
-        frames = []
-        self._delivered = schedule.delivered(t_ns)
-        self._newest_frames = self._delivered or self._newest_frames
-        for capture_ns, (image, info) in self._delivered:
+        due = schedule.delivered(t_ns)
+        if self._gate is None:
+            self._publish_frames(due)
+            return
+        # lockstep: the step's frames go out once its sample is answered, so that the controller always takes
+        # the sample before the deflection of a frame delivered at the same step (as emulated_loop does)
+        self._gate.begin_step(sample_ns, [], time.monotonic_ns())
+        self._held_frames = due
+        self._delivered = []
+        self._resent_ns = None
+
+    def _publish_frames(self, frames):
+        for _, (image, info) in frames:
             self._image_pub.publish(image)
             self._info_pub.publish(info)
             self._frames_published += 1
-            frames.append(capture_ns)
-        if self._gate is not None:
-            self._gate.begin_step(sample_ns, frames, time.monotonic_ns())
-            self._resent_ns = None
+        self._delivered = frames
+        self._newest_frames = frames or self._newest_frames
 
     def _publish_encoder(self, theta: float, stamp):
         """Publish the encoder's reading; its stamp in ns, or None when the dropout fault publishes nothing."""
@@ -358,6 +379,7 @@ class Plant(Node):
         }
         if self._lockstep:
             values.update({"paused": self._paused, "waiting_for": "; ".join(self._gate.missing()),
+                           "answers_connected": ", ".join(p for p in (CONTROLLER, TRACKER) if self._connected(p)),
                            "lockstep_timeouts_controller": self._gate.timeouts[CONTROLLER],
                            "lockstep_timeouts_tip_tracker": self._gate.timeouts[TRACKER],
                            "given_up_on": ", ".join(sorted(self._gate.given_up))})

@@ -224,6 +224,9 @@ class Rig:
                      f"the controller to report a gain and the setpoint {setpoint_rad} rad", alive=self.check_alive)
         rec.wait_for(lambda r: r.wired(LOCKSTEP_WIRING), 60.0, "every node wired to its lockstep peers",
                      alive=self.check_alive)
+        # and the plant's own view: it waits only for peers whose answers it hears (diagnostics, every second)
+        rec.wait_for(lambda r: (r.plant or {}).get("answers_connected") == "controller, tip_tracker", 60.0,
+                     "the plant to hear the controller's and the tracker's answers", alive=self.check_alive)
         rec.start_recording()
         started = time.monotonic()
         self.set_plant(paused=False)
