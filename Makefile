@@ -6,7 +6,7 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: venv colcon demo test test-fast bench reproduce clean
+.PHONY: venv colcon demo test test-fast bench reproduce mutation clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -40,8 +40,21 @@ bench: colcon
 	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_lockstep.py
 	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_node_restart.py
 
+# Mutation testing (docs/mutation.md) of safety.py, gain_check.py, lockstep.py and the functions of design.py
+# that make J trustworthy; config in setup.cfg [mutmut] (rclpy-free tests only, no ROS process).
+# Problem.stability_margin is a property: mutmut 3 does not mutate decorated functions.
+MUTANTS := "flexarm_ros.safety.*" "flexarm_ros.gain_check.*" "flexarm_ros.lockstep.*" \
+	"flexarm_ros.design.x_evaluate__mutmut_*" "flexarm_ros.design.x__lyapunov_solve__mutmut_*" \
+	"flexarm_ros.design.x__schur__mutmut_*" "flexarm_ros.design.x_verify__mutmut_*"
+
+mutation:
+	rm -rf mutants
+	PYTHONPATH=$(CURDIR) $(BIN)/mutmut run $(MUTANTS); \
+	PYTHONPATH=$(CURDIR) $(BIN)/python -m mutmut results --all true > mutants/results.txt; \
+	$(BIN)/python scripts/mutation_score.py mutants/results.txt
+
 reproduce: venv
 	$(BIN)/flexarm reproduce
 
 clean:
-	rm -rf build install log results .pytest_cache
+	rm -rf build install log results .pytest_cache mutants
