@@ -301,3 +301,83 @@ def test_given_a_second_timeout_after_the_peer_came_back_when_counting_then_time
     assert gate.ready(W0 + S + TIMEOUT - 1) == NOT_YET
     assert gate.ready(W0 + S + TIMEOUT + 1)[0] is True
     assert gate.timeouts[CONTROLLER] == 2
+
+
+# ---------------------------------------------------------------------------------------- sharper edges (mutation testing)
+
+
+def test_given_a_timeout_of_one_second_when_exactly_one_second_passed_then_it_gives_up(peers):
+    # "within timeout_s": at exactly timeout_s the answers are not in within it
+    gate = LockstepGate(timeout_s=1.0, connected=lambda peer: peers[peer])
+    gate.begin_step(10 * MS, [], W0)
+    assert gate.ready(W0 + S - 1) == NOT_YET
+    go, missing = gate.ready(W0 + S)
+    assert go is True and len(missing) == 1
+    assert gate.timeouts == {CONTROLLER: 1, TRACKER: 0}
+
+
+def test_given_a_fresh_gate_when_answers_arrive_before_the_first_step_then_nothing_breaks_and_nothing_is_awaited(gate):
+    assert gate.ready(W0) == GO and gate.missing() == [] and gate.awaited_sample() is None
+    gate.on_deflection(1 * MS, 0.003)  # the tracker may answer before the plant's first step
+    gate.on_frame_done(1 * MS, detected=True)
+    gate.on_command(Command(1 * MS, 0.003, 0.5))
+    assert gate.command == Command(1 * MS, 0.003, 0.5)
+    assert gate.ready(W0) == GO
+
+
+def test_given_a_delivered_frame_when_asking_awaits_frame_then_true_until_its_frame_done(gate):
+    gate.begin_step(None, [3 * MS], W0)
+    assert gate.awaits_frame(3 * MS) is True
+    assert gate.awaits_frame(4 * MS) is False
+    gate.on_frame_done(3 * MS, detected=False)
+    assert gate.awaits_frame(3 * MS) is False
+
+
+def test_given_the_answered_sample_when_a_late_echo_of_an_older_sample_comes_then_the_step_stays_answered(gate):
+    gate.begin_step(10 * MS, [], W0)
+    gate.on_command(Command(10 * MS, 0.0, 2.0))
+    gate.on_command(Command(5 * MS, 0.0, 1.0))  # late echo of the previous sample
+    assert gate.command == Command(10 * MS, 0.0, 2.0)
+    assert gate.ready(W0 + 1) == GO
+
+
+def test_given_a_newer_echo_than_the_sample_when_the_samples_own_echo_comes_then_that_one_answers(gate):
+    gate.begin_step(10 * MS, [], W0)
+    gate.on_command(Command(20 * MS, 0.0, 3.0))
+    gate.on_command(Command(10 * MS, 0.0, 2.0))
+    assert gate.command == Command(10 * MS, 0.0, 2.0)
+    assert gate.ready(W0 + 1) == GO
+
+
+def test_given_no_sample_awaited_when_echoes_come_then_the_newest_is_kept_and_a_re_command_replaces_it(gate):
+    gate.begin_step(None, [], W0)
+    gate.on_command(Command(10 * MS, 0.0, 1.0))
+    assert gate.command == Command(10 * MS, 0.0, 1.0)
+    gate.on_command(Command(5 * MS, 0.0, 9.0))  # older: not the newest command
+    assert gate.command == Command(10 * MS, 0.0, 1.0)
+    gate.on_command(Command(10 * MS, 0.002, 1.5))  # same sample re-commanded with a deflection
+    assert gate.command == Command(10 * MS, 0.002, 1.5)
+
+
+def test_given_a_detection_whose_deflection_never_comes_when_past_timeout_then_the_tracker_is_given_up(gate):
+    gate.begin_step(None, [3 * MS], W0)
+    gate.on_frame_done(3 * MS, detected=True)
+    go, missing = gate.ready(W0 + TIMEOUT + 1)
+    assert go is True and len(missing) == 1 and missing[0].startswith(f"{TRACKER}:")
+    assert "deflection" in missing[0]
+    assert gate.timeouts == {CONTROLLER: 0, TRACKER: 1} and gate.given_up == {TRACKER}
+
+
+def test_given_a_frame_still_pending_and_a_command_with_an_older_tip_when_past_timeout_then_only_the_tracker_is_blamed(
+        gate):
+    # an earlier step's deflection; this step's frame is never answered, the controller answered its sample
+    gate.begin_step(5 * MS, [1 * MS], W0)
+    gate.on_frame_done(1 * MS, detected=True)
+    gate.on_deflection(1 * MS, 0.004)
+    gate.on_command(Command(5 * MS, 0.004, 1.0))
+    assert gate.ready(W0 + 1) == GO
+    gate.begin_step(10 * MS, [8 * MS], W0 + S)
+    gate.on_command(Command(10 * MS, 0.001, 1.0))  # not the newest tip, but the frame is not even done
+    go, missing = gate.ready(W0 + S + TIMEOUT + 1)
+    assert go is True and missing == [f"{TRACKER}: frame_done for 1 frame(s)"]
+    assert gate.timeouts == {CONTROLLER: 0, TRACKER: 1} and gate.given_up == {TRACKER}

@@ -471,3 +471,16 @@ def test_given_a_running_motor_when_the_watchdog_sees_a_violation_then_decide_ho
     m.encoder(0.0, t)
     assert m.check(t) == Decision(safe=True, reasons=(RESUMING,))
     assert m.decide(t, 0.0).reasons == (RESUMING,)
+
+
+# ---------------------------------------------------------------------------------------- sharper edges (mutation testing)
+
+
+def test_given_any_decision_then_safe_is_a_bool_as_published_in_diagnostics():
+    m = running()
+    assert m.decide(0, 1.0).safe is False
+    assert m.check(1).safe is False
+    m.active = False
+    assert m.decide(2, 1.0).safe is True
+    assert m.check(3).safe is True
+
