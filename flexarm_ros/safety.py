@@ -115,7 +115,7 @@ class SafetyMonitor:
 
     def _frozen_now(self, command_v: float, now_ns: int) -> bool:
         lim = self.limits
-        if abs(command_v) < lim.frozen_check_voltage_v or lim.frozen_encoder_timeout_s == 0.0:
+        if command_v == 0.0 or abs(command_v) < lim.frozen_check_voltage_v or lim.frozen_encoder_timeout_s == 0.0:
             self._push_ns = None
             return False
         if self._push_ns is None or (command_v > 0) != self._push_positive:

@@ -484,3 +484,22 @@ def test_given_any_decision_then_safe_is_a_bool_as_published_in_diagnostics():
     assert m.decide(2, 1.0).safe is True
     assert m.check(3).safe is True
 
+
+def test_given_a_zero_check_voltage_when_the_command_is_0_v_for_long_then_it_is_no_push_and_never_frozen():
+    # "pushed one way ... time at 0 V does not count": 0 V pushes no way, even with frozen_check_voltage_v = 0
+    m = running(frozen_check_voltage_v=0.0)
+    for t in range(0, 3 * FROZEN_TIMEOUT, 10 * MS):
+        m.encoder(0.0, t)
+        assert sends(m.decide(t, 0.0)), t
+
+
+def test_given_a_zero_check_voltage_when_pushing_negative_after_0_v_then_the_push_starts_at_the_first_negative_command():
+    m = running(frozen_check_voltage_v=0.0)
+    m.encoder(0.0, 0)
+    assert sends(m.decide(0, 0.0))
+    start = 100 * MS
+    for t in range(start, start + FROZEN_TIMEOUT + 1, 10 * MS):
+        m.encoder(0.0, t)
+        assert sends(m.decide(t, -1.0)), t
+    m.encoder(0.0, start + FROZEN_TIMEOUT + 1)
+    assert m.decide(start + FROZEN_TIMEOUT + 1, -1.0).reasons == (ENCODER_FROZEN,)
