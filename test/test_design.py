@@ -370,3 +370,94 @@ def test_a_finer_fd_rig_is_not_refused_for_a_residual_that_is_only_rounding():
     succeed and agree (the Lyapunov check is a backward error, not a residual relative to ||Qbar||)."""
     results = [design.output_feedback_lqr(*rig_problem(16), method=m) for m in METHODS]
     assert results[0].J == pytest.approx(results[1].J, rel=1e-6)
+
+
+# ---------------------------------------------------------------- the checks that make J trustworthy (mutation testing)
+
+
+def scalar_problem(a=-1.0, q=2.0, x=3.0):
+    """q' = a q + u, y = q: at K = 0, P = q / (-2a) and S = x / (-2a), so J = q x / (-4a) by both routes."""
+    return design.Problem.of([[a]], [[1.0]], [[1.0]], [[q]], [[1.0]], [[x]])
+
+
+def test_given_routes_that_agree_exactly_when_the_tolerance_is_zero_then_j_is_accepted():
+    ev = design.evaluate(scalar_problem(), [[0.0]], check_tol=0.0)
+    assert ev.J == 1.5  # 2 * 3 / 4
+
+
+def test_given_no_initial_state_weight_then_j_is_zero_and_refused_as_not_positive():
+    with pytest.raises(design.NumericalError, match="not a finite positive number"):
+        design.evaluate(scalar_problem(x=0.0), [[0.0]])
+
+
+def test_given_a_non_finite_gain_then_evaluate_refuses_it_naming_why():
+    with pytest.raises(design.NumericalError, match="gain has non-finite entries"):
+        design.evaluate(scalar_problem(), [[math.nan]])
+
+
+def test_given_a_pole_exactly_at_minus_the_margin_then_it_is_unstable_the_comparison_is_strict():
+    # ||A||_1 = 0.5 < 1, so the margin is 1e3 eps; a pole exactly there is not left of it
+    margin = 1e3 * np.finfo(float).eps
+    problem = design.Problem.of(np.diag([-margin, -0.5]), [[1.0], [1.0]], np.eye(2), np.eye(2), [[1.0]], np.eye(2))
+    assert problem.stability_margin == margin
+    with pytest.raises(design.UnstableGain, match="not asymptotically stable"):
+        design.evaluate(problem, np.zeros((1, 2)))
+    design.evaluate(design.Problem.of(np.diag([-2 * margin, -0.5]), [[1.0], [1.0]], np.eye(2), np.eye(2), [[1.0]],
+                                      np.eye(2)), np.zeros((1, 2)), check_tol=1.0)
+
+
+def test_given_a_lyapunov_solution_off_by_1e_minus_8_then_the_backward_error_check_refuses_it(monkeypatch):
+    # tr(PX) vs tr(S Qbar) cannot see a relative error of 1e-8 (their tolerance is 1e-5): only the backward error can
+    solve = design._lyapunov_solve
+
+    def off(t, u, rhs, adjoint):
+        y = solve(t, u, rhs, adjoint)
+        return y * (1 + 1e-8) if adjoint else y
+
+    problem = scalar_problem()
+    monkeypatch.setattr(design, "_lyapunov_solve", off)
+    with pytest.raises(design.NumericalError, match="not trustworthy"):
+        design.evaluate(problem, [[0.0]])
+
+
+def ill_conditioned_evaluation(schur: bool):
+    """Ac = [[-1e-6, 1e4], [0, -2e-6]]: poles left of the cheap margin (~2e-9), condition ~1e10, so their
+    rounding uncertainty (100 eps ||Ac||_1 cond ~ 2) puts them on the axis as far as anyone can tell."""
+    a = np.array([[-1e-6, 1e4], [0.0, -2e-6]])
+    problem = design.Problem.of(a, [[0.0], [1.0]], [[1.0, 0.0]], np.eye(2), [[1.0]], np.eye(2))
+    assert np.max(np.linalg.eigvals(a).real) < -problem.stability_margin
+    k = np.zeros((1, 1))
+    t, u = sla.schur(a, output="real")
+    p = sla.solve_continuous_lyapunov(a.T, -np.eye(2))
+    ev = design.Evaluation(K=k, J=0.5 * float(np.trace(p)), gradient=np.zeros((1, 1)), P=p, S=p, abscissa=-1e-6,
+                           schur=(t, u) if schur else None)
+    return problem, ev
+
+
+@pytest.mark.parametrize("schur", [True, False], ids=["with-schur", "without-schur"])
+def test_given_an_ill_conditioned_pole_near_the_axis_then_verify_refuses_it(schur):
+    problem, ev = ill_conditioned_evaluation(schur)
+    with pytest.raises(design.NumericalError, match="within its rounding uncertainty"):
+        design.verify(problem, ev)
+
+
+def well_conditioned_evaluation(j_factor: float = 1.0, schur: bool = False):
+    """Ac = diag(-1e-7, -1e3): a slow but well-conditioned pole (uncertainty ~2e-11 < 1e-7), J = (1/1e-7 + 1/1e3) / 4."""
+    a = np.diag([-1e-7, -1e3])
+    problem = design.Problem.of(a, [[1.0], [1.0]], [[1.0, 0.0]], np.eye(2), [[1.0]], np.eye(2))
+    j = (1 / 1e-7 + 1 / 1e3) / 4  # P = diag(1 / (2 * 1e-7), 1 / (2 * 1e3)), J = tr(P) / 2
+    t, u = sla.schur(a, output="real")
+    ev = design.Evaluation(K=np.zeros((1, 1)), J=j * j_factor, gradient=np.zeros((1, 1)), P=np.eye(2), S=np.eye(2),
+                           abscissa=-1e-7, schur=(t, u) if schur else None)
+    return problem, ev
+
+
+@pytest.mark.parametrize("schur", [True, False], ids=["with-schur", "without-schur"])
+def test_given_a_slow_well_conditioned_pole_and_the_right_j_then_verify_accepts(schur):
+    design.verify(*well_conditioned_evaluation(schur=schur))
+
+
+def test_given_a_j_that_the_independent_lyapunov_solve_does_not_reproduce_then_verify_refuses_it():
+    with pytest.raises(design.NumericalError, match="independent Lyapunov solve"):
+        design.verify(*well_conditioned_evaluation(j_factor=1 + 1e-4))
+    design.verify(*well_conditioned_evaluation(j_factor=1 + 5e-6))  # within rtol = 1e-5
