@@ -442,7 +442,7 @@ def test_given_an_ill_conditioned_pole_near_the_axis_then_verify_refuses_it(schu
 
 
 def well_conditioned_evaluation(j_factor: float = 1.0, schur: bool = False):
-    """Ac = diag(-1e-7, -1e3): a slow but well-conditioned pole (uncertainty ~2e-11 < 1e-7), J = (1/1e-7 + 1/1e3) / 4."""
+    """Ac = diag(-1e-7, -1e3): a slow, well-conditioned pole (uncertainty ~2e-11 < 1e-7); J = (1/1e-7 + 1/1e3) / 4."""
     a = np.diag([-1e-7, -1e3])
     problem = design.Problem.of(a, [[1.0], [1.0]], [[1.0, 0.0]], np.eye(2), [[1.0]], np.eye(2))
     j = (1 / 1e-7 + 1 / 1e3) / 4  # P = diag(1 / (2 * 1e-7), 1 / (2 * 1e3)), J = tr(P) / 2

@@ -303,7 +303,7 @@ def test_given_a_second_timeout_after_the_peer_came_back_when_counting_then_time
     assert gate.timeouts[CONTROLLER] == 2
 
 
-# ---------------------------------------------------------------------------------------- sharper edges (mutation testing)
+# ------------------------------------------------------------------------ sharper edges (mutation testing)
 
 
 def test_given_a_timeout_of_one_second_when_exactly_one_second_passed_then_it_gives_up(peers):

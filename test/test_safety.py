@@ -473,7 +473,7 @@ def test_given_a_running_motor_when_the_watchdog_sees_a_violation_then_decide_ho
     assert m.decide(t, 0.0).reasons == (RESUMING,)
 
 
-# ---------------------------------------------------------------------------------------- sharper edges (mutation testing)
+# ------------------------------------------------------------------------ sharper edges (mutation testing)
 
 
 def test_given_any_decision_then_safe_is_a_bool_as_published_in_diagnostics():
@@ -493,7 +493,7 @@ def test_given_a_zero_check_voltage_when_the_command_is_0_v_for_long_then_it_is_
         assert sends(m.decide(t, 0.0)), t
 
 
-def test_given_a_zero_check_voltage_when_pushing_negative_after_0_v_then_the_push_starts_at_the_first_negative_command():
+def test_given_a_zero_check_voltage_when_pushing_negative_after_0_v_then_the_push_times_from_the_first_negative():
     m = running(frozen_check_voltage_v=0.0)
     m.encoder(0.0, 0)
     assert sends(m.decide(0, 0.0))
