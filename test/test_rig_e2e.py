@@ -207,6 +207,8 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     # running and pushing before the outage (a loaded machine's stalls may hold it at 0 V for a while)
     _wait_commands(the_rig, lambda: np.any(_commands_since(the_rig, stepped)[:, 1] != 0.0), RECOVERY_S,
                    "a non-zero command before the outage")
+    _wait_commands(the_rig, lambda: np.any(the_rig.recorder.snapshot()[sensor_rows][:, 1] > stepped), RECOVERY_S,
+                   f"a {sensor_rows} sample recorded before the outage")
     start()
     t_start = time.time_ns()
     _wait_commands(the_rig,
