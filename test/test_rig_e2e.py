@@ -28,6 +28,10 @@ STEP_RAD = 0.5
 RATE_HZ = 200.0
 RECORD_S = 13.0  # the rig design settles in ~9.2 s offline (flexarm design --config rig, then simulate)
 TIME_MARGIN = 1.25  # emulated rise and settling times within 125 % of the offline ones (+ 0.3 s): camera, latency
+# The wall-clock rig's controller timeouts in these tests: above the 100+ ms stalls of a fully loaded 2-core
+# machine, so that control resumes between outages (the defaults, 0.05 / 0.15 s, are for a real rig's timing;
+# the rules' thresholds themselves are test_safety's). The lockstep tests run the defaults.
+WALL_CLOCK_TIMEOUTS = {"encoder_timeout_s": 0.3, "tip_timeout_s": 0.5, "resume_hold_s": 0.1}
 RECOVERY_S = 15.0  # a restarted node imports numpy/OpenCV/rclpy and rediscovers its peers: seconds on a loaded machine
 
 INSTALL_DIR = os.environ.get("FLEXARM_INSTALL_DIR") or None
@@ -152,7 +156,7 @@ def running_rig(design, tmp_path_factory):
     path, _ = design
     out = tmp_path_factory.mktemp("rig")
     settings = rig.RigSettings(config=CONFIG, design_file=str(path), control_rate_hz=RATE_HZ, install_dir=INSTALL_DIR,
-                               clock="wall")
+                               clock="wall", node_params={"controller": WALL_CLOCK_TIMEOUTS})
     the_rig = rig.Rig(settings, out, start_controller=False)
     with the_rig:
         time.sleep(1.0)  # the gain was published (and latched) before the controller exists
@@ -251,7 +255,7 @@ def _first_zero_after(volt, t_ns) -> int:
 
 @pytest.mark.e2e
 def test_encoder_outage_commands_zero_volts_within_the_timeout_and_resumes(running_rig):
-    timeout_s = 0.05 + 1 / 50.0  # encoder_timeout_s + one watchdog period (controller defaults)
+    timeout_s = WALL_CLOCK_TIMEOUTS["encoder_timeout_s"] + 1 / 50.0  # + one watchdog period
     events = _outage(running_rig, lambda: running_rig.set_plant(encoder_dropout=True),
                      lambda: running_rig.set_plant(encoder_dropout=False), timeout_s, "enc")
     assert any("encoder" in e[4].get("reason", "") for e in events)
@@ -259,7 +263,8 @@ def test_encoder_outage_commands_zero_volts_within_the_timeout_and_resumes(runni
 
 @pytest.mark.e2e
 def test_camera_outage_commands_zero_volts_within_the_timeout_and_resumes(running_rig):
-    timeout_s = 0.15 + 1 / RATE_HZ  # tip_timeout_s + one encoder period (the next sample finds the tip stale)
+    # tip_timeout_s + one encoder period (the next sample finds the tip stale)
+    timeout_s = WALL_CLOCK_TIMEOUTS["tip_timeout_s"] + 1 / RATE_HZ
     events = _outage(running_rig, lambda: running_rig.set_plant(camera_dropout=True),
                      lambda: running_rig.set_plant(camera_dropout=False), timeout_s, "tip")
     assert any("tip" in e[4].get("reason", "") for e in events)
@@ -267,7 +272,7 @@ def test_camera_outage_commands_zero_volts_within_the_timeout_and_resumes(runnin
 
 @pytest.mark.e2e
 def test_tracker_killed_commands_zero_volts_within_the_timeout_and_resumes_when_it_returns(running_rig):
-    timeout_s = 0.15 + 1 / RATE_HZ
+    timeout_s = WALL_CLOCK_TIMEOUTS["tip_timeout_s"] + 1 / RATE_HZ
     events = _outage(running_rig, lambda: running_rig.stop("tip_tracker", hard=True),
                      lambda: running_rig.start("tip_tracker"), timeout_s, "tip")
     assert any("tip" in e[4].get("reason", "") for e in events)
