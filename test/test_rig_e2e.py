@@ -32,6 +32,8 @@ TIME_MARGIN = 1.25  # emulated rise and settling times within 125 % of the offli
 # machine, so that control resumes between outages (the defaults, 0.05 / 0.15 s, are for a real rig's timing;
 # the rules' thresholds themselves are test_safety's). The lockstep tests run the defaults.
 WALL_CLOCK_TIMEOUTS = {"encoder_timeout_s": 0.3, "tip_timeout_s": 0.5, "resume_hold_s": 0.1}
+# a restarted tracker on a fully loaded machine: imports, discovery, then a frame rate that may start low
+RESUME_DEADLINE_S = 60.0
 RECOVERY_S = 15.0  # a restarted node imports numpy/OpenCV/rclpy and rediscovers its peers: seconds on a loaded machine
 
 INSTALL_DIR = os.environ.get("FLEXARM_INSTALL_DIR") or None
@@ -240,7 +242,7 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     stop()
     t_stop = time.time_ns()
     _wait_commands(the_rig, lambda: np.any(_commands_since(the_rig, t_stop)[:, 1] != 0.0) if len(
-        _commands_since(the_rig, t_stop)) else False, 30.0, "non-zero commands after the outage")
+        _commands_since(the_rig, t_stop)) else False, RESUME_DEADLINE_S, "non-zero commands after the outage")
     _wait_commands(the_rig, lambda: _controller(the_rig).get("state") == "running", RECOVERY_S,
                    "'running' after the outage")
     the_rig.recorder.stop_recording()
