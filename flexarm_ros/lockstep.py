@@ -119,7 +119,7 @@ class LockstepGate:
         return capture_ns in self._wait.frames
 
     def awaits_tip_match(self) -> bool:
-        """Whether all that is missing is a controller command using the newest deflection."""
+        """Whether a controller command using the newest deflection is among what is missing."""
         return any(m.startswith(f"{CONTROLLER}: a command using") for m in self.missing())
 
     def awaited_sample(self) -> Optional[int]:

@@ -325,7 +325,7 @@ class Controller(LifecycleNode):
 
     def _on_watchdog(self):
         decision = self._safety.check(self._now_ns())
-        if decision.safe and not (decision.reasons == (safety.RESUMING,)):
+        if decision.safe and decision.reasons != (safety.RESUMING,):  # the hold's 0 V goes out with each sample
             self._go_safe(decision)
 
     def _go_safe(self, decision: safety.Decision):

@@ -58,7 +58,7 @@ def lockstep_trajectory(data: dict) -> dict:
             "voltage_t": t, "voltage_v": voltage, "stamps_ns": stamps}
 
 
-def lockstep_agreement(traj: dict, replica, rate_hz: float) -> dict:
+def lockstep_agreement(traj: dict, replica) -> dict:
     """Sample-by-sample difference of a lockstep recording from the one-process replica of the same loop.
 
     Both run the same arithmetic on the same inputs, so they agree to the last bit unless a message was

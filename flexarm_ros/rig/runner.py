@@ -366,7 +366,7 @@ def _compare_lockstep(config, design, data, t0, step_rad, duration_s, rate_hz, s
     traj = lockstep_trajectory(data)
     replica = emulated_loop.simulate_lockstep(_model_of(config, design), config, design["gain_si"], step_rad,
                                               duration_s, rate_hz)
-    samples = lockstep_agreement(traj, replica, rate_hz)
+    samples = lockstep_agreement(traj, replica)
     emu = simulation.step_metrics(traj["t"], traj["theta"], traj["tip"], traj["voltage"], step_rad).as_dict()
     off = simulation.step_metrics(replica.t, replica.theta, replica.tip, replica.voltage, step_rad).as_dict()
     # a figure of equal samples is equal; times move by whole steps, so half a step tells equal from not
