@@ -17,13 +17,15 @@ Either way the input is held over the step (as a motor driver holds it), saturat
 to ``max_voltage_v``, 0 V when no command came for ``command_timeout_s``; a
 non-finite command is a fresh command of 0 V (counted). Outputs: ``hub/joint_states``
 every step (encoder counts, stamp = the step's time), ``plant/ground_truth`` every
-step, and at the camera rate a frame of the marker at the true tip deflection of
+step and the same rows in batches on ``plant/ground_truth_series`` (``flexarm_ros.truth_series``),
+and at the camera rate a frame of the marker at the true tip deflection of
 that instant, published ``latency_s`` (+ ``added_latency_s``) later with the capture
 stamp, with its ``camera/camera_info``. Fault injection: see the parameters.
 """
 
 from __future__ import annotations
 
+import array
 import math
 import time
 from functools import partial
@@ -34,10 +36,11 @@ from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Float64, Header
+from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
 
 from ..emulation import STEP_GRID_NS, CameraSchedule, EmulatedArm
 from ..lockstep import CONTROLLER, TRACKER, Command, LockstepGate
+from ..truth_series import TruthBatcher, layout_of
 from . import common
 
 
@@ -76,6 +79,9 @@ class Plant(Node):
                                             read_only=True, range=(0.001, 60.0))
         self._max_step_s = common.declare(self, "max_step_s", 0.1, "wall clock only: a longer measured step is "
                                           "a stall and is cut to this, s", read_only=True, range=(0.001, 1.0))
+        batch = common.declare(self, "ground_truth_batch_steps", 20, "rows of the ground truth per "
+                               "plant/ground_truth_series message (a recorder's wakeups: 1 per this many steps)",
+                               read_only=True, range=(1, 10000))
         vmax = config.motor.max_voltage_v
         self._vmax = common.declare(self, "max_voltage_v", vmax, "motor voltage saturation, V", range=(0.0, vmax))
         self._command_timeout_s = common.declare(self, "command_timeout_s", 0.1, "0 V when no command came for "
@@ -117,6 +123,8 @@ class Plant(Node):
 
         self._encoder_pub = self.create_publisher(JointState, "hub/joint_states", common.SENSOR_QOS)
         self._truth_pub = self.create_publisher(JointState, "plant/ground_truth", common.SENSOR_QOS)
+        self._series_pub = self.create_publisher(Float64MultiArray, "plant/ground_truth_series", common.SERIES_QOS)
+        self._series = TruthBatcher(batch)
         self._image_pub = self.create_publisher(Image, "camera/image_raw", common.SENSOR_QOS)
         self._info_pub = self.create_publisher(CameraInfo, "camera/camera_info", common.SENSOR_QOS)
         self._encoder_msg = JointState(name=["hub"], position=[0.0])
@@ -193,6 +201,8 @@ class Plant(Node):
                                "paused": "_paused"}[p.name], p.value)
         if not self._faults["encoder_frozen"]:
             self._frozen_theta = None
+        if self._paused:  # the rows so far, so that a paused run's recording is complete
+            self._publish_series(self._series.flush())
 
     # ------------------------------------------------------------------ time
 
@@ -298,6 +308,7 @@ class Plant(Node):
         truth.velocity = self._arm.output_rates()
         truth.effort = [self._applied_v, 0.0]  # the voltage held over the step that ended at this instant
         self._truth_pub.publish(truth)
+        self._publish_series(self._series.add(t_ns, theta, w, *truth.velocity, self._applied_v))
         schedule = self._camera_schedule
         if schedule.capture_due(t_ns) and not self._faults["camera_dropout"]:
             latency_s = self._camera_latency_s + self._faults["added_latency_s"]
@@ -312,6 +323,15 @@ class Plant(Node):
         self._held_frames = due
         self._delivered = []
         self._resent_ns = None
+
+    def _publish_series(self, rows):
+        if rows is None:
+            return
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
+                          for label, size, stride in layout_of(rows)]
+        msg.data = rows.ravel().tolist()
+        self._series_pub.publish(msg)
 
     def _publish_frames(self, frames):
         for _, (image, info) in frames:
@@ -340,7 +360,9 @@ class Plant(Node):
                       step=frame.shape[1])
         image.header.stamp = stamp
         image.header.frame_id = "camera"
-        image.data = frame.tobytes()
+        data = array.array("B")
+        data.frombytes(np.ascontiguousarray(frame).data)  # one copy: assigned bytes would be converted again
+        image.data = data
         info = CameraInfo()
         info.header = image.header
         info.height, info.width, info.distortion_model = self._info.height, self._info.width, "plumb_bob"

@@ -5,13 +5,13 @@ It records the rig's topics and acts on the rig (setpoint, node parameters).
 
 from __future__ import annotations
 
-import math
 import os
 import threading
 import time
 
 import numpy as np
 
+from ..truth_series import SeriesError, rows_from
 from .errors import RigError
 
 
@@ -78,6 +78,7 @@ class Recorder:
         self.recording = False
         # rows of floats, times in ns: stamps of the rig's clock (simulated in lockstep), receipt on the system clock
         self.gt, self.enc, self.tip, self.volt, self.cmd = [], [], [], [], []
+        self.series_errors = []  # why a ground-truth series message was refused
         self.last_gt_ns = None  # stamp of the newest ground truth, recording or not: how far the rig's time is
         self.diag_events = []  # (recv_ns, name, level, message, values) for every status received
         self.controller: dict | None = None
@@ -90,7 +91,8 @@ class Recorder:
         diagnostics = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)  # each node's last status, latched
         n = self.node
-        n.create_subscription(JointState, "plant/ground_truth", self._on_gt, deep)
+        series = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        n.create_subscription(Float64MultiArray, "plant/ground_truth_series", self._on_series, series)
         if raw_sensors:
             n.create_subscription(JointState, "hub/joint_states", self._on_enc, deep)
         n.create_subscription(PointStamped, "tip/deflection", self._on_tip, deep)
@@ -110,18 +112,20 @@ class Recorder:
     def _stamp_ns(header) -> int:
         return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
-    def _on_gt(self, msg):
-        if not self.recording or len(msg.position) < 2:
-            self.last_gt_ns = self._stamp_ns(msg.header)
+    def _on_series(self, msg):
+        """A batch of ground-truth rows (``truth_series``); the receipt time is the batch's, for every row."""
+        try:
+            rows = rows_from([(d.label, d.size, d.stride) for d in msg.layout.dim], msg.layout.data_offset, msg.data)
+        except SeriesError as err:
+            self.series_errors.append(str(err))
             return
-        idx = {n: i for i, n in enumerate(msg.name)}
-        h, t = idx.get("hub", 0), idx.get("tip", 1)
-        vel = list(msg.velocity) if len(msg.velocity) >= 2 else [math.nan, math.nan]
-        volts = msg.effort[h] if len(msg.effort) > h else math.nan
+        if not len(rows):
+            return
+        received_ns = time.time_ns()
         with self.lock:
-            self.gt.append((self._stamp_ns(msg.header), time.time_ns(), msg.position[h], msg.position[t],
-                            vel[h], vel[t], volts))
-            self.last_gt_ns = self.gt[-1][0]  # after the row: a wait on it finds the row recorded
+            if self.recording:
+                self.gt.extend((int(r[0]), received_ns, *r[1:]) for r in rows.tolist())
+            self.last_gt_ns = int(rows[-1, 0])  # after the rows: a wait on it finds them recorded
 
     def _on_enc(self, msg):
         if self.recording and msg.position:
