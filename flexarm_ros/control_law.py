@@ -1,0 +1,170 @@
+"""What the controller computes from its samples: a discrete output-feedback law and a shaped reference.
+
+The law is a fixed-order compensator of order k, discrete at the encoder's sample rate,
+acting on the error y = [theta - r, w] (r the shaped hub reference)::
+
+    x[k+1] = A x[k] + B y[k]        u[k] = -(C x[k] + D y[k])
+
+Order 0 is the static gain, D = [K_theta, K_w]. The packed matrix [[A, B], [C, D]], (k+1) x (k+2),
+is what ``controller/gain`` carries (docs/interface.md). The state advances once per encoder sample
+with the error in force over the interval (the newest deflection included); a deflection that
+arrives between samples changes u through D at once, not the state. While the voltage is saturated
+the state does not move in the direction that drives it further beyond the limit (conditional
+integration: anti-windup). After the safe state the law restarts from
+the measurements: state 0 and a shaped move from the measured hub angle to the setpoint, so the
+voltage starts from what the error is, not from an integrator that ran on stale samples.
+
+No ROS here: the controller node and the one-process replica (``emulated_loop``) run this code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .arm_model import OUTPUTS
+
+
+class LawError(ValueError):
+    """A compensator or shaper that must not run; the message names what is wrong."""
+
+
+@dataclass(frozen=True)
+class Compensator:
+    """u = -(C x + D y), x+ = A x + B y; y = [theta - r (rad), w (m)], u in V, discrete at the encoder rate."""
+
+    a: np.ndarray  # (k, k)
+    b: np.ndarray  # (k, 2)
+    c: np.ndarray  # (1, k), V per state unit
+    d: np.ndarray  # (1, 2), [V/rad, V/m]
+
+    @property
+    def order(self) -> int:
+        return self.a.shape[0]
+
+    @classmethod
+    def static(cls, gain_si) -> Compensator:
+        """The static gain [K_theta V/rad, K_w V/m] as the order-0 law."""
+        return cls.from_packed(np.asarray(gain_si, dtype=float).reshape(1, len(OUTPUTS)))
+
+    @classmethod
+    def from_packed(cls, packed) -> Compensator:
+        """The law of a packed (k+1) x (k+2) matrix [[A, B], [C, D]]; LawError if its shape or values are wrong.
+
+        Parameters
+        ----------
+        packed : array_like
+            (k+1) x (k+2), k >= 0 compensator states; rows: the states, then the voltage; columns: the
+            states, then [theta error, w].
+
+        Returns
+        -------
+        Compensator
+        """
+        try:
+            m = np.array(packed, dtype=float)
+        except ValueError:
+            raise LawError("a compensator is a (k+1) x (k+2) matrix [[A, B], [C, D]]: rows of unequal shape") from None
+        if m.ndim != 2 or m.shape[1] != m.shape[0] - 1 + len(OUTPUTS):
+            raise LawError(f"a compensator is a (k+1) x (k+{len(OUTPUTS)}) matrix [[A, B], [C, D]], got shape "
+                           f"{m.shape}")
+        if not np.all(np.isfinite(m)):
+            raise LawError(f"compensator has non-finite entries at {np.argwhere(~np.isfinite(m)).tolist()}")
+        k = m.shape[0] - 1
+        return cls(m[:k, :k], m[:k, k:], m[k:, :k], m[k:, k:])
+
+    def packed(self) -> np.ndarray:
+        """[[A, B], [C, D]], (k+1) x (k+2)."""
+        return np.block([[self.a, self.b], [self.c, self.d]])
+
+
+@dataclass(frozen=True)
+class Shaper:
+    """An input shaper: the reference moves by ``amplitudes[i]`` of the step at ``times_s[i]`` after it."""
+
+    times_s: tuple[float, ...] = (0.0,)
+    amplitudes: tuple[float, ...] = (1.0,)
+
+    def __post_init__(self):
+        t, a = np.asarray(self.times_s, dtype=float), np.asarray(self.amplitudes, dtype=float)
+        if t.ndim != 1 or t.size == 0 or t.shape != a.shape:
+            raise LawError(f"a shaper needs as many impulse times as amplitudes (>= 1), got {t.size} and {a.size}")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(a))):
+            raise LawError("shaper times and amplitudes must be finite")
+        if t[0] != 0.0 or np.any(np.diff(t) <= 0):
+            raise LawError(f"shaper times must start at 0 s and increase, got {t.tolist()}")
+        if abs(a.sum() - 1.0) > 1e-9:
+            raise LawError(f"shaper amplitudes must sum to 1 (no steady-state error), got {a.sum():.12g}")
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.times_s[-1])
+
+    def fraction(self, elapsed_s: float) -> float:
+        """How much of the step the reference has made ``elapsed_s`` after it (0 before it, 1 at the end)."""
+        return float(sum(a for t, a in zip(self.times_s, self.amplitudes) if elapsed_s >= t))
+
+
+class ControlLaw:
+    """The compensator's state and the shaped reference, advanced by the controller's samples.
+
+    Parameters
+    ----------
+    compensator : Compensator
+    shaper : Shaper
+    max_voltage_v : float
+        Saturation of the returned voltage; beyond it the state does not wind up (anti-windup).
+    """
+
+    def __init__(self, compensator: Compensator, shaper: Shaper = Shaper(), max_voltage_v: float = np.inf):
+        self.compensator, self.shaper, self.max_voltage_v = compensator, shaper, max_voltage_v
+        self.setpoint_rad = 0.0
+        self.restart(0.0, 0)
+
+    def restart(self, theta_rad: float, now_ns: int):
+        """From the measurements: state 0, and a shaped move from ``theta_rad`` to the setpoint from now."""
+        self._x = np.zeros(self.compensator.order)
+        self._error = None  # the error in force since the last sample: what the state integrates
+        self._saturated = False
+        self._move = (theta_rad, now_ns)
+
+    def set_setpoint(self, setpoint_rad: float, now_ns: int):
+        """A new target: the shaped move starts from where the reference is now."""
+        self._move = (self.reference_rad(now_ns), now_ns)
+        self.setpoint_rad = setpoint_rad
+
+    def reference_rad(self, now_ns: int) -> float:
+        start, since_ns = self._move
+        if start == self.setpoint_rad:
+            return start
+        return start + self.shaper.fraction((now_ns - since_ns) * 1e-9) * (self.setpoint_rad - start)
+
+    def on_sample(self, theta_rad: float, w_m: float, now_ns: int) -> float:
+        """An encoder sample: advance the state over the interval that ended, then the voltage (saturated)."""
+        comp = self.compensator
+        if comp.order and self._error is not None:
+            advanced = comp.a @ self._x + comp.b @ self._error
+            if not (self._saturated and self._pushes_further(advanced)):
+                self._x = advanced
+        return self.output(theta_rad, w_m, now_ns)
+
+    def _pushes_further(self, advanced: np.ndarray) -> bool:
+        """Whether the advanced state would drive the (saturated) voltage further beyond the limit."""
+        comp, e = self.compensator, self._error
+        before = -float(comp.c[0] @ self._x + comp.d[0] @ e)
+        after = -float(comp.c[0] @ advanced + comp.d[0] @ e)
+        return abs(after) > abs(before) and after * before > 0
+
+    def output(self, theta_rad: float, w_m: float, now_ns: int) -> float:
+        """The voltage for the newest readings (saturated); the state does not move (a deflection between samples)."""
+        comp = self.compensator
+        error = (theta_rad - self.reference_rad(now_ns), w_m)
+        d = comp.d[0]
+        v = -(d[0] * error[0] + d[1] * error[1])
+        if comp.order:
+            v -= float(comp.c[0] @ self._x)
+            self._error = np.array(error)
+        vmax = self.max_voltage_v
+        self._saturated = not -vmax < v < vmax
+        return vmax if v > vmax else (-vmax if v < -vmax else v)
