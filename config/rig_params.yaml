@@ -32,6 +32,8 @@
     watchdog_rate_hz: 50.0
     gain_v_per_rad: .nan                # NaN: no initial gain, wait for controller/gain
     gain_v_per_m: .nan
+    shaper_times_s: [0.0]               # input shaper impulse times after a setpoint step ([0.0]: none)
+    shaper_amplitudes: [1.0]            # ... and the step's fraction at each (sum 1)
     latency_window: 500
     autostart: true
 
@@ -47,6 +49,7 @@
     clock_rate_hz: 50.0                 # lockstep: /clock on the physics steps that fall on this rate
     lockstep_timeout_s: 2.0             # lockstep: wall-clock wait for a step's answers before going on
     max_step_s: 0.1
+    ground_truth_batch_steps: 20        # rows per plant/ground_truth_series message
     max_voltage_v: 12.0
     command_timeout_s: 0.1
     seed: 0

@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from .arm_model import OUTPUTS, StateSpace
+from .control_law import Compensator
 from .simulation import zoh
 
 
@@ -50,6 +51,47 @@ class SampledLoop:
         """max |eig(Ad - Bd K C)| under v = -K y."""
         k = np.asarray(gain_si, dtype=float).reshape(1, -1)
         return float(np.max(np.abs(np.linalg.eigvals(self.Ad - self.Bd @ k @ self.C))))
+
+    def compensator_radius(self, compensator: Compensator) -> float:
+        """max |eig| of the plant sampled here in closed loop with a compensator discrete at this rate.
+
+        Plant x+ = Ad x + Bd u, y = C x; compensator z+ = A z + B y, u = -(Cc z + D y)::
+
+            [x; z]+ = [[Ad - Bd D C, -Bd Cc], [B C, A]] [x; z]
+        """
+        c = compensator
+        if c.order == 0:
+            return self.spectral_radius(c.d)
+        closed = np.block([[self.Ad - self.Bd @ c.d @ self.C, -self.Bd @ c.c], [c.b @ self.C, c.a]])
+        return float(np.max(np.abs(np.linalg.eigvals(closed))))
+
+
+def check_compensator(loop: SampledLoop, compensator: Compensator) -> Compensator:
+    """The compensator if the sampled loop with it decays fast enough, else GainError naming the radius and bound.
+
+    Parameters
+    ----------
+    loop : SampledLoop
+        The model's loop sampled at the controller's check rate (the compensator's own rate).
+    compensator : Compensator
+        Order k >= 0; order 0 is the static gain, checked exactly as ``check_stabilising`` does.
+
+    Returns
+    -------
+    Compensator
+        The compensator, checked.
+    """
+    if compensator.order == 0:
+        check_stabilising(loop, compensator.d)
+        return compensator
+    radius = loop.compensator_radius(compensator)
+    if not radius < loop.bound:
+        raise GainError(
+            f"order-{compensator.order} compensator does not stabilise the rig model sampled at {loop.rate_hz:g} Hz "
+            f"with margin: spectral radius of the closed loop = {radius:.8g} >= {loop.bound:.8g} = "
+            f"exp(-{loop.min_decay_rate_per_s:g} /s / {loop.rate_hz:g} Hz)"
+        )
+    return compensator
 
 
 def check_stabilising(loop: SampledLoop, gain_si) -> np.ndarray:

@@ -8,16 +8,16 @@ per message, with a layout that names its columns (docs/interface.md):
 * ``dim[0]``: label ``step``, size = number of rows, stride = rows x columns;
 * ``dim[1]``: label ``COLUMNS`` (the names below, comma-joined), size = stride = number of columns.
 
-Stamps travel as float64 nanoseconds, exact below 2**53 ns (104 days of simulated time).
+A stamp travels as two columns, seconds and nanoseconds (as ``builtin_interfaces/Time``): each is an
+integer that float64 holds exactly, simulated time or the epoch alike.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-COLUMNS = ("t_ns", "theta_rad", "tip_m", "theta_rate_rad_s", "tip_rate_m_s", "voltage_v")
+COLUMNS = ("stamp_sec", "stamp_nanosec", "theta_rad", "tip_m", "theta_rate_rad_s", "tip_rate_m_s", "voltage_v")
 STEP_LABEL = "step"
-MAX_EXACT_NS = 2**53
 
 
 class SeriesError(ValueError):
@@ -42,9 +42,10 @@ class TruthBatcher:
     def add(self, t_ns: int, theta_rad: float, tip_m: float, theta_rate: float, tip_rate: float,
             voltage_v: float) -> np.ndarray | None:
         """Add one step's row; the full batch (rows x columns) when it is complete, else None."""
-        if not 0 <= t_ns < MAX_EXACT_NS:
-            raise ValueError(f"stamp {t_ns} ns is outside [0, 2**53) and would not travel exactly as float64")
-        self._rows.append((float(t_ns), theta_rad, tip_m, theta_rate, tip_rate, voltage_v))
+        if t_ns < 0:
+            raise ValueError(f"stamp {t_ns} ns is before 0: a ROS time is not negative")
+        sec, nanosec = divmod(int(t_ns), 1_000_000_000)
+        self._rows.append((float(sec), float(nanosec), theta_rad, tip_m, theta_rate, tip_rate, voltage_v))
         return self.flush() if len(self._rows) >= self.batch else None
 
     def flush(self) -> np.ndarray | None:
@@ -95,3 +96,8 @@ def rows_from(layout: list[tuple[str, int, int]], data_offset: int, data) -> np.
     if values.size != n * m:
         raise SeriesError(f"data holds {values.size} values, the layout says {n} x {m} = {n * m}")
     return values.reshape(n, m)
+
+
+def stamps_ns(rows: np.ndarray) -> list[int]:
+    """The rows' stamps as integer nanoseconds."""
+    return [int(sec) * 1_000_000_000 + int(nanosec) for sec, nanosec in rows[:, :2].tolist()]

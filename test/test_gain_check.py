@@ -184,3 +184,64 @@ def test_sampled_loop_keeps_the_zoh_matrices_and_c(rig):
     np.testing.assert_allclose(loop.Ad, ad, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(loop.Bd, bd, rtol=1e-9, atol=1e-15)
     np.testing.assert_array_equal(loop.C, rig.C)
+
+
+# ---- compensators of order k > 0: the sampled plant in closed loop with the compensator's own states
+
+def simulated_decay(ss: StateSpace, compensator, rate_hz: float, steps: int = 4000) -> float:
+    """The loop's growth per sample, measured by running the plant (scipy's ZOH) with ControlLaw itself."""
+    from flexarm_ros.control_law import ControlLaw
+
+    d = np.zeros((ss.C.shape[0], ss.B.shape[1]))
+    ad, bd, _, _, _ = sig.cont2discrete((ss.A, ss.B, ss.C, d), 1.0 / rate_hz, method="zoh")
+    x = np.random.default_rng(1).normal(size=ad.shape[0]) * 1e-3
+    law = ControlLaw(compensator)
+    norms = []
+    for k in range(steps):
+        y = ss.C @ x
+        v = law.on_sample(y[0], y[1], k)
+        x = ad @ x + bd[:, 0] * v
+        norms.append(np.linalg.norm(np.concatenate([x, law._x])))
+    return (norms[-1] / norms[steps // 2]) ** (1.0 / (steps - steps // 2))
+
+
+def test_given_a_compensator_with_a_decoupled_stable_state_then_the_radius_is_the_static_gains(rig):
+    from flexarm_ros.control_law import Compensator
+
+    loop = SampledLoop(rig, RATE_HZ, MIN_DECAY)
+    static = [2.0, -4.0]
+    with_filter = Compensator.from_packed([[0.5, 0.0, 0.0], [0.0, *static]])  # z+ = 0.5 z, never in u
+    assert loop.compensator_radius(with_filter) == pytest.approx(independent_radius(rig, static, RATE_HZ), rel=1e-9)
+
+
+def test_given_a_compensator_whose_own_state_diverges_then_it_is_refused_naming_its_order(rig):
+    from flexarm_ros.control_law import Compensator
+    from flexarm_ros.gain_check import check_compensator
+
+    loop = SampledLoop(rig, RATE_HZ, MIN_DECAY)
+    unstable = Compensator.from_packed([[1.01, 0.0, 0.0], [0.0, 2.0, -4.0]])
+    with pytest.raises(GainError, match="order-1 compensator .* spectral radius of the closed loop = 1.01"):
+        check_compensator(loop, unstable)
+
+
+def test_given_a_coupled_compensator_then_its_radius_is_the_decay_the_loop_shows_when_run(rig):
+    from flexarm_ros.control_law import Compensator
+    from flexarm_ros.gain_check import check_compensator
+
+    # a one-sample-delayed hub gain beside a direct one: z+ = theta error, u = -(1.0 z + [1.0, -4.0] y)
+    comp = Compensator.from_packed([[0.0, 1.0, 0.0], [1.0, 1.0, -4.0]])
+    loop = SampledLoop(rig, RATE_HZ, MIN_DECAY)
+    radius = loop.compensator_radius(comp)
+    # as decay rates (1/s): the measured one wobbles with the complex modes' beating, ~10 %
+    measured = -math.log(simulated_decay(rig, comp, RATE_HZ, steps=8000)) * RATE_HZ
+    assert measured == pytest.approx(-math.log(radius) * RATE_HZ, rel=0.15)
+    assert check_compensator(loop, comp) is comp  # it decays: accepted
+
+
+def test_given_an_order_zero_compensator_then_it_is_judged_exactly_as_the_static_gain(rig):
+    from flexarm_ros.control_law import Compensator
+    from flexarm_ros.gain_check import check_compensator
+
+    loop = SampledLoop(rig, RATE_HZ, MIN_DECAY)
+    with pytest.raises(GainError, match="gain \\[1.0, -1000000.0\\] does not stabilise"):
+        check_compensator(loop, Compensator.static([1.0, -1e6]))

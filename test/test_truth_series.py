@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flexarm_ros.truth_series import COLUMNS, MAX_EXACT_NS, SeriesError, TruthBatcher, layout_of, rows_from
+from flexarm_ros.truth_series import COLUMNS, SeriesError, TruthBatcher, layout_of, rows_from, stamps_ns
 
 
 def rows_of(n, start_ns=0):
@@ -16,34 +16,36 @@ def test_given_a_batch_of_three_when_seven_rows_arrive_then_two_full_batches_go_
     out = [batcher.add(*row) for row in rows_of(7)]
     assert [o is not None for o in out] == [False, False, True, False, False, True, False]
     rest = batcher.flush()
-    assert np.array_equal(np.vstack([out[2], out[5], rest]), np.array(rows_of(7), dtype=float))
+    received = np.vstack([out[2], out[5], rest])
+    assert stamps_ns(received) == [r[0] for r in rows_of(7)]
+    assert np.array_equal(received[:, 2:], np.array(rows_of(7), dtype=float)[:, 1:])
     assert batcher.flush() is None  # nothing left twice
 
 
-def test_given_stamps_of_a_long_run_then_they_travel_as_float64_to_the_nanosecond():
-    # 3 days of simulated time at 5 ms + 1 ns: far beyond any run, still below 2**53 ns
-    start = 3 * 86400 * 10**9 + 1
+def test_given_wall_clock_stamps_then_they_travel_as_float64_to_the_nanosecond():
+    # the epoch in ns (~1.8e18) is far beyond 2**53: one float64 would round it by hundreds of ns
+    start = 1_797_323_811_314_377_943
     batch = TruthBatcher(4)
     sent = [batch.add(*row) for row in rows_of(4, start)][-1]
     (label0, n, s0), (label1, m, s1) = layout_of(sent)
     received = rows_from(layout_of(sent), 0, sent.ravel().tolist())
-    assert [int(t) for t in received[:, 0]] == [r[0] for r in rows_of(4, start)]
+    assert stamps_ns(received) == [r[0] for r in rows_of(4, start)]
     assert (label0, n, s0, m, s1) == ("step", 4, 4 * len(COLUMNS), len(COLUMNS), len(COLUMNS))
     assert label1.split(",") == list(COLUMNS)
 
 
-def test_given_a_stamp_beyond_float64s_exact_range_then_the_batcher_refuses_it():
-    with pytest.raises(ValueError, match="2\\*\\*53"):
-        TruthBatcher(1).add(MAX_EXACT_NS, 0.0, 0.0, 0.0, 0.0, 0.0)
+def test_given_a_negative_stamp_then_the_batcher_refuses_it():
+    with pytest.raises(ValueError, match="before 0"):
+        TruthBatcher(1).add(-1, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("layout, offset, size, problem", [
-    ([("step", 2, 12)], 0, 12, "layout must be"),
-    ([("step", 2, 12), ("t_ns,theta_rad", 6, 6)], 0, 12, "layout must be"),
-    ([("step", 2, 12), (",".join(COLUMNS), 6, 5)], 0, 12, "strides"),
-    ([("step", 2, 10), (",".join(COLUMNS), 6, 6)], 0, 12, "strides"),
-    ([("step", 2, 12), (",".join(COLUMNS), 6, 6)], 1, 12, "data_offset"),
-    ([("step", 2, 12), (",".join(COLUMNS), 6, 6)], 0, 11, "data holds 11 values"),
+    ([("step", 2, 14)], 0, 14, "layout must be"),
+    ([("step", 2, 14), ("stamp_sec,theta_rad", 7, 7)], 0, 14, "layout must be"),
+    ([("step", 2, 14), (",".join(COLUMNS), 7, 6)], 0, 14, "strides"),
+    ([("step", 2, 12), (",".join(COLUMNS), 7, 7)], 0, 14, "strides"),
+    ([("step", 2, 14), (",".join(COLUMNS), 7, 7)], 1, 14, "data_offset"),
+    ([("step", 2, 14), (",".join(COLUMNS), 7, 7)], 0, 13, "data holds 13 values"),
 ])
 def test_given_a_series_message_that_contradicts_the_documented_layout_then_it_is_refused_naming_why(
         layout, offset, size, problem):

@@ -23,6 +23,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from .. import arm_model, design_record
 from ..arm_model import OUTPUTS
 from ..parameters import ArmConfig, ConfigError, resolve_config  # noqa: F401 - ConfigError re-exported
+from ..control_law import Compensator, LawError
 from ..gain_check import GainError, check_finite_gain
 
 # --------------------------------------------------------------------------- QoS of the contract
@@ -177,6 +178,40 @@ def gain_from_msg(msg: Float64MultiArray) -> np.ndarray:
     if len(msg.data) != len(OUTPUTS):
         raise GainError(f"data must hold {len(OUTPUTS)} numbers [K_theta V/rad, K_w V/m], got {len(msg.data)}")
     return check_finite_gain(msg.data)
+
+
+# an order-k compensator: data = the packed (k+1) x (k+2) matrix [[A, B], [C, D]], row-major (control_law)
+COMPENSATOR_LABELS = ("state,input", "state,output")
+
+
+def compensator_to_msg(compensator: Compensator) -> Float64MultiArray:
+    """The contract message of a compensator; order 0 is the static gain's message, unchanged."""
+    if compensator.order == 0:
+        return gain_to_msg(compensator.d)
+    packed = compensator.packed()
+    rows, cols = packed.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=COMPENSATOR_LABELS[0], size=rows, stride=rows * cols),
+                      MultiArrayDimension(label=COMPENSATOR_LABELS[1], size=cols, stride=cols)]
+    msg.data = packed.ravel().tolist()
+    return msg
+
+
+def compensator_from_msg(msg: Float64MultiArray) -> Compensator:
+    """The compensator of a contract gain message (static gain or packed); GainError naming what is wrong."""
+    dims = msg.layout.dim
+    if [d.label for d in dims] != list(COMPENSATOR_LABELS):
+        return Compensator.static(gain_from_msg(msg))
+    rows, cols = dims[0].size, dims[1].size
+    if dims[0].stride != rows * cols or dims[1].stride != cols or msg.layout.data_offset != 0:
+        raise GainError(f"compensator layout ({rows}, stride {dims[0].stride}) x ({cols}, stride {dims[1].stride}), "
+                        f"data_offset {msg.layout.data_offset}: strides must be ({rows * cols}, {cols}), offset 0")
+    if len(msg.data) != rows * cols:
+        raise GainError(f"compensator data holds {len(msg.data)} numbers, the layout says {rows} x {cols}")
+    try:
+        return Compensator.from_packed(np.reshape(np.asarray(msg.data, dtype=float), (rows, cols)))
+    except LawError as err:
+        raise GainError(str(err)) from None
 
 
 # --------------------------------------------------------------------------- BLAS threads

@@ -1,4 +1,8 @@
-"""controller: v = sat(-K (y - y_ref)) on every encoder sample, 0 V whenever it cannot stand behind a command.
+"""controller: the output-feedback law on every encoder sample, 0 V whenever it cannot stand behind a command.
+
+The law (``flexarm_ros.control_law``): a compensator of order k >= 0 on the error
+y - y_ref, y = [theta, w], and a shaped hub reference; order 0 is the static gain
+v = sat(-K (y - y_ref)).
 
 A lifecycle node (the ROS convention for an actuator-facing node) that configures
 and activates itself unless ``autostart`` is false. See docs/interface.md.
@@ -35,6 +39,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .. import gain_check, safety
+from ..control_law import Compensator, ControlLaw, LawError, Shaper
 from ..safety import NOT_ACTIVE, SafetyLimits, SafetyMonitor
 from . import common
 
@@ -93,6 +98,10 @@ class Controller(LifecycleNode):
                        "(NaN: none, wait for controller/gain)", read_only=True)
         common.declare(self, "gain_v_per_m", math.nan, "initial K_w, V/m (NaN: 0 when gain_v_per_rad is set)",
                        read_only=True)
+        common.declare(self, "shaper_times_s", [0.0], "input shaper: impulse times after a setpoint step, s "
+                       "(first 0; [0.0] with amplitudes [1.0] = no shaping)", read_only=True)
+        common.declare(self, "shaper_amplitudes", [1.0], "input shaper: the step's fraction at each impulse time "
+                       "(sum 1)", read_only=True)
         common.declare(self, "latency_window", 500, "samples in the rolling latency/rate window", read_only=True,
                        range=(10, 100000))
         autostart = common.declare(self, "autostart", True, "configure and activate at start-up", read_only=True)
@@ -111,9 +120,10 @@ class Controller(LifecycleNode):
 
     def _reset_state(self):
         self._safety = SafetyMonitor(self._limits)
-        self._gain = None  # (K_theta, K_w) floats, the last good gain
+        self._compensator = None  # the last good one
+        self._gain = None  # its D = (K_theta, K_w), floats
+        self._law = None  # ControlLaw running the compensator
         self._gain_source_ns = -1  # source timestamp of the message it came in (0: the parameters)
-        self._k_theta = self._k_w = 0.0
         self._setpoint = 0.0
         self._theta = 0.0
         self._encoder_ns = None
@@ -155,6 +165,12 @@ class Controller(LifecycleNode):
         except Exception as err:  # noqa: BLE001 - rclpy would swallow it; say why configure failed
             self.get_logger().error(f"configure failed: cannot build the rig model: {err}")
             return TransitionCallbackReturn.FAILURE
+        try:
+            self._shaper = Shaper(tuple(self.get_parameter("shaper_times_s").value),
+                                  tuple(self.get_parameter("shaper_amplitudes").value))
+        except LawError as err:
+            self.get_logger().error(f"configure failed: shaper_times_s/shaper_amplitudes: {err}")
+            return TransitionCallbackReturn.FAILURE
         self._reset_state()
         self._pub = self.create_publisher(Float64, "motor/voltage", common.COMMAND_QOS)
         self._echo_pub = self.create_publisher(JointState, "controller/command", common.ECHO_QOS)
@@ -171,7 +187,12 @@ class Controller(LifecycleNode):
         k_theta = self.get_parameter("gain_v_per_rad").value
         k_w = self.get_parameter("gain_v_per_m").value
         if math.isfinite(k_theta) or math.isfinite(k_w):
-            self._offer_gain([k_theta, 0.0 if math.isnan(k_w) else k_w], "parameters gain_v_per_rad/gain_v_per_m", 0)
+            try:
+                initial = Compensator.static(gain_check.check_finite_gain([k_theta, 0.0 if math.isnan(k_w) else k_w]))
+            except gain_check.GainError as err:
+                self._reject_gain(f"{err} (from parameters gain_v_per_rad/gain_v_per_m)")
+            else:
+                self._offer_gain(initial, "parameters gain_v_per_rad/gain_v_per_m", 0)
         self._publish_zero()
         return TransitionCallbackReturn.SUCCESS
 
@@ -255,40 +276,46 @@ class Controller(LifecycleNode):
                                     f"rad; keeping {self._setpoint} rad")
             return
         self._setpoint = msg.data
+        if self._law is not None:
+            self._law.set_setpoint(msg.data, self._now_ns())
         self._diagnostics.publish()
 
     def _on_gain(self, msg: Float64MultiArray, info=None):
         source_ns = info["source_timestamp"] if info is not None else 0
         try:
-            gain = common.gain_from_msg(msg)
+            compensator = common.compensator_from_msg(msg)
         except gain_check.GainError as err:
             self._reject_gain(str(err))
             return
         if source_ns < self._gain_source_ns:
-            self.get_logger().info(f"gain {gain.tolist()} on controller/gain is older than the one in force "
+            self.get_logger().info(f"{_describe(compensator)} on controller/gain is older than the one in force "
                                    f"(source stamps): not taken")
             return
-        self._offer_gain(gain, "controller/gain", source_ns)
+        self._offer_gain(compensator, "controller/gain", source_ns)
 
-    def _offer_gain(self, values, source: str, source_ns: int) -> bool:
+    def _offer_gain(self, compensator: Compensator, source: str, source_ns: int) -> bool:
         try:
-            gain = gain_check.check_stabilising(self._loop, values)
+            gain_check.check_compensator(self._loop, compensator)
         except gain_check.GainError as err:
             self._reject_gain(f"{err} (from {source})")
             return False
-        self._gain = (float(gain[0]), float(gain[1]))
+        self._compensator = compensator
+        self._gain = (float(compensator.d[0, 0]), float(compensator.d[0, 1]))
         self._gain_source_ns = source_ns
-        self._k_theta, self._k_w = self._gain
+        # a new law starts from the measurements, as after the safe state
+        self._law = ControlLaw(compensator, self._shaper, self._vmax)
+        self._law.setpoint_rad = self._setpoint
+        self._law.restart(self._theta, self._now_ns())
         self._safety.has_gain = True
-        self._safety.uses_tip = self._k_w != 0.0
-        self.get_logger().info(f"gain accepted from {source}: K_theta={gain[0]:.6g} V/rad, K_w={gain[1]:.6g} V/m")
+        self._safety.uses_tip = bool(compensator.d[0, 1] != 0.0 or np.any(compensator.b[:, 1] != 0.0))
+        self.get_logger().info(f"gain accepted from {source}: {_describe(compensator)}")
         self._diagnostics.publish()
         return True
 
     def _reject_gain(self, reason: str):
         self._rejected_gains += 1
-        kept = "none" if self._gain is None else f"[{self._gain[0]:.6g}, {self._gain[1]:.6g}]"
-        self.get_logger().error(f"rejected gain: {reason}; keeping the last good gain {kept}")
+        kept = "none" if self._compensator is None else _describe(self._compensator)
+        self.get_logger().error(f"rejected gain: {reason}; keeping the last good gain: {kept}")
         self._diagnostics.publish()
 
     # ------------------------------------------------------------------ output
@@ -299,21 +326,25 @@ class Controller(LifecycleNode):
     def _command(self, from_encoder: bool):
         # judged at the sample's own time at the earliest: in lockstep the sample may arrive before its /clock
         now_ns = max(self._now_ns(), self._encoder_ns)
-        v = -(self._k_theta * (self._theta - self._setpoint) + self._k_w * self._w)
+        law = self._law
+        v = 0.0
+        if law is not None:
+            law.max_voltage_v = self._vmax
+            v = (law.on_sample if from_encoder else law.output)(self._theta, self._w, now_ns)
         decision = self._safety.decide(now_ns, v)
         if decision.safe:
             v = 0.0
             self._go_safe(decision)
         else:
-            vmax = self._vmax
-            v = vmax if v > vmax else (-vmax if v < -vmax else v)
-            self._msg.data = v
-            self._pub.publish(self._msg)
-            self._commands += from_encoder
-            if self._decision.safe:
+            if self._decision.safe:  # leaving the safe state: the law restarts from the measurements
+                law.restart(self._theta, now_ns)
+                v = law.output(self._theta, self._w, now_ns)
                 self.get_logger().info("running: commanding from fresh samples")
                 self._decision = decision
                 self._diagnostics.publish()
+            self._msg.data = v
+            self._pub.publish(self._msg)
+            self._commands += from_encoder
         echo = self._echo
         echo.header.stamp = Time(nanoseconds=self._encoder_ns).to_msg()
         echo.position = [self._theta, self._w]
@@ -389,6 +420,7 @@ class Controller(LifecycleNode):
             "reason": reason or "",
             "gain_v_per_rad": k[0],
             "gain_v_per_m": k[1],
+            "compensator_order": -1 if self._compensator is None else self._compensator.order,
             "control_rate_hz": self._rate_hz,
             "latency_median_ms": float(median),
             "latency_p95_ms": float(p95),
@@ -405,6 +437,12 @@ class Controller(LifecycleNode):
         if reason:
             return common.WARN, f"commanding 0 V: {reason}", values
         return common.OK, "running", values
+
+
+def _describe(compensator: Compensator) -> str:
+    k_theta, k_w = compensator.d[0]
+    static = f"K_theta={k_theta:.6g} V/rad, K_w={k_w:.6g} V/m"
+    return static if compensator.order == 0 else f"order-{compensator.order} compensator, D: {static}"
 
 
 main = partial(common.run, Controller)  # console script entry point: main(args=None) -> exit code

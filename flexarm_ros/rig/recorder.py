@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from ..truth_series import SeriesError, rows_from
+from ..truth_series import SeriesError, rows_from, stamps_ns
 from .errors import RigError
 
 
@@ -122,10 +122,11 @@ class Recorder:
         if not len(rows):
             return
         received_ns = time.time_ns()
+        stamps = stamps_ns(rows)
         with self.lock:
             if self.recording:
-                self.gt.extend((int(r[0]), received_ns, *r[1:]) for r in rows.tolist())
-            self.last_gt_ns = int(rows[-1, 0])  # after the rows: a wait on it finds them recorded
+                self.gt.extend((t, received_ns, *r) for t, r in zip(stamps, rows[:, 2:].tolist()))
+            self.last_gt_ns = stamps[-1]  # after the rows: a wait on it finds them recorded
 
     def _on_enc(self, msg):
         if self.recording and msg.position:
