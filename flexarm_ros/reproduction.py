@@ -245,7 +245,7 @@ def step_response(solution: codesign.InnerSolution, outputs, config: ArmConfig, 
     model = solution.model
     gain_si = model.gain_to_si(solution.result.K.ravel(), outputs)
     traj = simulation.simulate_step(model, gain_si, STEP_RAD, duration_s, rate_hz, config.motor.max_voltage_v)
-    metrics = simulation.step_metrics(traj.t, traj.theta, traj.tip, traj.voltage, STEP_RAD)
+    metrics = simulation.step_metrics(traj, STEP_RAD)
     return traj, metrics, gain_si
 
 
@@ -794,7 +794,7 @@ def main(out_dir: str | Path = "docs") -> Path:
         sol = codesign.codesign(rig.with_design(deflection_weight=weight), shape="gradient").solution
         gain_si = sol.model.gain_to_si(sol.result.K.ravel(), rig.design.feedback)
         traj = simulation.simulate_step(sol.model, gain_si, demo_step, 12.0, demo_rate, rig.motor.max_voltage_v)
-        met = simulation.step_metrics(traj.t, traj.theta, traj.tip, traj.voltage, demo_step)
+        met = simulation.step_metrics(traj, demo_step)
         weight_rows.append([f"{weight:g}", _gain(gain_si), f"{met.rise_time_s:.3g}", f"{met.settling_time_s:.3g}",
                             f"{1e3 * met.peak_tip_m:.3g}", f"{1e3 * met.residual_tip_vibration_m:.3g}"])
     add(f"**The deflection weight.** A static output gain cannot make the hub fast and damp the tip at once; "

@@ -1,4 +1,4 @@
-"""Time-domain simulation of the arm in physical units: exact zero-order hold and step metrics.
+"""Time-domain simulation of the arm in physical units: exact zero-order hold, the sampled step, its metrics.
 
 The controller runs at a fixed rate and holds its voltage between samples,
 so the sampled loop is simulated exactly with the ZOH discretisation
@@ -19,7 +19,23 @@ from .arm_model import ArmModel
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact discretisation of x' = A x + B u for an input held over ``dt`` seconds."""
+    """Exact discretisation of x' = A x + B u for an input held over ``dt`` seconds.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        State matrix.
+    B : ndarray, shape (n, m)
+        Input matrix.
+    dt : float
+        Hold interval [s], positive.
+
+    Returns
+    -------
+    Ad : ndarray, shape (n, n)
+    Bd : ndarray, shape (n, m)
+        x[k+1] = Ad x[k] + Bd u[k].
+    """
     if not dt > 0:
         raise ValueError(f"time step must be positive, got {dt}")
     n, m = B.shape
@@ -32,6 +48,8 @@ def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
 
 @dataclass(frozen=True)
 class Trajectory:
+    """A sampled step response: one row per control period."""
+
     t: np.ndarray  # s
     theta: np.ndarray  # rad
     tip: np.ndarray  # m
@@ -40,7 +58,30 @@ class Trajectory:
 
 def simulate_step(model: ArmModel, gain_si, reference_rad: float, duration_s: float, rate_hz: float,
                   max_voltage_v: float, x0=None) -> Trajectory:
-    """The sampled loop v = sat(-K (y - [ref, 0])) from rest (or x0), in physical units."""
+    """The sampled loop v = sat(-K (y - [ref, 0])) from rest (or x0), in physical units.
+
+    Parameters
+    ----------
+    model : ArmModel
+        The arm; its ``physical`` state space (outputs y = [theta, w]) is simulated.
+    gain_si : array_like, shape (2,)
+        Output gain [V/rad, V/m].
+    reference_rad : float
+        The hub reference.
+    duration_s : float
+        Length of the record [s].
+    rate_hz : float
+        Control rate; the voltage is held between samples (exact ZOH).
+    max_voltage_v : float
+        Saturation of the command.
+    x0 : array_like, optional
+        Initial physical state (default: at rest, zero).
+
+    Returns
+    -------
+    Trajectory
+        ``round(duration_s * rate_hz) + 1`` samples from t = 0.
+    """
     gain_si = np.asarray(gain_si, dtype=float).reshape(2)
     ss = model.physical
     dt = 1.0 / rate_hz
@@ -61,10 +102,12 @@ def simulate_step(model: ArmModel, gain_si, reference_rad: float, duration_s: fl
 
 @dataclass(frozen=True)
 class StepMetrics:
-    rise_time_s: float  # 10 % to 90 % of the step
-    settling_time_s: float  # last time outside +-2 % of the step
-    overshoot_percent: float
-    final_error_rad: float  # at the end of the record
+    """The figures of one step response; ``as_dict`` gives them by name (summary.json, the rig's comparison)."""
+
+    rise_time_s: float  # from the lower to the upper rise limit (10 % to 90 % of the step by default)
+    settling_time_s: float  # from the first sample to the end of the last excursion outside the band
+    overshoot_percent: float  # peak beyond the reference, % of the step (0 if it never passes it)
+    final_error_rad: float  # reference minus the last sample
     residual_tip_vibration_m: float  # peak |tip| over the last 20 % of the record
     peak_tip_m: float
     peak_voltage_v: float
@@ -73,26 +116,56 @@ class StepMetrics:
         return asdict(self)
 
 
-def step_metrics(t, theta, tip, voltage, reference_rad: float, start_rad: float = 0.0) -> StepMetrics:
-    t, theta, tip, voltage = (np.asarray(a, dtype=float) for a in (t, theta, tip, voltage))
-    span = reference_rad - start_rad
-    progress = (theta - start_rad) / span
+def _first_time(t: np.ndarray, progress: np.ndarray, level: float) -> float:
+    """The first sample time at which ``progress`` reaches ``level`` (nan if it never does)."""
+    idx = np.flatnonzero(progress >= level)
+    return float(t[idx[0]]) if idx.size else float("nan")
 
-    def first_time(level):
-        idx = np.flatnonzero(progress >= level)
-        return float(t[idx[0]]) if idx.size else float("nan")
 
-    outside = np.flatnonzero(np.abs(progress - 1.0) > 0.02)
+def _settling_time(t: np.ndarray, progress: np.ndarray, threshold: float) -> float:
+    """Time from ``t[0]`` to the first sample after the last one outside ``1 +- threshold`` (nan: never settled)."""
+    outside = np.flatnonzero(np.abs(progress - 1.0) > threshold)
     if outside.size == 0:
-        settling = float(t[0])
-    elif outside[-1] == len(t) - 1:
-        settling = float("nan")  # never settled within the record
-    else:
-        settling = float(t[outside[-1] + 1])
+        return 0.0
+    if outside[-1] == len(t) - 1:
+        return float("nan")  # still outside the band at the end of the record
+    return float(t[outside[-1] + 1] - t[0])
+
+
+def step_metrics(trajectory: Trajectory, reference_rad: float, start_rad: float = 0.0,
+                 settling_threshold: float = 0.02, rise_limits: tuple[float, float] = (0.1, 0.9)) -> StepMetrics:
+    """Rise time, settling time, overshoot and the tip and voltage figures of a hub step response.
+
+    Levels are fractions of the step ``reference_rad - start_rad``, read on the samples (no interpolation),
+    as python-control's ``step_info`` does.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The sampled response; any object with arrays ``t`` [s], ``theta`` [rad], ``tip`` [m] and ``voltage`` [V].
+    reference_rad : float
+        The hub angle the step goes to.
+    start_rad : float, optional
+        The hub angle it starts from.
+    settling_threshold : float, optional
+        Half-width of the settling band, as a fraction of the step (0.02: within 2 %).
+    rise_limits : tuple of float, optional
+        (lower, upper) fractions of the step between which the rise time is measured.
+
+    Returns
+    -------
+    StepMetrics
+        Times from ``trajectory.t[0]``; a time is nan where its level is never reached (settling: where the
+        response is still outside the band at the last sample).
+    """
+    t, theta, tip, voltage = (np.asarray(a, dtype=float) for a in (trajectory.t, trajectory.theta, trajectory.tip,
+                                                                     trajectory.voltage))
+    progress = (theta - start_rad) / (reference_rad - start_rad)
+    low, high = rise_limits
     tail = t >= t[0] + 0.8 * (t[-1] - t[0])
     return StepMetrics(
-        rise_time_s=first_time(0.9) - first_time(0.1),
-        settling_time_s=settling - float(t[0]),
+        rise_time_s=_first_time(t, progress, high) - _first_time(t, progress, low),
+        settling_time_s=_settling_time(t, progress, settling_threshold),
         overshoot_percent=float(max(0.0, 100 * (np.max(progress) - 1.0))),
         final_error_rad=float(reference_rad - theta[-1]),
         residual_tip_vibration_m=float(np.max(np.abs(tip[tail]))),

@@ -98,7 +98,7 @@ def offline(design):
     d = config.design
     model = arm_model.build(config, n=d.n_segments, discretization=d.discretization, widths=record["widths"])
     traj = simulation.simulate_step(model, record["gain_si"], STEP_RAD, RECORD_S, RATE_HZ, config.motor.max_voltage_v)
-    return simulation.step_metrics(traj.t, traj.theta, traj.tip, traj.voltage, STEP_RAD)
+    return simulation.step_metrics(traj, STEP_RAD)
 
 
 @pytest.fixture(scope="module")

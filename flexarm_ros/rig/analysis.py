@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..simulation import Trajectory
 from ..vision import marker_distance_m
 from .errors import RigError
 
@@ -39,6 +40,22 @@ def emulated_trajectory(data: dict, t0_ns: int) -> dict:
         "start_rad": float(before[-1, 2]) if len(before) else float(gt[0, 2]),
         "voltage_t": tv[tv >= 0], "voltage_v": volt[tv >= 0, 1],
     }
+
+
+def trajectory_of(recorded: dict) -> Trajectory:
+    """The step response of a recorded trajectory (``emulated_trajectory``, ``lockstep_trajectory``).
+
+    Parameters
+    ----------
+    recorded : dict
+        With arrays ``t``, ``theta``, ``tip`` and ``voltage``.
+
+    Returns
+    -------
+    Trajectory
+        Those four arrays, for ``simulation.step_metrics``.
+    """
+    return Trajectory(t=recorded["t"], theta=recorded["theta"], tip=recorded["tip"], voltage=recorded["voltage"])
 
 
 def lockstep_trajectory(data: dict) -> dict:

@@ -19,7 +19,7 @@ import numpy as np
 from .. import design_record
 from ..parameters import resolve_config
 from .analysis import (METRIC_KEYS, agreement_tolerance, compare, emulated_trajectory, lockstep_agreement,
-                       lockstep_trajectory, recorder_latency, safe_episodes, save_recording)
+                       lockstep_trajectory, recorder_latency, safe_episodes, save_recording, trajectory_of)
 from .errors import RigError
 from .processes import (Child, _signal_group, choose_domain_id, default_install_dir, node_command, package_prefix,
                         ros_environment, stale_install, start_process, stop_processes)
@@ -367,8 +367,8 @@ def _compare_lockstep(config, design, data, t0, step_rad, duration_s, rate_hz, s
     replica = emulated_loop.simulate_lockstep(_model_of(config, design), config, design["gain_si"], step_rad,
                                               duration_s, rate_hz)
     samples = lockstep_agreement(traj, replica)
-    emu = simulation.step_metrics(traj["t"], traj["theta"], traj["tip"], traj["voltage"], step_rad).as_dict()
-    off = simulation.step_metrics(replica.t, replica.theta, replica.tip, replica.voltage, step_rad).as_dict()
+    emu = simulation.step_metrics(trajectory_of(traj), step_rad).as_dict()
+    off = simulation.step_metrics(replica, step_rad).as_dict()
     # a figure of equal samples is equal; times move by whole steps, so half a step tells equal from not
     tolerance = {k: (0.5 / rate_hz if k.endswith("_s") else 1e-9 * max(abs(off[k]), 1e-12)) for k in METRIC_KEYS}
     rows = compare(emu, off, tolerance)
@@ -385,18 +385,16 @@ def _compare_wall(config, design, data, t0, step_rad, duration_s, rate_hz, statu
 
     gain_si = np.asarray(design["gain_si"], dtype=float)
     traj = emulated_trajectory(data, t0)
-    emu = simulation.step_metrics(traj["t"], traj["theta"], traj["tip"], traj["voltage"], step_rad, traj["start_rad"])
+    emu = simulation.step_metrics(trajectory_of(traj), step_rad, traj["start_rad"])
     emu = {**emu.as_dict(),
            "peak_voltage_v": float(np.max(np.abs(traj["voltage_v"]))) if len(traj["voltage_v"]) else 0.0}
     model = _model_of(config, design)
     vmax = config.motor.max_voltage_v
     offline_traj = simulation.simulate_step(model, gain_si, step_rad, duration_s, rate_hz, vmax)
-    offline = simulation.step_metrics(offline_traj.t, offline_traj.theta, offline_traj.tip, offline_traj.voltage,
-                                      step_rad)
+    offline = simulation.step_metrics(offline_traj, step_rad)
     cam_rate = config.camera.rate_hz if config.camera else rate_hz
     offline_cam_traj = simulation.simulate_step(model, gain_si, step_rad, duration_s, cam_rate, vmax)
-    offline_cam = simulation.step_metrics(offline_cam_traj.t, offline_cam_traj.theta, offline_cam_traj.tip,
-                                          offline_cam_traj.voltage, step_rad)
+    offline_cam = simulation.step_metrics(offline_cam_traj, step_rad)
     cross = recorder_latency(data)
     ctrl_latency_ms = _float(status.get("latency_median_ms"))
     latency_s = (ctrl_latency_ms if ctrl_latency_ms is not None else cross.get("latency_median_ms", 0.0)) * 1e-3
