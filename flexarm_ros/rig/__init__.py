@@ -3,12 +3,11 @@
 No science here: orchestration and reporting. One concept per module:
 ``processes`` (environment, commands, start and stop of the children),
 ``shm`` (Fast DDS shared-memory files), ``recorder`` (the in-process rclpy
-recorder), ``analysis`` (emulated vs offline), ``report`` (text and figure) and
+recorder), ``analysis`` (what a recording holds), ``report`` (the text report) and
 ``runner`` (``Rig``, ``run``, ``demo``); ``errors`` holds ``RigError``.
 """
 
-from .analysis import (METRIC_KEYS, agreement_tolerance, compare, emulated_trajectory, recorder_latency, safe_episodes,
-                       save_recording)
+from .analysis import emulated_trajectory, recorder_latency, safe_episodes, save_recording
 from .errors import RigError
 from .processes import (INSTALL_ENV, PACKAGE, Child, choose_domain_id, default_install_dir, node_command,
                         package_prefix, ros_environment, stale_install, start_process, stop_processes)
@@ -18,9 +17,9 @@ from .runner import NODES, Rig, RigSettings, demo, design_from, node_parameters,
 from .shm import SHM_DIR, SHM_PREFIXES, ShmGuard
 
 __all__ = [
-    "INSTALL_ENV", "METRIC_KEYS", "NODES", "PACKAGE", "SHM_DIR", "SHM_PREFIXES",
+    "INSTALL_ENV", "NODES", "PACKAGE", "SHM_DIR", "SHM_PREFIXES",
     "Child", "Recorder", "Rig", "RigError", "RigSettings", "ShmGuard", "SpinThread",
-    "agreement_tolerance", "choose_domain_id", "compare", "default_install_dir", "demo", "design_from",
+    "choose_domain_id", "default_install_dir", "demo", "design_from",
     "emulated_trajectory", "node_command", "node_parameters", "open_context", "package_prefix", "plot",
     "recorder_latency", "report", "ros_environment", "run", "safe_episodes", "save_recording", "stale_install",
     "start_process", "stop_processes",

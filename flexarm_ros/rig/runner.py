@@ -18,8 +18,9 @@ import numpy as np
 
 from .. import design_record
 from ..parameters import resolve_config
-from .analysis import (METRIC_KEYS, agreement_tolerance, compare, emulated_trajectory, lockstep_agreement,
-                       lockstep_trajectory, recorder_latency, safe_episodes, save_recording, trajectory_of)
+from ..agreement import METRIC_KEYS, agreement_tolerance, compare, lockstep_agreement
+from .analysis import (emulated_trajectory, lockstep_trajectory, recorder_latency, safe_episodes, save_recording,
+                       trajectory_of)
 from .errors import RigError
 from .processes import (Child, _signal_group, choose_domain_id, default_install_dir, node_command, package_prefix,
                         ros_environment, stale_install, start_process, stop_processes)
