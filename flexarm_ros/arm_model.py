@@ -70,24 +70,78 @@ class ArmModel:
         return np.array([1.0, self.consts.length_m])
 
     def gain_to_si(self, gain, outputs=OUTPUTS) -> np.ndarray:
-        """Dimensionless output gain [R_theta, R_w] -> [V/rad, V/m] (zeros for outputs not fed back)."""
+        """Dimensionless output gain [R_theta, R_w] -> [V/rad, V/m] (zeros for outputs not fed back).
+
+        Parameters
+        ----------
+        gain : array_like
+            One entry per output in ``outputs``.
+        outputs : tuple of str, optional
+            The outputs fed back, from ``OUTPUTS``.
+
+        Returns
+        -------
+        ndarray, shape (2,)
+            [V/rad, V/m].
+        """
         full = full_gain(gain, outputs)
         return full / (self.consts.u_per_volt * self.output_scale)
 
     def gain_from_si(self, gain_si) -> np.ndarray:
+        """[V/rad, V/m] -> the dimensionless output gain over (theta, w/L), the inverse of ``gain_to_si``.
+
+        Parameters
+        ----------
+        gain_si : array_like, shape (2,)
+
+        Returns
+        -------
+        ndarray, shape (2,)
+        """
         return np.asarray(gain_si, dtype=float) * self.consts.u_per_volt * self.output_scale
 
     def output_matrix(self, outputs=OUTPUTS) -> np.ndarray:
+        """Rows of the dimensionless C for ``outputs``.
+
+        Parameters
+        ----------
+        outputs : tuple of str, optional
+
+        Returns
+        -------
+        ndarray, shape (len(outputs), 2 m)
+        """
         return self.dimensionless.C[[OUTPUTS.index(o) for o in outputs]]
 
     def rigid_rotation_state(self) -> np.ndarray:
-        """q of the undeformed arm turned by 1 rad, at rest."""
+        """q of the undeformed arm turned by 1 rad, at rest.
+
+        Returns
+        -------
+        ndarray, shape (2 m,)
+            Positions, then zero velocities.
+        """
         z = self.second_order.rigid_rotation()
         return np.concatenate((z, np.zeros_like(z)))
 
 
 def parse_outputs(text: str) -> tuple[str, ...]:
-    """'theta' or 'theta,tip' -> ('theta',) / ('theta', 'tip'); ValueError naming the problem."""
+    """'theta' or 'theta,tip' -> ('theta',) / ('theta', 'tip'); ValueError naming the problem.
+
+    Parameters
+    ----------
+    text : str
+        Distinct names from ``OUTPUTS``, comma-separated.
+
+    Returns
+    -------
+    tuple of str
+
+    Raises
+    ------
+    ValueError
+        For an empty, unknown or repeated name.
+    """
     outputs = tuple(part.strip() for part in text.split(",") if part.strip())
     unknown = [o for o in outputs if o not in OUTPUTS]
     if not outputs or unknown or len(set(outputs)) != len(outputs):
@@ -97,7 +151,23 @@ def parse_outputs(text: str) -> tuple[str, ...]:
 
 
 def full_gain(gain, outputs=OUTPUTS) -> np.ndarray:
-    """Gain over (theta, tip) with zeros for outputs not in ``outputs``."""
+    """Gain over (theta, tip) with zeros for outputs not in ``outputs``.
+
+    Parameters
+    ----------
+    gain : array_like
+        One entry per output in ``outputs``.
+    outputs : tuple of str, optional
+
+    Returns
+    -------
+    ndarray, shape (2,)
+
+    Raises
+    ------
+    ModelError
+        If ``gain`` and ``outputs`` differ in length.
+    """
     gain = np.asarray(gain, dtype=float).reshape(-1)
     if gain.size != len(outputs):
         raise ModelError(f"gain has {gain.size} entries for {len(outputs)} outputs {list(outputs)}")
@@ -127,7 +197,28 @@ def _modal_decomposition(mass: np.ndarray, stiffness: np.ndarray, discretization
 
 
 def build(config: ArmConfig, n: int | None = None, discretization: str | None = None, widths=None) -> ArmModel:
-    """The arm of ``config`` with ``n`` segments of relative ``widths`` (uniform if None)."""
+    """The arm of ``config`` with ``n`` segments of relative ``widths`` (uniform if None).
+
+    Parameters
+    ----------
+    config : ArmConfig
+    n : int, optional
+        Number of segments (default ``config.design.n_segments``).
+    discretization : {"fd", "fe"}, optional
+        Default ``config.design.discretization``.
+    widths : array_like, optional
+        Relative widths, one per segment (uniform beam if None).
+
+    Returns
+    -------
+    ArmModel
+        The dimensionless model (eqs (25)-(29)) and the physical one (volts in, [rad, m] out).
+
+    Raises
+    ------
+    ModelError
+        For an unknown discretization, bad widths, a spurious mode or not exactly one rigid-body mode.
+    """
     n = n if n is not None else config.design.n_segments
     discretization = discretization or config.design.discretization
     if discretization not in DISCRETIZATIONS:

@@ -41,6 +41,18 @@ class Constants:
 
 
 def constants(config: ArmConfig) -> Constants:
+    """The dimensionless constants of a configuration, eqs (6)-(8) and the motor's eq (24) rescaled.
+
+    Parameters
+    ----------
+    config : ArmConfig
+        Takes eta, kappa, zeta, mu, c from its ``dimensionless`` section when given, else from the physical data.
+
+    Returns
+    -------
+    Constants
+        Including the motor's k0, k1 and the input map u per volt (time scaled by c).
+    """
     beam, motor = config.beam, config.motor
     mass0 = beam.mass_kg  # M0: the nominal (uniform) beam's mass
     d0 = beam.bending_rigidity_n_m2

@@ -52,6 +52,25 @@ class SegmentProperties:
 
 
 def check_widths(widths, n: int | None = None) -> np.ndarray:
+    """Validated segment widths.
+
+    Parameters
+    ----------
+    widths : array_like
+        At least 4 finite, positive relative widths.
+    n : int, optional
+        The number of segments required.
+
+    Returns
+    -------
+    ndarray
+        ``widths`` as floats.
+
+    Raises
+    ------
+    ModelError
+        Naming what is wrong.
+    """
     widths = np.asarray(widths, dtype=float)
     if widths.ndim != 1 or widths.size < 4:
         raise ModelError(f"widths must be a vector of at least 4 segment widths, got shape {widths.shape}")
@@ -63,5 +82,19 @@ def check_widths(widths, n: int | None = None) -> np.ndarray:
 
 
 def segment_properties(widths: np.ndarray, delta0: float) -> SegmentProperties:
+    """Per-segment mass alpha, rigidity beta and rotary inertia alpha delta of a strip of relative width w.
+
+    Parameters
+    ----------
+    widths : ndarray
+        Relative widths.
+    delta0 : float
+        Rotary-inertia constant of the uniform beam.
+
+    Returns
+    -------
+    SegmentProperties
+        alpha = w, beta = w^3, alpha delta = w^3 delta0 (eq (7)).
+    """
     widths = check_widths(widths)
     return SegmentProperties(alpha=widths, beta=widths**3, alpha_delta=widths * delta0 * widths**2)  # eq (7)

@@ -65,27 +65,71 @@ class EmulatedArm:
         return cached
 
     def advance(self, ticks: int, voltage_v: float) -> None:
-        """Integrate ``ticks`` * STEP_GRID_NS with ``voltage_v`` held over the step."""
+        """Integrate ``ticks`` * STEP_GRID_NS with ``voltage_v`` held over the step.
+
+        Parameters
+        ----------
+        ticks : int
+            Length of the step in grid steps.
+        voltage_v : float
+            The voltage held [V].
+        """
         ad, bd = self._discretised(ticks)
         self.x = ad @ self.x + bd * voltage_v
 
     def outputs(self) -> tuple[float, float]:
-        """True hub angle [rad] and tip deflection w(L) [m]."""
+        """True hub angle [rad] and tip deflection w(L) [m].
+
+        Returns
+        -------
+        theta, w : float
+        """
         theta, w = self.C @ self.x
         return float(theta), float(w)
 
     def output_rates(self) -> list[float]:
-        """Their time derivatives [rad/s, m/s]."""
+        """Their time derivatives [rad/s, m/s].
+
+        Returns
+        -------
+        list of float
+            [dtheta/dt, dw/dt].
+        """
         return (self.C[:, : self._m] @ self.x[self._m:]).tolist()
 
     def encoder_reading(self, theta: float, noise_rad: float = 0.0) -> float:
-        """The encoder's value for hub angle ``theta``: whole counts, after Gaussian noise of ``noise_rad``."""
+        """The encoder's value for hub angle ``theta``: whole counts, after Gaussian noise of ``noise_rad``.
+
+        Parameters
+        ----------
+        theta : float
+            True hub angle [rad].
+        noise_rad : float, optional
+            Standard deviation of the noise added before quantisation.
+
+        Returns
+        -------
+        float
+            A whole number of counts, in rad.
+        """
         if noise_rad > 0:
             theta = theta + noise_rad * self.rng.standard_normal()
         return round(theta / self.count_rad) * self.count_rad
 
     def frame(self, w: float, added_noise: float = 0.0) -> np.ndarray:
-        """A mono8 camera frame of the marker at tip deflection ``w``, noise adding in quadrature."""
+        """A mono8 camera frame of the marker at tip deflection ``w``, noise adding in quadrature.
+
+        Parameters
+        ----------
+        w : float
+            Tip deflection [m].
+        added_noise : float, optional
+            Extra noise [grey levels], in quadrature with the camera's own.
+
+        Returns
+        -------
+        ndarray, shape (H, W), uint8
+        """
         noise = math.hypot(self.camera_noise_std, added_noise)
         return vision.render_marker(self.camera, w, noise, self.rng)
 
@@ -99,7 +143,16 @@ class CameraSchedule:
         self._pending: deque = deque()  # (due_ns, payload)
 
     def capture_due(self, now_ns: int) -> bool:
-        """Whether a frame is to be captured at ``now_ns`` (and books the next capture if so)."""
+        """Whether a frame is to be captured at ``now_ns`` (and books the next capture if so).
+
+        Parameters
+        ----------
+        now_ns : int
+
+        Returns
+        -------
+        bool
+        """
         if now_ns < self.next_capture_ns:
             return False
         self.next_capture_ns += self.period_ns
@@ -108,10 +161,27 @@ class CameraSchedule:
         return True
 
     def deliver_later(self, now_ns: int, latency_s: float, payload) -> None:
+        """Queue ``payload`` for delivery ``latency_s`` after ``now_ns``.
+
+        Parameters
+        ----------
+        now_ns : int
+        latency_s : float
+        payload : object
+        """
         self._pending.append((now_ns + int(latency_s * 1e9), payload))
 
     def delivered(self, now_ns: int) -> list:
-        """The payloads due by ``now_ns``, oldest first."""
+        """The payloads due by ``now_ns``, oldest first.
+
+        Parameters
+        ----------
+        now_ns : int
+
+        Returns
+        -------
+        list
+        """
         out = []
         while self._pending and self._pending[0][0] <= now_ns:
             out.append(self._pending.popleft()[1])

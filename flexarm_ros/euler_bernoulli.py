@@ -76,7 +76,22 @@ def _boundary_matrices(lam: np.ndarray, eta_total: float, mu: float, kappa: floa
 
 
 def frequency_determinant(lam, eta_total: float, mu: float, kappa: float, zeta: float) -> np.ndarray:
-    """The rescaled boundary-condition determinant; zero exactly at lam = sqrt(omega) of a mode."""
+    """The rescaled boundary-condition determinant; zero exactly at lam = sqrt(omega) of a mode.
+
+    Parameters
+    ----------
+    lam : float or array_like
+        lam = sqrt(omega), omega in rad per dimensionless time.
+    eta_total : float
+        Hub inertia (incl. the reflected motor), ``math.inf`` for a clamped hub.
+    mu, kappa, zeta : float
+        Tip mass, tip inertia and tip offset (eqs (6)-(8)).
+
+    Returns
+    -------
+    ndarray
+        One determinant per lam.
+    """
     lam = np.atleast_1d(np.asarray(lam, dtype=float))
     return np.linalg.det(_boundary_matrices(lam, eta_total, mu, kappa, zeta))
 
@@ -85,6 +100,24 @@ def natural_frequencies(eta_total: float, mu: float, kappa: float, zeta: float, 
     """The lowest ``count`` flexible-mode frequencies omega = lam^2, ascending (rad per dimensionless time).
 
     ``eta_total`` may be ``math.inf`` (clamped hub). All inputs must be >= 0.
+
+    Parameters
+    ----------
+    eta_total : float
+        Hub inertia (incl. the reflected motor), or ``math.inf``.
+    mu, kappa, zeta : float
+        Tip mass, tip inertia and tip offset.
+    count : int
+        How many frequencies.
+
+    Returns
+    -------
+    ndarray, shape (count,)
+
+    Raises
+    ------
+    ValueError
+        For a negative or NaN input, or a count that is not a positive integer.
     """
     for name, value in (("eta_total", eta_total), ("mu", mu), ("kappa", kappa), ("zeta", zeta)):
         if not value >= 0:  # also rejects NaN

@@ -44,6 +44,25 @@ def _nodal(segment_values: np.ndarray, harmonic: bool = False) -> np.ndarray:
 
 
 def mass_stiffness(widths, consts: Constants) -> SecondOrderSystem:
+    """The finite-difference model Mbar Z'' + K Z = 0 of the arm (without the motor), eqs (13)-(23).
+
+    Parameters
+    ----------
+    widths : array_like
+        Relative width of each of the n >= 4 segments.
+    consts : Constants
+        The dimensionless constants (eta, kappa, zeta, mu, delta0).
+
+    Returns
+    -------
+    SecondOrderSystem
+        Over Z = [theta, z_1, ..., z_n]; hub at index 0, tip at n.
+
+    Raises
+    ------
+    ModelError
+        For fewer than 4 segments or invalid widths.
+    """
     widths = check_widths(widths)
     n = widths.size
     if n < 4:

@@ -85,6 +85,17 @@ def beam_matrices(widths, delta0: float) -> tuple[np.ndarray, np.ndarray]:
     body, no root constraint. ``mass_stiffness`` is this with eq (11) imposed
     and the hub and tip inertias added; kept separate because rigid
     translation (z = 1) is representable only here.
+
+    Parameters
+    ----------
+    widths : array_like
+        Relative width of each segment (one Hermite cubic element each).
+    delta0 : float
+        The rotary-inertia constant of the uniform beam.
+
+    Returns
+    -------
+    mass, stiffness : ndarray, shape (2n + 2, 2n + 2)
     """
     widths = check_widths(widths)
     n = widths.size
@@ -100,6 +111,20 @@ def beam_matrices(widths, delta0: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mass_stiffness(widths, consts: Constants) -> SecondOrderSystem:
+    """The finite-element model of the arm (without the motor): the beam clamped to the hub, the tip body added.
+
+    Parameters
+    ----------
+    widths : array_like
+        Relative width of each segment.
+    consts : Constants
+        The dimensionless constants (eta, kappa, zeta, mu, delta0).
+
+    Returns
+    -------
+    SecondOrderSystem
+        Over Z = [theta, z_1, z'_1, ..., z_n, z'_n]; hub at index 0, tip displacement at 2n - 1.
+    """
     widths = check_widths(widths)
     n = widths.size
     # eq (11): drop z_0 (= 0) and identify z'_0 with theta; the free-free layout

@@ -140,7 +140,22 @@ class ArmConfig(_Strict):
     design: Design = Design()
 
     def with_design(self, **changes) -> "ArmConfig":
-        """A copy with design settings changed (validated)."""
+        """A copy with design settings changed (validated).
+
+        Parameters
+        ----------
+        **changes
+            Fields of ``Design`` and their new values.
+
+        Returns
+        -------
+        ArmConfig
+
+        Raises
+        ------
+        ConfigError
+            If the changed design does not validate.
+        """
         try:
             design = Design(**{**self.design.model_dump(), **changes})
         except ValidationError as err:
@@ -157,6 +172,24 @@ def _describe(err: ValidationError, prefix: str = "") -> str:
 
 
 def parse_config(data: dict, source: str = "<dict>") -> ArmConfig:
+    """A configuration from its sections, validated.
+
+    Parameters
+    ----------
+    data : dict
+        Section name -> fields, as in the YAML files.
+    source : str, optional
+        Named in error messages.
+
+    Returns
+    -------
+    ArmConfig
+
+    Raises
+    ------
+    ConfigError
+        Naming each invalid field.
+    """
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: top level must be a mapping of sections, got {type(data).__name__}")
     try:
@@ -166,6 +199,21 @@ def parse_config(data: dict, source: str = "<dict>") -> ArmConfig:
 
 
 def load_config(path: str | Path) -> ArmConfig:
+    """A configuration from a YAML file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    ArmConfig
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read, is not YAML or does not validate.
+    """
     path = Path(path)
     try:
         text = path.read_text()
@@ -179,7 +227,12 @@ def load_config(path: str | Path) -> ArmConfig:
 
 
 def config_dir() -> Path:
-    """The package's config/ directory: the source tree's (a checkout, beside package.xml), else the share directory."""
+    """The package's config/ directory: the source tree's (a checkout, beside package.xml), else the share directory.
+
+    Returns
+    -------
+    Path
+    """
     checkout = Path(__file__).resolve().parent.parent
     if (checkout / "package.xml").is_file() and (checkout / "config").is_dir():
         return checkout / "config"
@@ -189,12 +242,31 @@ def config_dir() -> Path:
 
 
 def preset(name: str) -> ArmConfig:
-    """A shipped preset by name: ``rig`` or ``paper``."""
+    """A shipped preset by name: ``rig`` or ``paper``.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    ArmConfig
+    """
     return load_config(config_dir() / f"{name}.yaml")
 
 
 def resolve_config(path_or_name: str) -> ArmConfig:
-    """A config file path, or the name of a shipped preset."""
+    """A config file path, or the name of a shipped preset.
+
+    Parameters
+    ----------
+    path_or_name : str
+        A path (ends in .yaml/.yml or contains "/") or a preset's name.
+
+    Returns
+    -------
+    ArmConfig
+    """
     if Path(path_or_name).suffix in (".yaml", ".yml") or "/" in path_or_name:
         return load_config(path_or_name)
     return preset(path_or_name)

@@ -89,6 +89,15 @@ def marker_distance_m(config) -> float:
 
     The camera then measures w(L), the model's tip output. A marker on the tip body at
     L + a_c (a_c the tip offset) would see w(L) + a_c w'(L), a different signal per mode.
+
+    Parameters
+    ----------
+    config : ArmConfig
+
+    Returns
+    -------
+    float
+        [m].
     """
     return config.beam.length_m
 
@@ -120,7 +129,21 @@ class CameraModel:
 
     @classmethod
     def from_config(cls, camera: Camera, marker_distance_m: float, **principal_point) -> "CameraModel":
-        """The model of a config's ``camera`` section, the marker ``marker_distance_m`` from the lens."""
+        """The model of a config's ``camera`` section, the marker ``marker_distance_m`` from the lens.
+
+        Parameters
+        ----------
+        camera : Camera
+            The config's camera section.
+        marker_distance_m : float
+            Lens to marker (``marker_distance_m(config)``).
+        **principal_point
+            ``cx_px``, ``cy_px`` if not the image centre.
+
+        Returns
+        -------
+        CameraModel
+        """
         return cls(
             width_px=camera.width_px,
             height_px=camera.height_px,
@@ -137,11 +160,33 @@ class CameraModel:
         return self.marker_distance_m / self.focal_length_px
 
     def deflection_to_pixel(self, w_m: float) -> float:
-        """Image column of the marker centre for a tip deflection ``w_m`` (u = cx + s f w / d, s = u_sign)."""
+        """Image column of the marker centre for a tip deflection ``w_m`` (u = cx + s f w / d, s = u_sign).
+
+        Parameters
+        ----------
+        w_m : float
+            Tip deflection [m].
+
+        Returns
+        -------
+        float
+            Column [px].
+        """
         return self.cx_px + self.u_sign * w_m / self.metres_per_px
 
     def pixel_to_deflection(self, u_px: float) -> float:
-        """Tip deflection for a marker centre at image column ``u_px``; inverse of deflection_to_pixel."""
+        """Tip deflection for a marker centre at image column ``u_px``; inverse of deflection_to_pixel.
+
+        Parameters
+        ----------
+        u_px : float
+            Column [px].
+
+        Returns
+        -------
+        float
+            Tip deflection [m].
+        """
         return self.u_sign * (u_px - self.cx_px) * self.metres_per_px
 
     @property
@@ -251,6 +296,21 @@ def render_marker(
     clipped to 0..255. The noise comes from a bank drawn once per rng (see above),
     so frames from one rng are reproducible for a given seed and call sequence.
     ``rng`` may be None when ``noise_std`` is 0.
+
+    Parameters
+    ----------
+    camera : CameraModel
+    deflection_m : float
+        Tip deflection [m].
+    noise_std : float
+        Gaussian noise [grey levels].
+    rng : numpy.random.Generator or None
+    background, marker : float, optional
+        Grey levels of the background and of the disc.
+
+    Returns
+    -------
+    ndarray, shape (H, W), uint8
     """
     shape = (camera.height_px, camera.width_px)
     frame = _background_frame(shape, background, noise_std, rng)
@@ -333,6 +393,27 @@ def track_marker(
     ``2 * camera.tracking_margin_px + 1`` pixels square. The median of the window's
     border ring is the background; the background-subtracted, intensity-weighted
     centroid of the window is the marker centre. Rejections: see the module docstring.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W), uint8
+        A mono8 frame of the camera's size.
+    camera : CameraModel
+    previous_u_px : float, optional
+        Where the marker was last seen (searched first).
+    min_contrast, min_snr : float, optional
+        Rejection thresholds: the marker's contrast [grey levels] and contrast over the background's noise.
+    search_half_width_px : int, optional
+        Half-width of the search near ``previous_u_px``.
+
+    Returns
+    -------
+    TipMeasurement or None
+
+    Raises
+    ------
+    ImageError
+        For an image that is not (H, W) uint8 of the camera's size.
     """
     if image.ndim != 2 or image.dtype != np.uint8:
         raise ImageError(f"track_marker needs a (H, W) uint8 mono8 image, got shape {image.shape} dtype {image.dtype}")
@@ -363,6 +444,25 @@ def image_from_buffer(encoding: str, height: int, width: int, step: int, data: B
     Only ``mono8`` is accepted. ``step`` is the row length in bytes (>= width; any
     padding at the row ends is left out of the view) and the buffer must hold
     exactly ``step * height`` bytes. The view is read-only when ``data`` is.
+
+    Parameters
+    ----------
+    encoding : str
+        Must be "mono8".
+    height, width : int
+        [px].
+    step : int
+        Row length [bytes].
+    data : bytes-like
+
+    Returns
+    -------
+    ndarray, shape (height, width), uint8
+
+    Raises
+    ------
+    ImageError
+        For another encoding, a zero size, a short step or a buffer of the wrong length.
     """
     if encoding != "mono8":
         raise ImageError(f"unsupported image encoding {encoding!r}: only 'mono8' is accepted")
