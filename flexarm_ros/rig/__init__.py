@@ -3,8 +3,10 @@
 No science here: orchestration and reporting. One concept per module:
 ``processes`` (environment, commands, start and stop of the children),
 ``shm`` (Fast DDS shared-memory files), ``recorder`` (the in-process rclpy
-recorder), ``analysis`` (what a recording holds), ``report`` (the text report) and
-``runner`` (``Rig``, ``run``, ``demo``); ``errors`` holds ``RigError``.
+recorder), ``analysis`` (what a recording holds), ``report`` (the text
+report) and ``runner`` (``Rig``, ``run``, ``demo``); ``errors`` holds
+``RigError``. The comparison with the offline loop is ``flexarm_ros.agreement``,
+the figure ``flexarm_ros.plotting``.
 """
 
 from .analysis import emulated_trajectory, recorder_latency, safe_episodes, save_recording
@@ -12,7 +14,7 @@ from .errors import RigError
 from .processes import (INSTALL_ENV, PACKAGE, Child, choose_domain_id, default_install_dir, node_command,
                         package_prefix, ros_environment, stale_install, start_process, stop_processes)
 from .recorder import Recorder, SpinThread, open_context
-from .report import plot, report
+from .report import report
 from .runner import NODES, Rig, RigSettings, demo, design_from, node_parameters, run
 from .shm import SHM_DIR, SHM_PREFIXES, ShmGuard
 
@@ -20,7 +22,7 @@ __all__ = [
     "INSTALL_ENV", "NODES", "PACKAGE", "SHM_DIR", "SHM_PREFIXES",
     "Child", "Recorder", "Rig", "RigError", "RigSettings", "ShmGuard", "SpinThread",
     "choose_domain_id", "default_install_dir", "demo", "design_from",
-    "emulated_trajectory", "node_command", "node_parameters", "open_context", "package_prefix", "plot",
+    "emulated_trajectory", "node_command", "node_parameters", "open_context", "package_prefix",
     "recorder_latency", "report", "ros_environment", "run", "safe_episodes", "save_recording", "stale_install",
     "start_process", "stop_processes",
 ]

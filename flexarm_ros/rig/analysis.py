@@ -24,7 +24,26 @@ def _hold(times, t_values, values, before=0.0):
 
 
 def emulated_trajectory(data: dict, t0_ns: int) -> dict:
-    """Ground truth from the step on, with the commanded voltage held at the ground-truth times."""
+    """Ground truth from the step on, with the commanded voltage held at the ground-truth times.
+
+    Parameters
+    ----------
+    data : dict
+        The recorder's arrays: ``gt`` (stamp_ns, recv_ns, theta, tip, ...) and ``volt`` (recv_ns, v).
+    t0_ns : int
+        The step's time origin.
+
+    Returns
+    -------
+    dict
+        ``t`` [s from t0], ``theta``, ``tip``, ``voltage`` (held at those times), ``start_rad`` (the hub angle
+        just before the step) and the commands themselves, ``voltage_t``, ``voltage_v``.
+
+    Raises
+    ------
+    RigError
+        With fewer than 10 ground-truth samples.
+    """
     gt, volt = data["gt"], data["volt"]
     if len(gt) < 10:
         raise RigError(f"only {len(gt)} ground-truth samples recorded: is the plant publishing plant/ground_truth?")
@@ -63,6 +82,22 @@ def lockstep_trajectory(data: dict) -> dict:
 
     The plant's ground truth at t[k+1] carries the voltage it held over [t[k], t[k+1]) (``effort[0]``),
     so the last row, whose voltage is not recorded, is dropped.
+
+    Parameters
+    ----------
+    data : dict
+        The recorder's arrays; ``gt`` columns: stamp_ns, recv_ns, theta, tip, theta_dot, tip_dot, voltage.
+
+    Returns
+    -------
+    dict
+        ``t`` [s of simulated time], ``theta``, ``tip``, ``voltage``, ``start_rad`` (0), ``voltage_t``,
+        ``voltage_v`` (the same steps) and ``stamps_ns``.
+
+    Raises
+    ------
+    RigError
+        With fewer than 10 ground-truth samples.
     """
     gt = data["gt"]
     if len(gt) < 10:
@@ -76,7 +111,23 @@ def lockstep_trajectory(data: dict) -> dict:
 
 
 def safe_episodes(data: dict, diag_events, t0_ns: int) -> dict:
-    """How often the controller fell back to 0 V during the record, and why (from its diagnostics)."""
+    """How often the controller fell back to 0 V during the record, and why (from its diagnostics).
+
+    Parameters
+    ----------
+    data : dict
+        The recorder's arrays (``volt``: recv_ns, v).
+    diag_events : iterable of tuple
+        (recv_ns, name, level, message, values) of the diagnostics received.
+    t0_ns : int
+        The step's time origin; earlier commands and events are not counted.
+
+    Returns
+    -------
+    dict
+        ``zero_commands``, ``commands``, ``episodes`` (runs of 0 V) and ``reasons_in_diagnostics`` (reason -> count
+        of the controller's "safe" reports).
+    """
     volt = data["volt"]
     after = volt[volt[:, 0] >= t0_ns]
     zeros = after[:, 1] == 0.0
@@ -94,6 +145,17 @@ def recorder_latency(data: dict) -> dict:
 
     The recorder receives both messages over DDS as the controller does, so this includes one extra delivery
     (sample to recorder) compared with the controller's own figure; it is an upper estimate.
+
+    Parameters
+    ----------
+    data : dict
+        The recorder's arrays ``enc`` (stamp_ns, recv_ns, theta) and ``volt`` (recv_ns, v).
+
+    Returns
+    -------
+    dict
+        Latency median, p95 and max [ms], command and encoder rates [Hz], the command interval's std and p99 [ms];
+        empty with fewer than two samples of either.
     """
     enc, volt = data["enc"], data["volt"]
     if len(enc) < 2 or len(volt) < 2:
@@ -115,6 +177,24 @@ def recorder_latency(data: dict) -> dict:
 
 
 def save_recording(out_dir: Path, data: dict, traj: dict, t0_ns: int) -> dict:
+    """The raw recording (recording.npz, with its column names) and the step response (step_response.csv).
+
+    Parameters
+    ----------
+    out_dir : Path
+        The run's directory.
+    data : dict
+        The recorder's arrays ``gt``, ``enc``, ``tip``, ``volt``, ``cmd``.
+    traj : dict
+        The step response (``emulated_trajectory`` or ``lockstep_trajectory``).
+    t0_ns : int
+        The step's time origin.
+
+    Returns
+    -------
+    dict
+        {"npz": path, "csv": path} as strings.
+    """
     npz = out_dir / "recording.npz"
     np.savez_compressed(npz, t0_ns=t0_ns, ground_truth=data["gt"], encoder=data["enc"], tip=data["tip"],
                         voltage=data["volt"], command=data["cmd"],

@@ -25,7 +25,8 @@ from .errors import RigError
 from .processes import (Child, _signal_group, choose_domain_id, default_install_dir, node_command, package_prefix,
                         ros_environment, stale_install, start_process, stop_processes)
 from .recorder import Recorder
-from .report import plot, report
+from ..plotting import rig_step_figure as plot
+from .report import report
 from .shm import ShmGuard
 
 NODES = ("designer", "plant", "tip_tracker", "controller")  # start order: the gain is latched before the controller

@@ -1,0 +1,208 @@
+"""Every figure of the package: the reproduction's shapes, step responses and improvements, the rig's step.
+
+Drawing only: each function takes the numbers to draw (computed elsewhere: ``reproduction``, ``rig``) and writes
+one PNG, atomically (a temporary file in the same directory, then a rename). matplotlib is imported on first use,
+with the non-interactive Agg backend.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    """Write ``fig`` to ``path`` (110 dpi) through a temporary file, close it; the path."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    _pyplot().close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def _draw_shape(ax, widths: np.ndarray, title: str, lo: float, hi: float) -> None:
+    """The beam seen from above: half-width +-w/2 (relative), optimal solid, uniform dashed."""
+    n = widths.size
+    edges = np.linspace(0.0, 1.0, n + 1)
+    half = np.concatenate((widths, widths[-1:])) / 2
+    for sign in (1, -1):
+        ax.step(edges, sign * half, where="post", color="C0", lw=2)
+        ax.plot([0, 1], [sign * 0.5, sign * 0.5], "k--", lw=1)
+    ax.vlines([0, 1], -half[[0, -1]], half[[0, -1]], color="C0", lw=2)
+    ax.set_ylim(-hi / 2 * 1.1, hi / 2 * 1.1)
+    ax.set_xlim(-0.02, 1.02)
+    ax.axhspan(-lo / 2, lo / 2, color="0.92", zorder=-1)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("ξ = x / L", fontsize=8)
+    ax.set_ylabel("± width / (2 B)", fontsize=8)
+    ax.tick_params(labelsize=7)
+
+
+def shape_figure(path: Path, panels: list[tuple[str, np.ndarray]], lo: float, hi: float, suptitle: str,
+                 ncols: int = 4) -> Path:
+    """Beam shapes, one panel each, seen from above against the uniform beam.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG to write.
+    panels : list of (str, array_like)
+        (panel title, relative widths from hub to tip).
+    lo, hi : float
+        Minimum and maximum relative width (the band below ``lo`` is shaded; ``hi`` sets the axis).
+    suptitle : str
+        Title of the figure (wrapped at 120 characters).
+    ncols : int, optional
+        Panels per row.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    nrows = math.ceil(len(panels) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.6 * nrows), squeeze=False)
+    for ax, (title, widths) in zip(axes.flat, panels):
+        _draw_shape(ax, np.asarray(widths), title, lo, hi)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    fig.suptitle(textwrap.fill(suptitle, 120), fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def step_figure(path: Path, columns: list[tuple[str, dict]], suptitle: str) -> Path:
+    """Step responses of the uniform and the optimal beam: hub angle (top) and tip deflection (bottom).
+
+    Parameters
+    ----------
+    path : Path
+        The PNG to write.
+    columns : list of (str, dict)
+        (column title, {"uniform": Trajectory, "optimal": Trajectory}).
+    suptitle : str
+        Title of the figure (wrapped at 110 characters).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, len(columns), figsize=(5.0 * len(columns), 6.0), squeeze=False)
+    for col, (title, trajs) in enumerate(columns):
+        for row, (attr, label, scale) in enumerate((("theta", "hub angle θ [rad]", 1.0),
+                                                     ("tip", "tip deflection w(L) [mm]", 1e3))):
+            ax = axes[row, col]
+            for shape, style in (("uniform", "k--"), ("optimal", "C0-")):
+                tr = trajs[shape]
+                ax.plot(tr.t, getattr(tr, attr) * scale, style, lw=1.3, label=shape)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            if row == 0:
+                ax.set_title(title, fontsize=9)
+                ax.legend(fontsize=8)
+    fig.suptitle(textwrap.fill(suptitle, 110), fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def improvement_figure(path: Path, panels: list[tuple[str, dict[str, list[float]]]], ns,
+                       suptitle: str) -> Path:
+    """Bars of the J improvement of the optimal over the uniform beam, per n, two motors side by side.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG to write.
+    panels : list of (str, dict)
+        (panel title, {bar label: improvement in % for each n}); the first label is drawn in C0, the second in C3.
+    ns : sequence of int
+        The number of segments of each group of bars.
+    suptitle : str
+        Title of the figure.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(panels), figsize=(10, 3.6), sharey=True)
+    x = np.arange(len(ns))
+    for ax, (title, series) in zip(axes, panels):
+        for k, ((label, vals), colour) in enumerate(zip(series.items(), ("C0", "C3"))):
+            bars = ax.bar(x + (k - 0.5) * 0.38, vals, 0.38, color=colour, label=label)
+            for b, v in zip(bars, vals):
+                ax.annotate(f"{v:.3g} %", (b.get_x() + b.get_width() / 2, b.get_height()), ha="center",
+                            va="bottom", fontsize=7)
+        ax.set_xticks(x, [f"n = {n}" for n in ns])
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel("J* improvement, optimal vs uniform [%]")
+        ax.grid(axis="y", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(suptitle, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def rig_step_figure(path: Path, traj: dict, offline, step_rad: float, title: str,
+                    offline_label: str = "offline (ideal sampled loop)") -> Path:
+    """A rig run's hub step against the offline loop: hub angle, tip deflection and voltage.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG to write.
+    traj : dict
+        The emulated step (``rig.analysis.emulated_trajectory`` or ``lockstep_trajectory``): arrays ``t``,
+        ``theta``, ``tip`` and the commands ``voltage_t``, ``voltage_v``.
+    offline : Trajectory
+        The offline loop's response.
+    step_rad : float
+        The hub reference (a grey line).
+    title : str
+        Title of the figure.
+    offline_label : str, optional
+        Legend of the offline curves.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    series = (("theta [rad]", traj["theta"], offline.theta), ("tip w [mm]", traj["tip"] * 1e3, offline.tip * 1e3))
+    for ax, (label, emu, off) in zip(axes, series):
+        ax.plot(offline.t, off, "k--", lw=1.2, label=offline_label)
+        ax.plot(traj["t"], emu, "C0", lw=1.0, label="emulated rig (4 processes)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].axhline(step_rad, color="grey", lw=0.6)
+    axes[2].step(offline.t, offline.voltage, "k--", where="post", lw=1.2, label="offline")
+    axes[2].step(traj["voltage_t"], traj["voltage_v"], "C1", where="post", lw=1.0, label="emulated commands")
+    axes[2].set_ylabel("voltage [V]")
+    axes[2].set_xlabel("time since the step [s]")
+    axes[2].grid(alpha=0.3)
+    axes[0].legend(loc="lower right")
+    axes[2].legend(loc="upper right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
