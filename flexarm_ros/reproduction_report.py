@@ -112,6 +112,60 @@ def _j_at(results: dict, reading, fb, q, which="uniform") -> float:
 
 # --- Figures -------------------------------------------------------------------------------------
 
+def _responses(responses: dict) -> dict:
+    """{shape: StepResponse} -> {shape: Trajectory}, for ``plotting.step_figure``."""
+    return {shape: r.trajectory for shape, r in responses.items()}
+
+
+def _shape_figures(study, out: Path) -> list[Path]:
+    """The optimal shapes: Figs 1-8 analogues per reading, and the rig's."""
+    s, paper_results = study.settings, study.paper_results
+    lo, hi = study.paper.beam.min_width_ratio, study.paper.beam.max_width_ratio
+    written = []
+    for reading in s.readings:
+        panels = [(f"Fig {i + 1}: {_case_label(fb, n, q)}", paper_results[reading, fb, n, q].best.widths)
+                  for i, (fb, n, q) in enumerate(FIGURE_CASES)]
+        written.append(plotting.shape_figure(
+            out / f"fig_shapes_paper_{reading}.png", panels, lo, hi,
+            f"Optimal widths, paper's constants + {100 * s.damping:g} % damping, reading {reading} "
+            "(solid: optimal, dashed: uniform, grey: below the minimum width)"))
+    written.append(plotting.shape_figure(
+        out / "fig_shapes_rig.png",
+        [(f"rig, {_case_label(fb, 12, 100.0)}", study.rig_results["rig", fb, 12].best.widths) for fb in (THETA, BOTH)],
+        lo, hi, "Optimal widths, rig preset, reading B (solid: optimal, dashed: uniform)", ncols=2))
+    return written
+
+
+def _step_figures(study, out: Path) -> list[Path]:
+    """The step responses: Figs 9-10 analogues, and the rig's."""
+    s = study.settings
+    return [
+        plotting.step_figure(
+            out / "fig_step_paper.png",
+            [(f"reading {reading}", _responses(r)) for reading, r in study.paper_steps.items()],
+            f"Figs 9-10 analogues: {s.step_rad:g} rad step of the hub reference, {{θ, w}}, n = 4, Q = 100 I, "
+            f"paper's constants + {100 * s.damping:g} % damping (physical time, ZOH at {s.paper_rate_hz:g} Hz)"),
+        plotting.step_figure(
+            out / "fig_step_rig.png",
+            [(f"rig, feedback {FEEDBACK_LABEL[fb]}, n = 12", _responses(r)) for fb, r in study.rig_steps.items()],
+            f"Rig: {s.step_rad:g} rad step of the hub reference, Q = 100 I, reading B (ZOH at {s.rig_rate_hz:g} Hz, "
+            f"±{study.rig.motor.max_voltage_v:g} V)"),
+    ]
+
+
+def _improvement_figure(study, out: Path) -> Path:
+    """The rig's improvement with its motor and with the paper's, per feedback and n."""
+    ns, st = study.settings.rig_ns, study.setup
+    motors = {"rig": f"{st.jm_rig:.3g} kg m²", "paper motor": f"{st.jm_reflected:.0f} kg m²"}
+    panels = [(f"feedback {FEEDBACK_LABEL[fb]}",
+               {f"{m} (J_m/r² = {label})": [100 * study.rig_results[m, fb, n].improvement for n in ns]
+                for m, label in motors.items()})
+              for fb in (THETA, BOTH)]
+    return plotting.improvement_figure(
+        out / "fig_improvement_rig_vs_paper_motor.png", panels, ns,
+        "Same beam, hub and tip (rig preset, reading B, Q = 100 I): the shape pays only with a small motor")
+
+
 def write_figures(study, out: Path) -> list[Path]:
     """The report's six PNGs in ``out``.
 
@@ -127,43 +181,7 @@ def write_figures(study, out: Path) -> list[Path]:
     list of Path
         The files written.
     """
-    s, paper, rig, st = study.settings, study.paper, study.rig, study.setup
-    paper_results, rig_results = study.paper_results, study.rig_results
-    lo, hi = paper.beam.min_width_ratio, paper.beam.max_width_ratio
-    written = []
-    for reading in s.readings:
-        panels = [(f"Fig {i + 1}: {_case_label(fb, n, q)}", paper_results[reading, fb, n, q].best.widths)
-                  for i, (fb, n, q) in enumerate(FIGURE_CASES)]
-        written.append(plotting.shape_figure(
-            out / f"fig_shapes_paper_{reading}.png", panels, lo, hi,
-            f"Optimal widths, paper's constants + {100 * s.damping:g} % damping, reading {reading} "
-            "(solid: optimal, dashed: uniform, grey: below the minimum width)"))
-    written.append(plotting.step_figure(
-        out / "fig_step_paper.png",
-        [(f"reading {reading}", {k: r.trajectory for k, r in responses.items()})
-         for reading, responses in study.paper_steps.items()],
-        f"Figs 9-10 analogues: {s.step_rad:g} rad step of the hub reference, {{θ, w}}, n = 4, Q = 100 I, paper's "
-        f"constants + {100 * s.damping:g} % damping (physical time, ZOH at {s.paper_rate_hz:g} Hz)"))
-    written.append(plotting.shape_figure(
-        out / "fig_shapes_rig.png",
-        [(f"rig, {_case_label(fb, 12, 100.0)}", rig_results["rig", fb, 12].best.widths) for fb in (THETA, BOTH)],
-        lo, hi, "Optimal widths, rig preset, reading B (solid: optimal, dashed: uniform)", ncols=2))
-    written.append(plotting.step_figure(
-        out / "fig_step_rig.png",
-        [(f"rig, feedback {FEEDBACK_LABEL[fb]}, n = 12", {k: r.trajectory for k, r in responses.items()})
-         for fb, responses in study.rig_steps.items()],
-        f"Rig: {s.step_rad:g} rad step of the hub reference, Q = 100 I, reading B (ZOH at {s.rig_rate_hz:g} Hz, "
-        f"±{rig.motor.max_voltage_v:g} V)"))
-    motors = {"rig": f"{st.jm_rig:.3g} kg m²", "paper motor": f"{st.jm_reflected:.0f} kg m²"}
-    written.append(plotting.improvement_figure(
-        out / "fig_improvement_rig_vs_paper_motor.png",
-        [(f"feedback {FEEDBACK_LABEL[fb]}", {f"{m} (J_m/r² = {label})": [100 * rig_results[m, fb, n].improvement
-                                                                       for n in s.rig_ns]
-                                           for m, label in motors.items()})
-         for fb in (THETA, BOTH)],
-        s.rig_ns,
-        "Same beam, hub and tip (rig preset, reading B, Q = 100 I): the shape pays only with a small motor"))
-    return written
+    return _shape_figures(study, out) + _step_figures(study, out) + [_improvement_figure(study, out)]
 
 
 # --- Sections ------------------------------------------------------------------------------------
@@ -212,13 +230,12 @@ def _section_setup(study, add) -> None:
         f"(J_m/r² = {jm_rig:.4f} kg m², k0 = {consts_rig.k0:.3f}).\n")
 
 
-def _section_misprints(study, add) -> None:
-    """2. The misprints and where the code handles each."""
+def _misprint_rows(study) -> list[list[str]]:
+    """The misprints table: (printed, what is meant / consequence, where in the code)."""
     t1, consts_paper, ap = TABLE1, study.setup.paper, study.as_printed
-    (fd_n, fd_msg), (fe_n, fe_msg), fe_c_n = ap.fd_refused, ap.fe_refused, ap.fe_centroid_refused_n
+    fd_n, fe_n, fe_c_n = ap.fd_refused[0], ap.fe_refused[0], ap.fe_centroid_refused_n
     kappa_p, mu_zeta2 = PRINTED_CONSTANTS["kappa"], consts_paper.mu * consts_paper.zeta**2
-    add("## 2. Misprints and how the code handles them\n")
-    misprints = [
+    return [
         ["eq (21): z_{n−2} coefficient printed −2(β_{n−1} + 4β_{n−2})",
          "−2(β_{n−1} + β_{n−2}); as printed the rigid rotation is not a zero-stiffness mode",
          "finite_difference.py (moment differences build every row; docstring)"],
@@ -255,7 +272,13 @@ def _section_misprints(study, add) -> None:
          f"the same digits as Table 3's uniform {{θ, w}} θ-gain at Q = 100 I ({PAPER[BOTH, 4, 100.0][2][0]}): "
          "probably copied", "—"],
     ]
-    add(_table(["printed", "what is meant / consequence", "where in the code"], misprints))
+
+
+def _section_misprints(study, add) -> None:
+    """2. The misprints and where the code handles each."""
+    (fd_n, fd_msg), (fe_n, fe_msg) = study.as_printed.fd_refused, study.as_printed.fe_refused
+    add("## 2. Misprints and how the code handles them\n")
+    add(_table(["printed", "what is meant / consequence", "where in the code"], _misprint_rows(study)))
     add("\nProof of J*(2Q) ≤ 2 J*(Q): for a fixed stabilising gain K, P_2Q solves "
         "A_cᵀP + PA_c + 2Q + CᵀKᵀRKC = 0 and 2P_Q solves the same with 2CᵀKᵀRKC ⪰ CᵀKᵀRKC, so "
         "P_2Q ⪯ 2P_Q and J(K; 2Q) ≤ 2J(K; Q). Taking K = K*_Q: J*(2Q) ≤ J(K*_Q; 2Q) ≤ 2J*(Q). (Also "
@@ -347,53 +370,57 @@ def _section_q_ratio(study, add) -> None:
     add(_table(["case", "paper", "ours (A)", "ours (B)"], rows))
 
 
-def _section_why_different(study, add) -> None:
-    """3: why our numbers differ from the paper's."""
-    s, paper_results, consts_paper = study.settings, study.paper_results, study.setup.paper
-    arm_dimless, tau_b = study.setup.arm_dimless, study.slowest_b_s
+def _why_magnitudes(study) -> str:
+    """The bullet on J's magnitudes: the printed Tables 2 and 4 cannot come from one model."""
+    s, paper_results = study.settings, study.paper_results
     jq = partial(_j_at, paper_results)
-    def j_n(reading, fb):
-        return [paper_results[reading, fb, n, 100.0].uniform.J for n in (4, 6, 12)]
-
-    a_theta, b_theta = j_n("A", THETA), j_n("B", THETA)
-    imp_a = [100 * paper_results["A", fb, 4, 100.0].improvement for fb in (THETA, BOTH)]
-    imp_b = [100 * paper_results["B", fb, n, 100.0].improvement for fb in (THETA, BOTH) for n in (4, 6, 12)]
-    k_b = paper_results["B", THETA, 4, 100.0].uniform.result.K.ravel()[0]
     slowdown = (PAPER[THETA, 4, 100.0][0] / 100) / (PAPER[THETA, 4, 50.0][0] / 50)
     t2_ratios = _paper_over_ours(paper_results, TABLE23_CASES, s.readings)
     t4_ratios = _paper_over_ours(paper_results, TABLE45_CASES, s.readings)
     bounds_hold = all(
         1.0 <= jq(r, fb, 100.0, w) / jq(r, fb, 50.0, w) <= 2.0 for r in s.readings for fb in (THETA, BOTH)
         for w in ("uniform", "optimal"))
-    ihr_b = [abs(o.ihr.solution.J - o.gradient.solution.J) / o.gradient.solution.J
-             for (r, *_), o in paper_results.items() if r == "B" and o.ihr is not None]
-    width_spread_b = max(np.max(np.abs(o.ihr.widths - o.gradient.widths))
-                         for (r, *_), o in paper_results.items() if r == "B" and o.ihr is not None)
-    w_a_both = paper_results["A", BOTH, 4, 100.0].best.widths
-    w_a_theta = paper_results["A", THETA, 4, 100.0].best.widths
-
-    def gain_of(reading, q):
-        return paper_results[reading, THETA, 4, q].uniform.result.K.ravel()[0]
-
-    scaling = {name: (k(100.0) / k(50.0), k(50.0) / k(10.0)) for name, k in (
-        ("paper", lambda q: PAPER[THETA, 4, q][2][0]), ("A", lambda q: gain_of("A", q)),
-        ("B", lambda q: gain_of("B", q)))}
-    add("\n### Why ours differ from the paper\n")
-    add(f"* **Magnitudes.** J/Q is ∫|q|² dt in dimensionless time (plus the control term): the paper's J/Q "
+    return (
+        f"* **Magnitudes.** J/Q is ∫|q|² dt in dimensionless time (plus the control term): the paper's J/Q "
         f"is {PAPER[THETA, 4, 100.0][0] / 100:.0f} at Q = 100 I, {PAPER[THETA, 4, 50.0][0] / 50:.1f} at 50 I and "
         f"{PAPER[THETA, 4, 10.0][0] / 10:.1f} at 10 I, i.e. the state would take {slowdown:.1f} times longer to decay "
         "with the larger weight, which no LQR does (J*/Q is non-increasing in Q). Table 2 and Table 4 cannot come "
         "from the same model; ours satisfy 1 ≤ J*(100 I)/J*(50 I) ≤ 2 under both readings: "
         f"{'yes' if bounds_hold else 'NO (a bug)'}. The printed Table 2 values are {min(t2_ratios):.1f} to "
         f"{max(t2_ratios):.0f} times ours, the printed Table 4 values {min(t4_ratios):.2f} to {max(t4_ratios):.2f} "
-        "times ours.\n"
+        "times ours.\n")
+
+
+def _why_n_dependence(study) -> str:
+    """The bullet on how J depends on n under each reading."""
+    paper_results, tau_b = study.paper_results, study.slowest_b_s
+
+    def j_n(reading, fb):
+        return [paper_results[reading, fb, n, 100.0].uniform.J for n in (4, 6, 12)]
+
+    a_theta, b_theta = j_n("A", THETA), j_n("B", THETA)
+    return (
         "* **n-dependence.** Under reading A the uniform-beam J changes with n "
         f"({', '.join(_g(v, 5) for v in a_theta)} "
         "for n = 4, 6, 12, {θ}): the literal q(0) puts all the bend in the first segment (curvature ~ n) and Q = qI "
         "weights n+1 total displacements, each carrying the rigid rotation. Under reading B it is practically "
         f"independent of n ({', '.join(_g(v, 7) for v in b_theta)}), as the paper claims for its numbers: J is then "
         f"the cost of regulating the rigid rotation (slowest closed-loop time constant {tau_b:.0f} s), which the "
-        "discretisation does not change.\n"
+        "discretisation does not change.\n")
+
+
+def _why_shape_improvement(study) -> str:
+    """The bullet on the improvement the shape buys, and how well the optimum is determined."""
+    paper_results, consts_paper, arm_dimless = study.paper_results, study.setup.paper, study.setup.arm_dimless
+    imp_a = [100 * paper_results["A", fb, 4, 100.0].improvement for fb in (THETA, BOTH)]
+    imp_b = [100 * paper_results["B", fb, n, 100.0].improvement for fb in (THETA, BOTH) for n in (4, 6, 12)]
+    ihr_b = [abs(o.ihr.solution.J - o.gradient.solution.J) / o.gradient.solution.J
+             for (r, *_), o in paper_results.items() if r == "B" and o.ihr is not None]
+    width_spread_b = max(np.max(np.abs(o.ihr.widths - o.gradient.widths))
+                         for (r, *_), o in paper_results.items() if r == "B" and o.ihr is not None)
+    w_a_both = paper_results["A", BOTH, 4, 100.0].best.widths
+    w_a_theta = paper_results["A", THETA, 4, 100.0].best.widths
+    return (
         f"* **Shape improvement.** The paper finds 30 %. Under reading B, with this motor, the optimal shape "
         f"improves J by {min(imp_b):.2g} to {max(imp_b):.2g} %: the shape can only change the arm's share of the "
         f"inertia, {100 * arm_dimless / consts_paper.k0:.2f} % of the total (§1), and J is dominated by the rigid "
@@ -403,7 +430,21 @@ def _section_why_different(study, add) -> None:
         f"it improves J by {imp_a[0]:.0f} % ({{θ}}) and {imp_a[1]:.0f} % ({{θ, w}}) at n = 4, but the gain comes from "
         "how the artificial bent initial state relaxes: the {θ} shape is "
         f"{_trend(w_a_theta)} and the {{θ, w}} shape {_trend(w_a_both)} (the paper: {{θ}} wide at the hub and narrow "
-        "at the tip, {θ, w} narrow at both ends), and it is a worse arm in the time domain (§4).\n"
+        "at the tip, {θ, w} narrow at both ends), and it is a worse arm in the time domain (§4).\n")
+
+
+def _why_gains(study) -> str:
+    """The bullet on the gains: their size and how they scale with Q."""
+    paper_results = study.paper_results
+    k_b = paper_results["B", THETA, 4, 100.0].uniform.result.K.ravel()[0]
+
+    def gain_of(reading, q):
+        return paper_results[reading, THETA, 4, q].uniform.result.K.ravel()[0]
+
+    scaling = {name: (k(100.0) / k(50.0), k(50.0) / k(10.0)) for name, k in (
+        ("paper", lambda q: PAPER[THETA, 4, q][2][0]), ("A", lambda q: gain_of("A", q)),
+        ("B", lambda q: gain_of("B", q)))}
+    return (
         f"* **Gains.** Our θ-gain is {k_b / PAPER[THETA, 4, 100.0][2][0]:.1f}× the paper's under reading B. From "
         "Q = 50 I to 100 I and from 10 I to 50 I it grows by "
         + "; ".join(f"{a:.2f}, {b:.2f} ({name})" for name, (a, b) in scaling.items())
@@ -412,6 +453,12 @@ def _section_why_different(study, add) -> None:
         "is not reproduced: with this plant the tip "
         "deflection is barely felt at the hub and its optimal gain is small. Part of the gain difference may come "
         "from the paper's inconsistent input map (§1), which cannot be reproduced.\n")
+
+
+def _section_why_different(study, add) -> None:
+    """3: why our numbers differ from the paper's, one bullet per cause."""
+    add("\n### Why ours differ from the paper\n")
+    add("".join(bullet(study) for bullet in (_why_magnitudes, _why_n_dependence, _why_shape_improvement, _why_gains)))
 
 
 def _section_shapes(study, add) -> None:
