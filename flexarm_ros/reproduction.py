@@ -408,7 +408,11 @@ def step_comparison(outcome: Outcome, outputs, config: ArmConfig, rate_hz: float
 
 @dataclass(frozen=True)
 class Settings:
-    """What the study runs: the readings, the damping added, the optimisers' options, the steps simulated."""
+    """What the study ran with: the readings, the damping added, the optimisers' options, the steps simulated.
+
+    A record of the module's constants for the report (``run_paper_study`` and ``_solve`` read ``READINGS``,
+    ``GRADIENT_OPTIONS`` and ``IHR_OPTIONS`` themselves), not a way to change them.
+    """
 
     readings: dict = field(default_factory=lambda: READINGS)
     damping: float = DAMPING
@@ -509,19 +513,15 @@ def _mesh(rig: ArmConfig, ns) -> list:
     return rows
 
 
-def run_study(settings: Settings = Settings()) -> Study:
-    """Everything docs/reproduction.md reports, for the paper and the rig presets.
-
-    Parameters
-    ----------
-    settings : Settings, optional
-        The readings, damping, optimiser options and steps (the defaults are the report's).
+def run_study() -> Study:
+    """Everything docs/reproduction.md reports, for the paper and the rig presets (a few minutes).
 
     Returns
     -------
     Study
+        With the ``Settings`` it ran with.
     """
-    s = settings
+    s = Settings()
     paper, rig = preset("paper"), preset("rig")
     damped = with_damping(paper, s.damping)
     paper_results = run_paper_study(damped)
