@@ -36,7 +36,12 @@ class SecondOrderSystem:
         return self.mass.shape[0]
 
     def rigid_rotation(self) -> np.ndarray:
-        """Z of the undeformed arm turned by 1 rad: theta = 1, z_i = xi_i, z'_i = 1."""
+        """Z of the undeformed arm turned by 1 rad: theta = 1, z_i = xi_i, z'_i = 1.
+
+        Returns
+        -------
+        ndarray, shape (size,)
+        """
         z = np.zeros(self.size)
         z[self.hub_index] = 1.0
         z[self.displacement_indices] = self.node_xi
