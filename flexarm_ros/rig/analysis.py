@@ -46,7 +46,8 @@ def emulated_trajectory(data: dict, t0_ns: int) -> dict:
     """
     gt, volt = data["gt"], data["volt"]
     if len(gt) < 10:
-        raise RigError(f"only {len(gt)} ground-truth samples recorded: is the plant publishing plant/ground_truth?")
+        raise RigError(f"only {len(gt)} ground-truth samples recorded: is the plant publishing "
+                       "plant/ground_truth_series?")
     order = np.argsort(gt[:, 0])
     gt = gt[order]
     before = gt[gt[:, 0] < t0_ns]
@@ -101,7 +102,8 @@ def lockstep_trajectory(data: dict) -> dict:
     """
     gt = data["gt"]
     if len(gt) < 10:
-        raise RigError(f"only {len(gt)} ground-truth samples recorded: is the plant publishing plant/ground_truth?")
+        raise RigError(f"only {len(gt)} ground-truth samples recorded: is the plant publishing "
+                       "plant/ground_truth_series?")
     gt = gt[np.argsort(gt[:, 0], kind="stable")]
     stamps = gt[:-1, 0].astype(np.int64)
     voltage = gt[1:, 6]
