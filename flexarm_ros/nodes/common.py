@@ -37,8 +37,10 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
 # simulated clock is paused, still sees it; volatile subscribers (rqt, the aggregator) match it too.
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# the controller's echoes (controller/command): reliable and deep enough that a slow recorder loses none
-ECHO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+# the controller's echoes (controller/command): one per sample, so best effort (a reliable writer's heartbeats and
+# acknowledgements cost each end wakeups per sample); a lockstep plant that misses one sends its sample again and
+# the controller answers the repeat alike; deep enough that a slow recorder keeps up
+ECHO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
 # plant/ground_truth_series: reliable, so that a recorder keeps every step of a run
 SERIES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,

@@ -250,10 +250,13 @@ class Controller(LifecycleNode):
         if len(position) <= index or not math.isfinite(position[index]):
             self._ignored_encoder += 1
             return
+        stamp_ns = common.stamp_ns(msg.header.stamp)
+        repeat = stamp_ns == self._encoder_ns and position[index] == self._theta
         self._theta = position[index]
-        self._encoder_ns = common.stamp_ns(msg.header.stamp)
+        self._encoder_ns = stamp_ns
         self._safety.encoder(self._theta, self._encoder_ns)
-        self._command(from_encoder=True)
+        # a sample sent again (a lockstep plant's resend) is answered alike: it must not step the law twice
+        self._command(from_encoder=not repeat)
 
     def _on_tip(self, msg: PointStamped):
         w = msg.point.y

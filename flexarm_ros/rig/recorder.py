@@ -99,7 +99,7 @@ class Recorder:
         if raw_sensors:
             n.create_subscription(Float64, "motor/voltage", self._on_volt, reliable)
         if raw_sensors:
-            echoes = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+            echoes = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)  # as the controller's
             n.create_subscription(JointState, "controller/command", self._on_cmd, echoes)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, diagnostics)
         n.create_subscription(Float64MultiArray, "controller/gain", self._on_gain, latched)
