@@ -853,7 +853,9 @@ def test_given_a_good_and_a_bad_latched_gain_on_the_topic_then_a_late_controller
 
 def test_given_a_sample_then_the_controller_echoes_its_command_stamped_with_that_sample(rig):
     bench = ControllerBench(rig, GOOD_GAIN)
-    echoes = rig.listen(JointState, "controller/command", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    # the contract's QoS, typed out: best effort, volatile, depth 100
+    echoes = rig.listen(JointState, "controller/command",
+                        QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
     assert rig.spin_until(lambda: bench.node._echo_pub.get_subscription_count() >= 1, 3.0)
     bench.send_tip(0.01)
     bench.send_encoder(0.3)

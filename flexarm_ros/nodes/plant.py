@@ -152,7 +152,10 @@ class Plant(Node):
             self.create_subscription(Float64, "motor/voltage", self._on_voltage, common.COMMAND_QOS)
             self._last_ns = None
             self._camera_schedule = None  # started by the first tick
-        self._timer = self.create_timer(1.0 / rate, self._on_tick)  # wall clock: this node does not use sim time
+        # wall clock (this node does not use sim time). In lockstep the answers advance the physics; the timer only
+        # starts it, resends and times out, so it needs a fraction of RESEND_NS, not a wakeup per step
+        period_s = RESEND_NS * 1e-9 / 5 if self._lockstep else 1.0 / rate
+        self._timer = self.create_timer(period_s, self._on_tick)
         self._diagnostics = common.Diagnostics(self, self._report)
         self.get_logger().info(
             f"emulating {config_file or common.RIG_PRESET} ({discretization}, n={n}"
