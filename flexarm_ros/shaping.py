@@ -151,7 +151,8 @@ def lightly_damped_modes(a_closed_discrete: np.ndarray, rate_hz: float, max_damp
     """The oscillatory modes of a sampled closed loop with damping below ``max_damping``, lowest first.
 
     s = log(lambda) * rate_hz for each eigenvalue lambda of the closed-loop transition
-    matrix (upper half plane only); frequency |s| / 2 pi, damping -Re(s) / |s|.
+    matrix (upper half plane only); frequency |s| / 2 pi, damping -Re(s) / |s|. Growing modes
+    (negative damping) are not returned: no shaper cancels them, the loop itself is wrong.
     """
     lam = np.linalg.eigvals(np.asarray(a_closed_discrete, dtype=float)).astype(complex)
     lam = lam[np.abs(lam) > 0]
@@ -160,7 +161,7 @@ def lightly_damped_modes(a_closed_discrete: np.ndarray, rate_hz: float, max_damp
     modes = []
     for p in sorted(s, key=abs):
         f, z = abs(p) / (2 * np.pi), -p.real / abs(p)
-        if z < max_damping and min_frequency_hz <= f <= max_frequency_hz:
+        if 0 <= z < max_damping and min_frequency_hz <= f <= max_frequency_hz:
             modes.append(Mode(float(f), float(z)))
     return modes
 

@@ -1,0 +1,324 @@
+"""Fixed-order dynamic output feedback: a k-th order compensator as static output feedback of an augmented plant.
+
+The classic reduction (e.g. Lewis & Syrmos, Optimal Control, sec. 8.3): with k
+compensator states x_c whose derivative is a free "input" v,
+
+    x_a = [x; x_c],  A_a = [[A, 0], [0, 0_k]],  B_a = [[B, 0], [0, I_k]],  C_a = [[C, 0], [0, I_k]],
+
+the static output feedback u_a = [u; v] = -K_a y_a, y_a = [y; x_c], is the compensator
+
+    x_c' = F x_c + G e,   u = H x_c + D e,     [[D, H], [G, F]] = -K_a,
+
+of the error e = y - y_ref. K_a is designed by ``design.output_feedback_lqr`` on the
+augmented problem (Q on the plant state, nothing on x_c; R on u, ``compensator_weight``
+R on v; X the step's initial condition): the same SOF-LQR machinery, so the adjoint
+shape gradient of ``codesign`` applies to it unchanged. The camera's delay can be
+put in the design plant as a first-order Pade lag on w (``output_delay_s``,
+e^{-s tau} ~ (1 - s tau/2) / (1 + s tau/2)), so the compensator is designed for the
+deflection it will actually see.
+
+The compensator runs at the control rate (``DiscreteCompensator``: the exact ZOH of its
+equations, e held over the step), with anti-windup by back-calculation at the
+voltage limit. ``MultiRateLoop`` judges it where it will run: the ZOH plant at the
+control rate, the encoder every step, the camera's frames at their rate and latency
+(held between frames), as a periodic linear system over the camera's hyperperiod; its
+monodromy's spectral radius says whether, and how fast, the loop decays.
+
+SI throughout: the model's physical state space (rad, m, rad/s, m/s; V).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from . import design
+from .arm_model import ArmModel
+from .emulation import CameraSchedule
+from .gain_check import GainError
+from .shaping import Reference
+from .simulation import zoh
+
+MAX_ORDER = 4
+
+
+def _solve_sof(A, B, C, Q, R, X, K0, max_iterations: int = 200):
+    """The one place this module calls design.py: the SOF-LQR of the augmented problem."""
+    return design.output_feedback_lqr(A, B, C, Q, R, X, K0=K0, method="bfgs", max_iterations=max_iterations)
+
+
+def pade_plant(A, B, C, delay_s: float, output: int = 1):
+    """(A, B, C) with output ``output`` passed through a first-order Pade delay of ``delay_s`` (one more state)."""
+    A, B, C = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C))
+    if delay_s <= 0:
+        return A, B, C
+    n = A.shape[0]
+    pole = 2.0 / delay_s
+    a = np.zeros((n + 1, n + 1))
+    a[:n, :n] = A
+    a[n, :n] = pole * C[output]  # p' = (2/tau) (w - p)
+    a[n, n] = -pole
+    b = np.vstack((B, np.zeros((1, B.shape[1]))))
+    c = np.hstack((C, np.zeros((C.shape[0], 1))))
+    c[output] = 0.0
+    c[output, :n] = -C[output]  # w_d = -w + 2 p
+    c[output, n] = 2.0
+    return a, b, c
+
+
+def augment(A, B, C, order: int):
+    """(A_a, B_a, C_a) of the module docstring for a compensator of ``order`` states."""
+    A, B, C = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C))
+    if not 0 <= order <= MAX_ORDER:
+        raise ValueError(f"order must be 0..{MAX_ORDER}, got {order}")
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    a = np.zeros((n + order, n + order))
+    a[:n, :n] = A
+    b = np.zeros((n + order, m + order))
+    b[:n, :m] = B
+    b[n:, m:] = np.eye(order)
+    c = np.zeros((p + order, n + order))
+    c[:p, :n] = C
+    c[p:, n:] = np.eye(order)
+    return a, b, c
+
+
+@dataclass(frozen=True)
+class Compensator:
+    """x_c' = F x_c + G e, u = H x_c + D e, e = y - y_ref = [theta - theta_ref, w - w_ref] (SI, continuous)."""
+
+    F: np.ndarray  # (k, k)
+    G: np.ndarray  # (k, 2)
+    H: np.ndarray  # (1, k)
+    D: np.ndarray  # (1, 2)
+    J: float = float("nan")  # the augmented design's cost
+    result: design.OutputFeedbackResult | None = None
+
+    @property
+    def order(self) -> int:
+        return self.F.shape[0]
+
+    @classmethod
+    def from_augmented_gain(cls, K_a: np.ndarray, order: int, n_outputs: int = 2, **kw) -> "Compensator":
+        k = -np.asarray(K_a, dtype=float)
+        p = n_outputs
+        return cls(F=k[1:, p:], G=k[1:, :p], H=k[:1, p:], D=k[:1, :p], **kw)
+
+    def augmented_gain(self) -> np.ndarray:
+        return -np.block([[self.D, self.H], [self.G, self.F]])
+
+    def closed_loop(self, A, B, C) -> np.ndarray:
+        """The continuous closed loop's matrix on [x; x_c] (e = C x)."""
+        a, b, c = augment(A, B, C, self.order)
+        return a - b @ self.augmented_gain() @ c
+
+
+def design_compensator(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int, static_gain_si,
+                       step_rad: float = 0.5, compensator_weight: float = 1e-2, output_delay_s: float = 0.0,
+                       initial_pole_per_s: float = 10.0, initial_state_weight: float = 0.0,
+                       initial_modes: int = 0, initial_mode_tip_m: float = 0.01) -> Compensator:
+    """A k-th order compensator by SOF-LQR on the augmented plant (module docstring).
+
+    Parameters
+    ----------
+    model : ArmModel
+        The arm; its SI state space is the plant.
+    Q, R : numpy.ndarray
+        SI weights (``weights.bryson_weights``).
+    order : int
+        Compensator states k, 0..4 (0: the static gain, redesigned with these weights).
+    static_gain_si : array_like
+        A stabilising static [K_theta V/rad, K_w V/m]: the start, with the compensator's states
+        decoupled and decaying at ``initial_pole_per_s``.
+    step_rad : float
+        The step the cost is for: X = x0 x0^T, x0 the arm turned by -step (the error at the step).
+    compensator_weight : float
+        R on the compensator's pseudo-inputs v, relative to R.
+    output_delay_s : float
+        Pade model of the delay of w in the design plant (0: none).
+    initial_pole_per_s : float
+        The start's filters x_c_i' = f_i (e - x_c_i), f = this, twice this for states 3 and 4.
+    initial_state_weight : float
+        Added to X on the compensator's states (their initial values' variance).
+    initial_modes, initial_mode_tip_m : int, float
+        Also add to X each of the first ``initial_modes`` flexible modes displaced to a tip
+        deflection of ``initial_mode_tip_m``: with the step's X alone the cost does not see a
+        mode the step barely excites, and the design leaves it as lightly damped as it was.
+
+    Returns
+    -------
+    Compensator
+    """
+    ss = model.physical
+    a_p, b_p, c_p = pade_plant(ss.A, ss.B, ss.C, output_delay_s)
+    extra = a_p.shape[0] - ss.A.shape[0]
+    a, b, c = augment(a_p, b_p, c_p, order)
+    size = a.shape[0]
+    q = np.zeros((size, size))
+    q[:Q.shape[0], :Q.shape[0]] = Q
+    r = np.eye(1 + order) * float(np.atleast_2d(R)[0, 0])
+    r[1:, 1:] *= compensator_weight
+    x0 = np.zeros(size)
+    x0[:ss.A.shape[0]] = -step_rad * model.state_scale * model.rigid_rotation_state()
+    if extra:
+        x0[ss.A.shape[0]] = 0.0
+    x = np.outer(x0, x0)
+    if initial_modes:
+        from .weights import modal_basis
+
+        _, phi = modal_basis(model)
+        h = phi.shape[0]
+        c_w = ss.C[1, :h]
+        for i in range(1, initial_modes + 1):  # mode i displaced to a tip deflection of initial_mode_tip_m, at rest
+            xi = np.zeros(size)
+            xi[:h] = phi[:, i] * initial_mode_tip_m / float(c_w @ phi[:, i])
+            x += np.outer(xi, xi)
+    x[size - order:, size - order:] += initial_state_weight * np.eye(order)
+    k0 = np.zeros((1 + order, 2 + order))
+    k0[0, :2] = np.asarray(static_gain_si, dtype=float).reshape(2)
+    # start: x_c_i' = f_i (e_j - x_c_i), low-pass filters of theta and w (f, 2f, ...), H = 0. With G = 0 too the
+    # compensator would never move from zero, a stationary point of J that the descent cannot leave.
+    for i in range(order):
+        f = initial_pole_per_s * (1 + i // 2)
+        k0[1 + i, 2 + i] = f
+        k0[1 + i, i % 2] = -f
+    k0[0, 2:] = 0.0
+    result = _solve_sof(a, b, c, q, r, x, k0)
+    return Compensator.from_augmented_gain(result.K, order, J=result.J, result=result)
+
+
+class DiscreteCompensator:
+    """The compensator at ``rate_hz``: x_c[k+1] = Phi x_c + Gamma e + Lambda (v_sat - v), v = u_ff + H x_c + D e.
+
+    Phi, Gamma: the exact ZOH of x_c' = F x_c + G e with e held over the step. Anti-windup
+    (back-calculation): when the voltage saturates, Lambda = H^T / (H H^T) (1 - exp(-dt / tau))
+    pulls H x_c toward the voltage actually applied with time constant ``tracking_s``.
+    The camera's deflection is held between frames (the newest one is used).
+    The interface of ``move_evaluation``'s controllers.
+    """
+
+    def __init__(self, model: ArmModel, compensator: Compensator, rate_hz: float, max_voltage_v: float,
+                 tracking_s: float = 0.05, anti_windup: bool = True, name: str | None = None):
+        self.c = compensator
+        k = compensator.order
+        dt = 1.0 / rate_hz
+        if k:
+            self.Phi, self.Gamma = zoh(compensator.F, compensator.G, dt)
+            hh = (compensator.H @ compensator.H.T).item()
+            self.Lambda = (compensator.H.T[:, 0] / hh * (1 - math.exp(-dt / tracking_s))
+                           if anti_windup and hh > 0 else np.zeros(k))
+        else:
+            self.Phi, self.Gamma, self.Lambda = np.zeros((0, 0)), np.zeros((0, 2)), np.zeros(0)
+        self.vmax = max_voltage_v
+        self.name = name or f"fixed-order k={k}"
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = np.zeros(self.c.order)
+        self._w = 0.0
+
+    def command(self, k: int, encoder_rad: float, tip_m: float | None, reference: Reference) -> float:
+        if tip_m is not None:
+            self._w = tip_m
+        kk = min(max(k, 0), reference.steps - 1)
+        on = k >= 0
+        e = np.array([encoder_rad - (reference.theta_rad[kk] if on else 0.0),
+                      self._w - (reference.tip_m[kk] if on else 0.0)])
+        u_ff = reference.voltage_v[kk] if on else 0.0
+        v = float(u_ff + self.c.H[0] @ self.x + self.c.D[0] @ e)
+        v_sat = min(max(v, -self.vmax), self.vmax)
+        self.x = self.Phi @ self.x + self.Gamma @ e + self.Lambda * (v_sat - v)
+        return v_sat
+
+
+class MultiRateLoop:
+    """The compensated loop as it is sampled: periodic over the camera's hyperperiod (module docstring).
+
+    State z = [x; x_c; w_held; w_pending]: the plant, the compensator, the deflection in use
+    and the one captured, not yet delivered. Per control step i: a capture stores C_w x in
+    w_pending, a delivery moves it to w_held (the camera's schedule from
+    ``emulation.CameraSchedule``, latency rounded up to whole steps), then e = [theta, w_held],
+    v = H x_c + D e, x_c <- Phi x_c + Gamma e, x <- Ad x + Bd v. The encoder's quantisation
+    and the saturation are left out (the loop is linear). ``spectral_radius`` is that of the
+    product of the steps' matrices over the hyperperiod; the decay rate per second follows.
+    """
+
+    def __init__(self, model: ArmModel, rate_hz: float, camera_rate_hz: float, latency_s: float,
+                 max_period_steps: int = 1000):
+        ss = model.physical
+        self.Ad, self.Bd = zoh(ss.A, ss.B, 1.0 / rate_hz)
+        self.C = ss.C
+        self.rate_hz = rate_hz
+        ratio = Fraction(rate_hz / camera_rate_hz).limit_denominator(max_period_steps)
+        self.period_steps = ratio.numerator  # steps after which the capture pattern repeats
+        if self.period_steps > max_period_steps:
+            raise ValueError(f"camera and control rates have no common period within {max_period_steps} steps")
+        dt_ns = int(round(1e9 / rate_hz))
+        delay = int(math.ceil(latency_s * rate_hz - 1e-9))
+        schedule = CameraSchedule(camera_rate_hz, 0)
+        captures = [schedule.capture_due(i * dt_ns) for i in range(self.period_steps + delay)]
+        self.captures = captures[:self.period_steps]
+        # a delivery at step i carries the capture of step i - delay (wrapping around the period)
+        self.deliveries = [captures[(i - delay) % self.period_steps] for i in range(self.period_steps)]
+        self.latency_steps = delay
+
+    def step_matrices(self, discrete: DiscreteCompensator) -> list[np.ndarray]:
+        n, k = self.Ad.shape[0], discrete.c.order
+        size = n + k + 2
+        iw, ip = n + k, n + k + 1
+        mats = []
+        for capture, delivery in zip(self.captures, self.deliveries):
+            m = np.eye(size)
+            if capture:
+                cap = np.eye(size)
+                cap[ip] = 0.0
+                cap[ip, :n] = self.C[1]
+                m = cap @ m
+            if delivery:
+                dl = np.eye(size)
+                dl[iw] = 0.0
+                dl[iw, ip] = 1.0
+                m = dl @ m
+            e = np.zeros((2, size))  # e = [theta, w_held]
+            e[0, :n] = self.C[0]
+            e[1, iw] = 1.0
+            v = discrete.c.D @ e
+            v[0, n:n + k] += discrete.c.H[0]
+            adv = np.eye(size)
+            adv[:n] = 0.0
+            adv[:n, :n] = self.Ad
+            adv[:n] += self.Bd @ v
+            adv[n:n + k] = 0.0
+            adv[n:n + k, n:n + k] = discrete.Phi
+            adv[n:n + k] += discrete.Gamma @ e
+            mats.append(adv @ m)
+        return mats
+
+    def monodromy(self, discrete: DiscreteCompensator) -> np.ndarray:
+        out = None
+        for m in self.step_matrices(discrete):
+            out = m if out is None else m @ out
+        return out
+
+    def spectral_radius(self, discrete: DiscreteCompensator) -> float:
+        """Of the monodromy matrix (one hyperperiod)."""
+        return float(np.max(np.abs(np.linalg.eigvals(self.monodromy(discrete)))))
+
+    def decay_rate_per_s(self, discrete: DiscreteCompensator) -> float:
+        """-ln(radius) / hyperperiod: the slowest mode's decay rate [1/s] (negative: it grows)."""
+        radius = self.spectral_radius(discrete)
+        return -math.log(max(radius, 1e-300)) * self.rate_hz / self.period_steps
+
+
+def check_stabilising(loop: MultiRateLoop, discrete: DiscreteCompensator, min_decay_rate_per_s: float = 0.05
+                      ) -> float:
+    """The loop's decay rate [1/s] if at least ``min_decay_rate_per_s``, else GainError saying by how much not."""
+    rate = loop.decay_rate_per_s(discrete)
+    if not rate >= min_decay_rate_per_s:
+        raise GainError(f"compensator of order {discrete.c.order} does not stabilise the loop sampled at "
+                        f"{loop.rate_hz:g} Hz with the camera's schedule with margin: slowest decay {rate:.4g} /s "
+                        f"< {min_decay_rate_per_s:g} /s")
+    return rate
