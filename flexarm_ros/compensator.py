@@ -39,6 +39,7 @@ from . import design
 from .arm_model import ArmModel
 from .emulation import CameraSchedule
 from .gain_check import GainError
+from .move_evaluation import output_error
 from .shaping import Reference
 from .simulation import zoh
 
@@ -196,13 +197,16 @@ class DiscreteCompensator:
     Phi, Gamma: the exact ZOH of x_c' = F x_c + G e with e held over the step. Anti-windup
     (back-calculation): when the voltage saturates, Lambda = H^T / (H H^T) (1 - exp(-dt / tau))
     pulls H x_c toward the voltage actually applied with time constant ``tracking_s``.
-    The camera's deflection is held between frames (the newest one is used).
-    The interface of ``move_evaluation``'s controllers.
+    The camera's deflection is held between frames (the newest one is used), compared with the
+    reference of its capture step (``move_evaluation.output_error``).
+    The interface of ``move_evaluation``'s controllers: ``command`` then ``applied`` every step.
     """
 
     def __init__(self, model: ArmModel, compensator: Compensator, rate_hz: float, max_voltage_v: float,
-                 tracking_s: float = 0.05, anti_windup: bool = True, name: str | None = None):
+                 tracking_s: float = 0.05, anti_windup: bool = True, camera_latency_steps: int = 0,
+                 name: str | None = None):
         self.c = compensator
+        self.latency = camera_latency_steps
         k = compensator.order
         dt = 1.0 / rate_hz
         if k:
@@ -218,20 +222,18 @@ class DiscreteCompensator:
 
     def reset(self) -> None:
         self.x = np.zeros(self.c.order)
-        self._w = 0.0
+        self._e_w = 0.0
 
     def command(self, k: int, encoder_rad: float, tip_m: float | None, reference: Reference) -> float:
-        if tip_m is not None:
-            self._w = tip_m
-        kk = min(max(k, 0), reference.steps - 1)
-        on = k >= 0
-        e = np.array([encoder_rad - (reference.theta_rad[kk] if on else 0.0),
-                      self._w - (reference.tip_m[kk] if on else 0.0)])
-        u_ff = reference.voltage_v[kk] if on else 0.0
+        e, u_ff, self._e_w = output_error(k, encoder_rad, tip_m, reference, self._e_w, self.latency)
         v = float(u_ff + self.c.H[0] @ self.x + self.c.D[0] @ e)
-        v_sat = min(max(v, -self.vmax), self.vmax)
-        self.x = self.Phi @ self.x + self.Gamma @ e + self.Lambda * (v_sat - v)
-        return v_sat
+        self._pending = (e, v)
+        return min(max(v, -self.vmax), self.vmax)
+
+    def applied(self, voltage_v: float) -> None:
+        """The voltage that went out this step (saturated, or 0 V from the safety rules): advance the states."""
+        e, v = self._pending
+        self.x = self.Phi @ self.x + self.Gamma @ e + self.Lambda * (voltage_v - v)
 
 
 class MultiRateLoop:

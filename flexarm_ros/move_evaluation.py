@@ -11,8 +11,10 @@ limit. The move starts after ``warmup_s`` at 0 rad (the safety monitor's
 resume hold passes first); times are measured from the move's start.
 
 A controller has ``reset()`` and ``command(k, encoder_rad, tip_m, reference)``
--> V (k < 0 during the warm-up, ``tip_m`` None when no frame arrived this step);
-one with ``uses_true_state`` gets the true state in ``.state`` before each call.
+-> V (k < 0 during the warm-up, ``tip_m`` None when no frame arrived this step),
+and, if it has states, ``applied(v)``, told the voltage that went out (clipped,
+or 0 V while the safety rules hold); one with ``uses_true_state`` gets the true
+state in ``.state`` before each call.
 
 ``move_metrics`` adds to ``simulation.step_metrics`` the settling time the issue
 asks for: hub within 2 % of the step AND tip within 2 mm, for good.
@@ -34,27 +36,43 @@ from .shaping import Reference
 from .simulation import step_metrics
 
 
-class StaticController:
-    """Today's controller: v = u_ff - K (y - y_ref), y = [encoder, newest tip deflection], saturated."""
+def output_error(k: int, encoder_rad: float, tip_m: float | None, reference: Reference, held_tip_error: float,
+                 camera_latency_steps: int) -> tuple[np.ndarray, float, float]:
+    """(e, u_ff, tip error to hold) at step k: e = [theta - theta_ref[k], w - w_ref[capture step]].
 
-    def __init__(self, gain_si, max_voltage_v: float, name: str = "static"):
+    A frame arriving at step k was captured ``camera_latency_steps`` earlier, so its deflection
+    is compared with the reference of that step (a planned move's w_ref changes fast: compared
+    with the current one, the camera's latency alone would be an error); the error is held
+    until the next frame. Before the move (k < 0) the references are 0.
+    """
+    def at(series, i):
+        return float(series[min(i, reference.steps - 1)]) if i >= 0 else 0.0
+
+    if tip_m is not None:
+        held_tip_error = tip_m - at(reference.tip_m, k - camera_latency_steps)
+    return (np.array([encoder_rad - at(reference.theta_rad, k), held_tip_error]), at(reference.voltage_v, k),
+            held_tip_error)
+
+
+class StaticController:
+    """Today's controller: v = u_ff - K (y - y_ref), y = [encoder, newest tip deflection], saturated.
+
+    With a planned move the tip's reference is that of the frame's capture (``output_error``).
+    """
+
+    def __init__(self, gain_si, max_voltage_v: float, camera_latency_steps: int = 0, name: str = "static"):
         self.K = np.asarray(gain_si, dtype=float).reshape(2)
         self.vmax = max_voltage_v
+        self.latency = camera_latency_steps
         self.name = name
-        self._w = 0.0
+        self._e_w = 0.0
 
     def reset(self) -> None:
-        self._w = 0.0
+        self._e_w = 0.0
 
     def command(self, k: int, encoder_rad: float, tip_m: float | None, reference: Reference) -> float:
-        if tip_m is not None:
-            self._w = tip_m
-        kk = min(max(k, 0), reference.steps - 1)
-        on = k >= 0
-        theta_ref = reference.theta_rad[kk] if on else 0.0
-        tip_ref = reference.tip_m[kk] if on else 0.0
-        u_ff = reference.voltage_v[kk] if on else 0.0
-        v = u_ff - (self.K[0] * (encoder_rad - theta_ref) + self.K[1] * (self._w - tip_ref))
+        e, u_ff, self._e_w = output_error(k, encoder_rad, tip_m, reference, self._e_w, self.latency)
+        v = u_ff - float(self.K @ e)
         return min(max(v, -self.vmax), self.vmax)
 
 

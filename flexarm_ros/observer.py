@@ -20,7 +20,8 @@ The loop runs at the control rate (ZOH, ``simulation.zoh``): x[k+1] = Ad x[k] + 
   voltage applied, correct with the encoder every step and with the camera
   only on the steps a frame arrives (time-varying covariance).
 * ``ObserverController``: v = u_ff[k] - K (x_hat[k|k] - x_ref[k]), saturated, the
-  filter predicting with the saturated voltage (so there is no windup).
+  filter predicting with the voltage applied (saturated, or the safety rules' 0 V), so
+  there is no windup.
   ``StateFeedbackController`` uses the true state: the bound.
 """
 
@@ -193,7 +194,8 @@ class ObserverController:
     """v = u_ff - K (x_hat - x_ref), saturated at ``max_voltage_v``; the filter predicts with the applied v.
 
     The interface of ``move_evaluation``'s controllers: ``reset()``, then per control step
-    ``command(k, encoder_rad, tip_m, reference)`` (``tip_m`` None when no frame arrived) -> V.
+    ``command(k, encoder_rad, tip_m, reference)`` (``tip_m`` None when no frame arrived) -> V, and
+    ``applied(v)`` with the voltage that actually went out (the filter predicts with it).
     """
 
     def __init__(self, model: ArmModel, gain: np.ndarray, kalman: MultiRateKalman, max_voltage_v: float,
@@ -216,9 +218,11 @@ class ObserverController:
         x_ref = reference.state_at(kk, self.rigid) if k >= 0 else 0.0 * self.rigid
         u_ff = reference.voltage_v[kk] if k >= 0 else 0.0
         v = float(u_ff - self.K[0] @ (kf.state - x_ref))
-        v = min(max(v, -self.vmax), self.vmax)
-        kf.predict(v)
-        return v
+        return min(max(v, -self.vmax), self.vmax)
+
+    def applied(self, voltage_v: float) -> None:
+        """The voltage that went to the motor this step (0 V when the safety rules held it): predict with it."""
+        self.kalman.predict(voltage_v)
 
 
 class StateFeedbackController:

@@ -29,7 +29,9 @@ def test_shaper_cancels_a_lightly_damped_second_order_mode(kind):
     # Given a 2 Hz mode with 1 % damping, simulated at 1 kHz with scipy's exact discretisation
     f, zeta, rate = 2.0, 0.01, 1000.0
     w = 2 * np.pi * f
-    system = sig.cont2discrete(([w * w], [1.0, 2 * zeta * w, w * w]), 1.0 / rate, method="zoh")
+    a = np.array([[0.0, 1.0], [-w * w, -2 * zeta * w]])
+    system = sig.cont2discrete((a, np.array([[0.0], [w * w]]), np.array([[1.0, 0.0]]), np.zeros((1, 1))),
+                               1.0 / rate, method="zoh")
     t = np.arange(0.0, 6.0, 1.0 / rate)
     shaper = shaping.shaper_for_modes([shaping.Mode(f, zeta)], kind)
     # When a unit step and the shaped step drive it

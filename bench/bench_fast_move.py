@@ -1,0 +1,169 @@
+#!/usr/bin/env python3
+"""Benchmark of a fast 0.5 rad hub move (issue 8): controller structures x reference shaping, emulated loop.
+
+Rig preset, uniform beam (n = 12, FD). Every run is ``move_evaluation.simulate_move``:
+control at 200 Hz with ZOH and the motor's +-12 V, the encoder's quantised reading every
+step, the camera's tracked deflection at 30 Hz delivered 10 ms after capture (the rig
+config's figures), the safety monitor, the same noise seed. Structures:
+
+* static: today's design (``codesign.ShapeObjective`` on the rig, u = -K y);
+* fixed-order k = 2, 4: ``compensator.design_compensator`` (augmented-plant SOF-LQR, Bryson
+  weights, Pade model of the camera's delay), run as ``DiscreteCompensator``;
+* observer-based: ``observer.discrete_lqr`` (Bryson weights, prescribed decay, designed on the
+  rigid rotation and the first two modes) with ``observer.MultiRateKalman``;
+* full-state LQR: the same gain on the true state (the bound; not realisable on the rig).
+
+References: the step; the step through a ZVD shaper of the structure's lightly damped closed-loop
+modes (damping < 0.2, below 10 Hz; from the loop at the control rate); a planned rest-to-rest move
+(``shaping.feedforward_reference``: within 10 V and the camera's field, |w| <= 0.5 m) that every
+structure follows as u = u_ff - feedback(y - y_ref).
+
+Settling: hub within 2 % of the step AND tip within 2 mm, for good (``move_metrics``). Prints a
+markdown table and the machine load (os.getloadavg) before and after. Not a test: it measures.
+Usage: bench/bench_fast_move.py [--duration S] [--move S] [--seed N] [--threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+
+def _parse():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=12.0, help="simulated seconds per run")
+    parser.add_argument("--move", type=float, default=1.5, help="planned move's duration [s]")
+    parser.add_argument("--profile-voltage", type=float, default=10.0, help="planned move's voltage bound [V]")
+    parser.add_argument("--profile-tip", type=float, default=0.5, help="planned move's tip bound [m]")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1, help="BLAS threads (set before numpy loads)")
+    return parser.parse_args()
+
+
+ARGS = _parse() if __name__ == "__main__" else None
+if ARGS is not None:
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(ARGS.threads)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
+
+import numpy as np  # noqa: E402
+
+from flexarm_ros import arm_model, codesign, compensator, observer, parameters, shaping, weights  # noqa: E402
+from flexarm_ros import move_evaluation as me  # noqa: E402
+from flexarm_ros.simulation import zoh  # noqa: E402
+
+RATE_HZ = 200.0
+STEP_RAD = 0.5
+# Bryson limits: the compensators' (the static design's neighbourhood: a faster SOF design saturates or is
+# destabilised by the camera's sampling) and the state feedback's (the prescribed decay does the rest)
+COMPENSATOR_LIMITS = weights.BrysonLimits(0.05, 0.2, 12.0)
+LQR_LIMITS = weights.BrysonLimits(0.05, 0.2, 12.0)
+LQR_DECAY_PER_S = 1.0
+LQR_MODES = 2
+CAMERA_DELAY_S = 0.027  # the camera's latency (10 ms) + half its frame period (16.7 ms): the design's Pade delay
+
+
+def structures(config, model):
+    """(name, controller, closed-loop transition matrix at the control rate, design seconds, notes)."""
+    vmax = config.motor.max_voltage_v
+    latency = me.latency_steps(config, RATE_HZ)
+    ad, bd = zoh(model.physical.A, model.physical.B, 1.0 / RATE_HZ)
+    single_rate = compensator.MultiRateLoop(model, RATE_HZ, RATE_HZ, 0.0)
+    multi_rate = compensator.MultiRateLoop(model, RATE_HZ, config.camera.rate_hz, config.camera.latency_s)
+    out = []
+    t = time.perf_counter()
+    static = codesign.ShapeObjective(config).solve(np.ones(config.design.n_segments))
+    k_static = model.gain_to_si(static.result.K.ravel())
+    seconds = time.perf_counter() - t
+    static_c = compensator.Compensator(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), -k_static[None, :])
+    static_d = compensator.DiscreteCompensator(model, static_c, RATE_HZ, vmax)
+    out.append(("static (current design)", me.StaticController(k_static, vmax, latency),
+                single_rate.monodromy(static_d), seconds,
+                f"K = [{k_static[0]:.3g} V/rad, {k_static[1]:.3g} V/m]; "
+                f"decay {multi_rate.decay_rate_per_s(static_d):.3f}/s"))
+    q, r = weights.bryson_weights(model, COMPENSATOR_LIMITS)
+    for order in (2, 4):
+        t = time.perf_counter()
+        comp = compensator.design_compensator(model, q, r, order, k_static, compensator_weight=0.1,
+                                              output_delay_s=CAMERA_DELAY_S)
+        seconds = time.perf_counter() - t
+        disc = compensator.DiscreteCompensator(model, comp, RATE_HZ, vmax, camera_latency_steps=latency)
+        out.append((f"fixed-order k={order}", disc, single_rate.monodromy(disc), seconds,
+                    f"J {comp.J:.4g} (k=0 start), {comp.result.iterations} iterations; "
+                    f"decay {multi_rate.decay_rate_per_s(disc):.3f}/s"))
+    q, r = weights.bryson_weights(model, LQR_LIMITS)
+    t = time.perf_counter()
+    k = observer.discrete_lqr(model, q, r, RATE_HZ, LQR_DECAY_PER_S, LQR_MODES)
+    seconds = time.perf_counter() - t
+    closed = ad - bd @ k
+    radius = float(np.max(np.abs(np.linalg.eigvals(closed))))
+    noise = observer.KalmanNoise.for_config(config)
+    kalman = observer.MultiRateKalman(model, RATE_HZ, latency, noise)
+    out.append(("observer-based (LQR + Kalman)", observer.ObserverController(model, k, kalman, vmax), closed, seconds,
+                f"slowest decay {-np.log(radius) * RATE_HZ:.3f}/s (full state)"))
+    out.append(("full-state LQR (bound)", observer.StateFeedbackController(model, k, vmax), closed, seconds,
+                "true state, no sensors"))
+    return out
+
+
+def main() -> int:
+    args = ARGS
+    load_before = os.getloadavg()
+    config = parameters.preset("rig")
+    model = arm_model.build(config)
+    t = time.perf_counter()
+    try:
+        profile = shaping.feedforward_reference(model, STEP_RAD, args.move, RATE_HZ, args.duration,
+                                                max_voltage_v=args.profile_voltage, max_tip_m=args.profile_tip)
+    except shaping.InfeasibleMove as err:
+        print(f"planned move: {err}")
+        profile = None
+    profile_s = time.perf_counter() - t
+    bound_v = shaping.minimum_peak_voltage(model, STEP_RAD, args.move, RATE_HZ)
+    rows = []
+    notes = []
+    for name, controller, closed, seconds, note in structures(config, model):
+        modes = shaping.lightly_damped_modes(closed, RATE_HZ, max_damping=0.2, max_frequency_hz=10.0)
+        shaper = shaping.shaper_for_modes(modes, "zvd")
+        refs = [shaping.step_reference(STEP_RAD, RATE_HZ, args.duration),
+                shaping.step_reference(STEP_RAD, RATE_HZ, args.duration, shaper,
+                                       name=f"ZVD step ({len(modes)} modes, {shaper.duration_s:.2f} s)")]
+        if profile is not None:
+            refs.append(profile)
+        notes.append(f"* {name}: design {seconds:.2f} s; {note}; shaped modes "
+                     + (", ".join(f"{m.frequency_hz:.2f} Hz/{m.damping_ratio:.3f}" for m in modes) or "none"))
+        for ref in refs:
+            t = time.perf_counter()
+            record = me.simulate_move(model, config, controller, ref, seed=args.seed)
+            run_s = time.perf_counter() - t
+            m = me.move_metrics(record, STEP_RAD)
+            rows.append([name, ref.name, f"{m.settling_time_s:.2f}", f"{m.hub_settling_time_s:.2f}",
+                         f"{m.rise_time_s:.2f}", f"{m.overshoot_percent:.1f}", f"{m.peak_voltage_v:.2f}",
+                         f"{1e3 * m.peak_tip_m:.0f}", f"{1e3 * m.residual_tip_m:.2f}", f"{run_s:.1f}"])
+            print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
+    load_after = os.getloadavg()
+    header = ["structure", "reference", "settled (2 %, 2 mm) [s]", "hub 2 % [s]", "rise 10-90 % [s]",
+              "overshoot [%]", "peak abs(V) [V]", "peak tip [mm]", "residual tip [mm]", "run [s]"]
+    print(f"0.5 rad move on the emulated rig (200 Hz ZOH, +-12 V, encoder {config.encoder.counts_per_rev} counts/rev, "
+          f"camera {config.camera.rate_hz:g} Hz + {1e3 * config.camera.latency_s:g} ms), {args.duration:g} s runs, "
+          f"seed {args.seed}; NaN: not settled within the run")
+    print(f"planned move: {args.move:g} s within {args.profile_voltage:g} V and |w| <= {args.profile_tip:g} m "
+          f"(planned in {profile_s:.1f} s); any rest-to-rest move in {args.move:g} s needs >= {bound_v:.2f} V")
+    print()
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
+    print()
+    print("\n".join(notes))
+    print(f"\nload average (1, 5, 15 min) before {tuple(round(x, 2) for x in load_before)}, "
+          f"after {tuple(round(x, 2) for x in load_after)}; {os.cpu_count()} CPUs")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

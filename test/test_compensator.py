@@ -1,0 +1,90 @@
+"""Fixed-order dynamic output feedback by SOF-LQR on the augmented plant (``flexarm_ros.compensator``), no ROS.
+
+Expectations computed independently: the augmented closed loop against the
+compensator's interconnection written out by hand; the multi-rate loop against
+gain_check.SampledLoop (camera at the control rate, no latency) and against a
+plain step-by-step simulation of the camera's schedule; and the design against
+the rule the controller applies, on the loop sampled at the control rate with
+the camera's rate and latency.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexarm_ros import arm_model, codesign, compensator as cp, gain_check, parameters, weights
+from flexarm_ros.emulation import CameraSchedule
+
+RATE_HZ = 200.0
+
+
+@pytest.fixture(scope="module")
+def rig():
+    config = parameters.preset("rig").with_design(n_segments=6)
+    model = arm_model.build(config)
+    static = codesign.ShapeObjective(config).solve(np.ones(6))
+    return config, model, model.gain_to_si(static.result.K.ravel())
+
+
+def test_augmented_closed_loop_is_the_compensator_interconnection(rig):
+    # Given a second-order compensator with arbitrary entries
+    _, model, _ = rig
+    ss = model.physical
+    rng = np.random.default_rng(1)
+    comp = cp.Compensator(F=rng.normal(size=(2, 2)), G=rng.normal(size=(2, 2)), H=rng.normal(size=(1, 2)),
+                          D=rng.normal(size=(1, 2)))
+    # When the augmented static loop is formed, Then it is x' = A x + B (H x_c + D C x), x_c' = F x_c + G C x
+    by_hand = np.block([[ss.A + ss.B @ comp.D @ ss.C, ss.B @ comp.H], [comp.G @ ss.C, comp.F]])
+    assert np.allclose(comp.closed_loop(ss.A, ss.B, ss.C), by_hand, rtol=1e-12, atol=1e-9)
+    # and the gain round-trips
+    again = cp.Compensator.from_augmented_gain(comp.augmented_gain(), 2)
+    assert all(np.array_equal(getattr(again, f), getattr(comp, f)) for f in "FGHD")
+
+
+def test_multirate_loop_reduces_to_the_sampled_loop_and_follows_the_schedule(rig):
+    config, model, k_static = rig
+    static = cp.DiscreteCompensator(model, cp.Compensator(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
+                                                          -k_static[None, :]), RATE_HZ, 12.0)
+    # Given the camera at the control rate with no latency, Then the loop is gain_check's SampledLoop
+    same_rate = cp.MultiRateLoop(model, RATE_HZ, RATE_HZ, 0.0)
+    assert same_rate.period_steps == 1
+    expect = gain_check.SampledLoop(model.physical, RATE_HZ, 0.05).spectral_radius(k_static)
+    assert same_rate.spectral_radius(static) == pytest.approx(expect, abs=1e-12)
+    # Given the rig's camera (30 Hz, 10 ms), When one hyperperiod is simulated step by step from a random state
+    loop = cp.MultiRateLoop(model, RATE_HZ, config.camera.rate_hz, config.camera.latency_s)
+    assert loop.period_steps == 20 and sum(loop.captures) == 3
+    rng = np.random.default_rng(0)
+    n = model.physical.A.shape[0]
+    x = rng.normal(size=n)
+    w_held, pending = 0.3, 0.0
+    z0 = np.concatenate((x, [w_held, pending]))
+    schedule = CameraSchedule(config.camera.rate_hz, 0)
+    dt_ns = int(1e9 / RATE_HZ)
+    for i in range(20):
+        t_ns = i * dt_ns
+        if schedule.capture_due(t_ns):
+            schedule.deliver_later(t_ns, config.camera.latency_s, float(model.physical.C[1] @ x))
+        for w in schedule.delivered(t_ns):
+            w_held = w
+        v = -(k_static[0] * float(model.physical.C[0] @ x) + k_static[1] * w_held)
+        x = loop.Ad @ x + loop.Bd[:, 0] * v
+    # Then the monodromy matrix maps the start to the same plant state
+    z = loop.monodromy(static) @ z0
+    assert z[:n] == pytest.approx(x, rel=1e-9, abs=1e-12)
+
+
+def test_second_order_design_stabilises_the_sampled_loop_with_the_camera_delay(rig):
+    # Given the rig's arm, Bryson weights and today's static gain as the start
+    config, model, k_static = rig
+    q, r = weights.bryson_weights(model, weights.BrysonLimits(0.05, 0.2, 12.0))
+    # When a k = 2 compensator is designed by SOF-LQR on the augmented plant (the camera's delay as a Pade lag)
+    k0 = cp.design_compensator(model, q, r, 0, k_static, output_delay_s=0.027)
+    k2 = cp.design_compensator(model, q, r, 2, k_static, compensator_weight=0.1, output_delay_s=0.027)
+    # Then its cost is no worse than the best static gain's (which it contains)
+    assert k2.J <= k0.J * (1 + 1e-6)
+    # and, discretised at 200 Hz, it stabilises the loop sampled at 200 Hz with the camera's 30 Hz frames
+    # arriving 10 ms late, with the controller's margin (every mode decaying at >= 0.05 /s)
+    disc = cp.DiscreteCompensator(model, k2, RATE_HZ, 12.0)
+    loop = cp.MultiRateLoop(model, RATE_HZ, config.camera.rate_hz, config.camera.latency_s)
+    assert cp.check_stabilising(loop, disc, min_decay_rate_per_s=0.05) >= 0.05
