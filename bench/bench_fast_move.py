@@ -10,13 +10,17 @@ config's figures), the safety monitor, the same noise seed. Structures:
 * fixed-order k = 2, 4: ``compensator.design_compensator`` (augmented-plant SOF-LQR, Bryson
   weights, Pade model of the camera's delay), run as ``DiscreteCompensator``;
 * observer-based: ``observer.discrete_lqr`` (Bryson weights, prescribed decay, designed on the
-  rigid rotation and the first two modes) with ``observer.MultiRateKalman``;
+  rigid rotation and the first three modes: with two, spill-over onto the third destabilises
+  an arm 10 % softer) with ``observer.MultiRateKalman``;
 * full-state LQR: the same gain on the true state (the bound; not realisable on the rig).
 
 References: the step; the step through a ZVD shaper of the structure's lightly damped closed-loop
 modes (damping < 0.2, below 10 Hz; from the loop at the control rate); a planned rest-to-rest move
 (``shaping.feedforward_reference``: within 10 V and the camera's field, |w| <= 0.5 m) that every
-structure follows as u = u_ff - feedback(y - y_ref).
+structure follows as u = u_ff - feedback(y - y_ref); the planned move again on an arm whose beam
+stiffness and tip mass differ from the model's (--stiffness-error, --tip-mass-error): on the
+emulated arm, which is the model, the planned move leaves the feedback nothing to do but noise.
+"controller [us/step]" is the controller's own time per control step (command + state update).
 
 Settling: hub within 2 % of the step AND tip within 2 mm, for good (``move_metrics``). Prints a
 markdown table and the machine load (os.getloadavg) before and after. Not a test: it measures.
@@ -39,6 +43,9 @@ def _parse():
     parser.add_argument("--profile-voltage", type=float, default=10.0, help="planned move's voltage bound [V]")
     parser.add_argument("--profile-tip", type=float, default=0.5, help="planned move's tip bound [m]")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--stiffness-error", type=float, default=-0.1,
+                        help="relative error of the beam's EI in the model-error runs (the plant's EI is off by this)")
+    parser.add_argument("--tip-mass-error", type=float, default=0.1, help="relative error of the tip mass, likewise")
     parser.add_argument("--threads", type=int, default=1, help="BLAS threads (set before numpy loads)")
     return parser.parse_args()
 
@@ -61,9 +68,9 @@ STEP_RAD = 0.5
 # Bryson limits: the compensators' (the static design's neighbourhood: a faster SOF design saturates or is
 # destabilised by the camera's sampling) and the state feedback's (the prescribed decay does the rest)
 COMPENSATOR_LIMITS = weights.BrysonLimits(0.05, 0.2, 12.0)
-LQR_LIMITS = weights.BrysonLimits(0.05, 0.2, 12.0)
+LQR_LIMITS = weights.BrysonLimits(0.2, 0.5, 12.0)
 LQR_DECAY_PER_S = 1.0
-LQR_MODES = 2
+LQR_MODES = 3
 CAMERA_DELAY_S = 0.027  # the camera's latency (10 ms) + half its frame period (16.7 ms): the design's Pade delay
 
 
@@ -110,6 +117,49 @@ def structures(config, model):
     return out
 
 
+class Timed:
+    """A controller whose command + applied time is accumulated (what the node would spend per sample)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.seconds = 0.0
+        self.calls = 0
+        self.uses_true_state = getattr(inner, "uses_true_state", False)
+
+    @property
+    def state(self):
+        return self.inner.state
+
+    @state.setter
+    def state(self, value):
+        self.inner.state = value
+
+    def reset(self):
+        self.inner.reset()
+        self.seconds, self.calls = 0.0, 0
+
+    def command(self, *args):
+        t = time.perf_counter()
+        v = self.inner.command(*args)
+        self.seconds += time.perf_counter() - t
+        self.calls += 1
+        return v
+
+    def applied(self, v):
+        if hasattr(self.inner, "applied"):
+            t = time.perf_counter()
+            self.inner.applied(v)
+            self.seconds += time.perf_counter() - t
+
+
+def perturbed(config, stiffness_error: float, tip_mass_error: float):
+    """The config with the beam's EI and the tip mass off by the given relative errors (the 'real' arm)."""
+    beam = config.beam.model_copy(update={"bending_rigidity_n_m2": config.beam.bending_rigidity_n_m2
+                                          * (1 + stiffness_error)})
+    tip = config.tip.model_copy(update={"mass_kg": config.tip.mass_kg * (1 + tip_mass_error)})
+    return config.model_copy(update={"beam": beam, "tip": tip})
+
+
 def main() -> int:
     args = ARGS
     load_before = os.getloadavg()
@@ -124,30 +174,37 @@ def main() -> int:
         profile = None
     profile_s = time.perf_counter() - t
     bound_v = shaping.minimum_peak_voltage(model, STEP_RAD, args.move, RATE_HZ)
+    plant = arm_model.build(perturbed(config, args.stiffness_error, args.tip_mass_error))
+    mismatch = f"model error (EI {100 * args.stiffness_error:+g} %, tip mass {100 * args.tip_mass_error:+g} %)"
     rows = []
     notes = []
     for name, controller, closed, seconds, note in structures(config, model):
+        controller = Timed(controller)
         modes = shaping.lightly_damped_modes(closed, RATE_HZ, max_damping=0.2, max_frequency_hz=10.0)
         shaper = shaping.shaper_for_modes(modes, "zvd")
         refs = [shaping.step_reference(STEP_RAD, RATE_HZ, args.duration),
                 shaping.step_reference(STEP_RAD, RATE_HZ, args.duration, shaper,
                                        name=f"ZVD step ({len(modes)} modes, {shaper.duration_s:.2f} s)")]
+        runs = [(ref, None) for ref in refs]
         if profile is not None:
-            refs.append(profile)
+            runs += [(profile, None), (profile, plant)]
         notes.append(f"* {name}: design {seconds:.2f} s; {note}; shaped modes "
                      + (", ".join(f"{m.frequency_hz:.2f} Hz/{m.damping_ratio:.3f}" for m in modes) or "none"))
-        for ref in refs:
+        for ref, real in runs:
             t = time.perf_counter()
-            record = me.simulate_move(model, config, controller, ref, seed=args.seed)
+            record = me.simulate_move(model, config, controller, ref, seed=args.seed, plant=real)
             run_s = time.perf_counter() - t
             m = me.move_metrics(record, STEP_RAD)
-            rows.append([name, ref.name, f"{m.settling_time_s:.2f}", f"{m.hub_settling_time_s:.2f}",
-                         f"{m.rise_time_s:.2f}", f"{m.overshoot_percent:.1f}", f"{m.peak_voltage_v:.2f}",
-                         f"{1e3 * m.peak_tip_m:.0f}", f"{1e3 * m.residual_tip_m:.2f}", f"{run_s:.1f}"])
+            per_step_us = 1e6 * controller.seconds / max(controller.calls, 1)
+            rows.append([name, ref.name + ("" if real is None else f", {mismatch}"), f"{m.settling_time_s:.2f}",
+                         f"{m.hub_settling_time_s:.2f}", f"{m.rise_time_s:.2f}", f"{m.overshoot_percent:.1f}",
+                         f"{m.peak_voltage_v:.2f}", f"{1e3 * m.peak_tip_m:.0f}", f"{1e3 * m.residual_tip_m:.2f}",
+                         f"{per_step_us:.0f}", f"{run_s:.1f}"])
             print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
     load_after = os.getloadavg()
     header = ["structure", "reference", "settled (2 %, 2 mm) [s]", "hub 2 % [s]", "rise 10-90 % [s]",
-              "overshoot [%]", "peak abs(V) [V]", "peak tip [mm]", "residual tip [mm]", "run [s]"]
+              "overshoot [%]", "peak abs(V) [V]", "peak tip [mm]", "residual tip [mm]", "controller [us/step]",
+              "run [s]"]
     print(f"0.5 rad move on the emulated rig (200 Hz ZOH, +-12 V, encoder {config.encoder.counts_per_rev} counts/rev, "
           f"camera {config.camera.rate_hz:g} Hz + {1e3 * config.camera.latency_s:g} ms), {args.duration:g} s runs, "
           f"seed {args.seed}; NaN: not settled within the run")

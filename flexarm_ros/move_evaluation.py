@@ -163,7 +163,7 @@ class MoveMetrics:
     overshoot_percent: float
     peak_voltage_v: float
     peak_tip_m: float
-    residual_tip_m: float  # max |tip| after the settling time (or over the last 20 % if never settled)
+    residual_tip_m: float  # max |tip| over the last 20 % of the record (simulation.step_metrics)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -187,7 +187,6 @@ def move_metrics(record: LoopRecord, target_rad: float, hub_band: float = 0.02, 
     """``MoveMetrics`` of a record from the move's start (true hub angle and tip deflection)."""
     base = step_metrics(record.t, record.theta, record.tip, record.voltage, target_rad)
     settle = settled_since(record.t, record.theta, record.tip, target_rad, hub_band, tip_band_m)
-    after = record.t >= (settle if np.isfinite(settle) else record.t[0] + 0.8 * (record.t[-1] - record.t[0]))
     return MoveMetrics(
         settling_time_s=settle - float(record.t[0]),
         hub_settling_time_s=base.settling_time_s,
@@ -195,5 +194,5 @@ def move_metrics(record: LoopRecord, target_rad: float, hub_band: float = 0.02, 
         overshoot_percent=base.overshoot_percent,
         peak_voltage_v=base.peak_voltage_v,
         peak_tip_m=base.peak_tip_m,
-        residual_tip_m=float(np.max(np.abs(record.tip[after]))),
+        residual_tip_m=base.residual_tip_vibration_m,
     )

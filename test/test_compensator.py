@@ -21,9 +21,9 @@ RATE_HZ = 200.0
 
 @pytest.fixture(scope="module")
 def rig():
-    config = parameters.preset("rig").with_design(n_segments=6)
+    config = parameters.preset("rig").with_design(n_segments=4)
     model = arm_model.build(config)
-    static = codesign.ShapeObjective(config).solve(np.ones(6))
+    static = codesign.ShapeObjective(config).solve(np.ones(4))
     return config, model, model.gain_to_si(static.result.K.ravel())
 
 

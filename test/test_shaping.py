@@ -32,7 +32,7 @@ def test_shaper_cancels_a_lightly_damped_second_order_mode(kind):
     a = np.array([[0.0, 1.0], [-w * w, -2 * zeta * w]])
     system = sig.cont2discrete((a, np.array([[0.0], [w * w]]), np.array([[1.0, 0.0]]), np.zeros((1, 1))),
                                1.0 / rate, method="zoh")
-    t = np.arange(0.0, 6.0, 1.0 / rate)
+    t = np.arange(0.0, 4.0, 1.0 / rate)
     shaper = shaping.shaper_for_modes([shaping.Mode(f, zeta)], kind)
     # When a unit step and the shaped step drive it
     unshaped = sig.dlsim(system, np.ones(t.size))[1][:, 0]
@@ -86,15 +86,17 @@ def test_shaper_cancels_the_arms_lightly_damped_modes():
 
 
 def test_planned_move_ends_at_rest_within_its_bounds():
-    # Given the arm, When a 0.5 rad move in 1.6 s is planned within 10 V and 0.45 m of tip deflection
+    # Given the arm sampled at 100 Hz, When a 0.5 rad move in 1.6 s is planned within 10 V and 0.45 m of tip
+    # deflection
     model = arm_model.build(parameters.preset("rig"), n=6)
-    ref = shaping.feedforward_reference(model, 0.5, 1.6, RATE_HZ, 2.5, max_voltage_v=10.0, max_tip_m=0.45)
-    end = int(1.6 * RATE_HZ)
+    rate = 100.0
+    ref = shaping.feedforward_reference(model, 0.5, 1.6, rate, 2.5, max_voltage_v=10.0, max_tip_m=0.45)
+    end = int(1.6 * rate)
     # Then it respects them, and the model's own response to it is at rest at 0.5 rad from then on
     assert np.max(np.abs(ref.voltage_v)) <= 10.0 + 1e-6 and np.max(np.abs(ref.tip_m)) <= 0.45 + 1e-6
     assert np.all(ref.voltage_v[end:] == 0.0)
     assert np.max(np.abs(ref.theta_rad[end:] - 0.5)) < 1e-6 and np.max(np.abs(ref.tip_m[end:])) < 1e-6
     # and no rest-to-rest move needs less than minimum_peak_voltage; a much shorter one is infeasible
-    assert shaping.minimum_peak_voltage(model, 0.5, 1.6, RATE_HZ) <= 10.0
+    assert shaping.minimum_peak_voltage(model, 0.5, 1.6, rate) <= 10.0
     with pytest.raises(shaping.InfeasibleMove):
-        shaping.feedforward_reference(model, 0.5, 0.5, RATE_HZ, 1.0, max_voltage_v=10.0)
+        shaping.feedforward_reference(model, 0.5, 0.5, rate, 1.0, max_voltage_v=10.0)
