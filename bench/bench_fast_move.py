@@ -8,7 +8,7 @@ config's figures), the safety monitor, the same noise seed. Structures:
 
 * static: today's design (``codesign.ShapeObjective`` on the rig, u = -K y);
 * fixed-order k = 2, 4: ``compensator.design_compensator`` (augmented-plant SOF-LQR, Bryson
-  weights, Pade model of the camera's delay), run as ``DiscreteCompensator``;
+  weights, Pade model of the camera's delay, prescribed decay 0.4 /s), run as ``DiscreteCompensator``;
 * observer-based: ``observer.discrete_lqr`` (Bryson weights, prescribed decay, designed on the
   rigid rotation and the first three modes: with two, spill-over onto the third destabilises
   an arm 10 % softer) with ``observer.MultiRateKalman``;
@@ -71,6 +71,7 @@ COMPENSATOR_LIMITS = weights.BrysonLimits(0.05, 0.2, 12.0)
 LQR_LIMITS = weights.BrysonLimits(0.2, 0.5, 12.0)
 LQR_DECAY_PER_S = 1.0
 LQR_MODES = 3
+COMPENSATOR_DECAY_PER_S = 0.4  # prescribed degree of stability of the SOF design (0.7: no stabilising start found)
 CAMERA_DELAY_S = 0.027  # the camera's latency (10 ms) + half its frame period (16.7 ms): the design's Pade delay
 
 
@@ -96,11 +97,11 @@ def structures(config, model):
     for order in (2, 4):
         t = time.perf_counter()
         comp = compensator.design_compensator(model, q, r, order, k_static, compensator_weight=0.1,
-                                              output_delay_s=CAMERA_DELAY_S)
+                                              output_delay_s=CAMERA_DELAY_S, decay_rate_per_s=COMPENSATOR_DECAY_PER_S)
         seconds = time.perf_counter() - t
         disc = compensator.DiscreteCompensator(model, comp, RATE_HZ, vmax, camera_latency_steps=latency)
         out.append((f"fixed-order k={order}", disc, single_rate.monodromy(disc), seconds,
-                    f"J {comp.J:.4g} (k=0 start), {comp.result.iterations} iterations; "
+                    f"J {comp.J:.4g} (on A + {COMPENSATOR_DECAY_PER_S:g} I), {comp.result.iterations} iterations; "
                     f"decay {multi_rate.decay_rate_per_s(disc):.3f}/s"))
     q, r = weights.bryson_weights(model, LQR_LIMITS)
     t = time.perf_counter()
