@@ -8,7 +8,8 @@ config's figures), the safety monitor, the same noise seed. Structures:
 
 * static: today's design (``codesign.ShapeObjective`` on the rig, u = -K y);
 * fixed-order k = 2, 4: ``compensator.design_compensator`` (augmented-plant SOF-LQR, Bryson
-  weights, Pade model of the camera's delay, prescribed decay 0.4 /s), run as ``DiscreteCompensator``;
+  weights, Pade model of the camera's delay, prescribed decay 0.4 /s for k=2, 0.6 /s for k=4),
+  run as ``DiscreteCompensator``;
 * observer-based: ``observer.discrete_lqr`` (Bryson weights, prescribed decay, designed on the
   rigid rotation and the first three modes: with two, spill-over onto the third destabilises
   an arm 10 % softer) with ``observer.MultiRateKalman``;
@@ -71,7 +72,11 @@ COMPENSATOR_LIMITS = weights.BrysonLimits(0.05, 0.2, 12.0)
 LQR_LIMITS = weights.BrysonLimits(0.2, 0.5, 12.0)
 LQR_DECAY_PER_S = 1.0
 LQR_MODES = 3
-COMPENSATOR_DECAY_PER_S = 0.4  # prescribed degree of stability of the SOF design (0.7: no stabilising start found)
+# prescribed degrees of stability of the SOF designs, by continuation (each design starts the next): the highest
+# that still stabilises the loop as sampled. k=2: no stabilising start at 0.6 /s; k=4: at 0.8 /s the continuous
+# design is stable but the loop with the camera's 30 Hz frames grows (-2.1 /s), at 1.0 /s no stabilising start
+COMPENSATOR_DECAYS_PER_S = {2: (0.4,), 4: (0.4, 0.6)}
+COMPENSATOR_ITERATIONS = 100
 CAMERA_DELAY_S = 0.027  # the camera's latency (10 ms) + half its frame period (16.7 ms): the design's Pade delay
 
 
@@ -96,12 +101,15 @@ def structures(config, model):
     q, r = weights.bryson_weights(model, COMPENSATOR_LIMITS)
     for order in (2, 4):
         t = time.perf_counter()
-        comp = compensator.design_compensator(model, q, r, order, k_static, compensator_weight=0.1,
-                                              output_delay_s=CAMERA_DELAY_S, decay_rate_per_s=COMPENSATOR_DECAY_PER_S)
+        comp = None
+        for decay in COMPENSATOR_DECAYS_PER_S[order]:
+            comp = compensator.design_compensator(model, q, r, order, k_static, compensator_weight=0.1,
+                                                  output_delay_s=CAMERA_DELAY_S, decay_rate_per_s=decay, start=comp,
+                                                  max_iterations=COMPENSATOR_ITERATIONS)
         seconds = time.perf_counter() - t
         disc = compensator.DiscreteCompensator(model, comp, RATE_HZ, vmax, camera_latency_steps=latency)
         out.append((f"fixed-order k={order}", disc, single_rate.monodromy(disc), seconds,
-                    f"J {comp.J:.4g} (on A + {COMPENSATOR_DECAY_PER_S:g} I), {comp.result.iterations} iterations; "
+                    f"J {comp.J:.4g} (on A + {decay:g} I), {comp.result.iterations} iterations; "
                     f"decay {multi_rate.decay_rate_per_s(disc):.3f}/s"))
     q, r = weights.bryson_weights(model, LQR_LIMITS)
     t = time.perf_counter()

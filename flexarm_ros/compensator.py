@@ -121,7 +121,8 @@ def design_compensator(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int
                        step_rad: float = 0.5, compensator_weight: float = 1e-2, output_delay_s: float = 0.0,
                        initial_pole_per_s: float = 10.0, initial_state_weight: float = 0.0,
                        initial_modes: int = 0, initial_mode_tip_m: float = 0.01,
-                       max_iterations: int = 200, decay_rate_per_s: float = 0.0) -> Compensator:
+                       max_iterations: int = 200, decay_rate_per_s: float = 0.0,
+                       start: "Compensator | None" = None) -> Compensator:
     """A k-th order compensator by SOF-LQR on the augmented plant (module docstring).
 
     Parameters
@@ -152,6 +153,9 @@ def design_compensator(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int
     decay_rate_per_s : float
         Prescribed degree of stability a: the design is done on A_a + a I, so every closed-loop
         pole lies left of -a and J weights the response by e^{2 a t} (settling, not just area).
+    start : Compensator, optional
+        Start from this compensator of the same order instead (continuation: a design at a lower
+        decay rate starts one at a higher, where no stabilising start is found from the static gain).
     max_iterations : int
         Of the SOF-LQR descent (the compensator's realisation is not unique, so J is flat along
         similarity transforms of x_c and the descent may use them all without converging).
@@ -194,6 +198,10 @@ def design_compensator(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int
         k0[1 + i, 2 + i] = f
         k0[1 + i, i % 2] = -f
     k0[0, 2:] = 0.0
+    if start is not None:
+        if start.order != order:
+            raise ValueError(f"start has order {start.order}, not {order}")
+        k0 = start.augmented_gain()
     result = _solve_sof(a + decay_rate_per_s * np.eye(size), b, c, q, r, x, k0, max_iterations)
     return Compensator.from_augmented_gain(result.K, order, J=result.J, result=result)
 

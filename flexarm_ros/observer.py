@@ -111,7 +111,12 @@ class KalmanNoise:
 
     @classmethod
     def for_config(cls, config, voltage_v: float = 0.5, camera_m: float = 3e-4) -> "KalmanNoise":
-        """The encoder's quantisation from the config; ``camera_m`` as measured (see bench_fast_move)."""
+        """The encoder's quantisation (count / sqrt(12)) from the config.
+
+        ``camera_m``: the emulated tracker's error is about 0.03 mm (std, marker at rest); the
+        default assumes ten times that, for the real camera's blur and calibration (0.05 mm made
+        neither the filter's jitter at rest nor its robustness to model error better).
+        """
         count = 2 * np.pi / config.encoder.counts_per_rev
         return cls(encoder_rad=count / np.sqrt(12.0), camera_m=camera_m, voltage_v=voltage_v)
 
