@@ -19,6 +19,7 @@ import numpy as np
 
 from .arm_model import OUTPUTS
 from .codesign import CodesignResult
+from .control_law import Compensator, LawError, Shaper
 from .parameters import ArmConfig
 
 FORMAT = "flexarm_ros/design/1"
@@ -141,8 +142,47 @@ def load(path: str | Path) -> dict:
     if (not isinstance(gain_si, list) or len(gain_si) != len(OUTPUTS)
             or not all(isinstance(g, (int, float)) and math.isfinite(g) for g in gain_si)):
         raise DesignFileError(f"{path}: gain_si must be {len(OUTPUTS)} finite numbers [V/rad, V/m], got {gain_si!r}")
+    try:
+        law_of(data)
+    except (LawError, TypeError, ValueError) as err:
+        raise DesignFileError(f"{path}: {err}") from None
     widths = data.get("widths")
     if (not isinstance(widths, list) or len(widths) < 4
             or not all(isinstance(w, (int, float)) and math.isfinite(w) and w > 0 for w in widths)):
         raise DesignFileError(f"{path}: widths must be a list of at least 4 positive numbers, got {widths!r}")
     return data
+
+
+def with_law(record: dict, compensator: Compensator, rate_hz: float, shaper: Shaper | None = None) -> dict:
+    """``record`` with the controller's law: a compensator discrete at ``rate_hz`` and, optionally, a shaper.
+
+    The record's ``gain_si`` becomes the compensator's D (what a static-gain reader takes).
+    """
+    out = dict(record, compensator={"packed": compensator.packed(), "rate_hz": float(rate_hz),
+                                    "order": compensator.order})
+    out["gain_si"] = compensator.d[0].tolist()
+    if shaper is not None:
+        out["shaper"] = {"times_s": list(shaper.times_s), "amplitudes": list(shaper.amplitudes)}
+    return out
+
+
+def law_of(record: dict) -> tuple[Compensator, float | None, Shaper | None]:
+    """The record's law: (compensator, its rate in Hz or None for a static gain, shaper or None).
+
+    Raises
+    ------
+    LawError, ValueError, TypeError
+        When the compensator or shaper entries are malformed.
+    """
+    entry = record.get("compensator")
+    if entry is None:
+        compensator, rate_hz = Compensator.static(record["gain_si"]), None
+    else:
+        compensator = Compensator.from_packed(entry["packed"])
+        rate_hz = float(entry["rate_hz"])
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise LawError(f"compensator rate_hz must be a positive number, got {entry['rate_hz']!r}")
+    shaper = record.get("shaper")
+    if shaper is not None:
+        shaper = Shaper(tuple(shaper["times_s"]), tuple(shaper["amplitudes"]))
+    return compensator, rate_hz, shaper

@@ -152,6 +152,37 @@ def test_given_a_lockstep_step_then_it_settles_as_the_ideal_sampled_loop_predict
     assert got["peak_tip_m"] == pytest.approx(offline.peak_tip_m, rel=0.25)
 
 
+@pytest.mark.e2e
+def test_given_a_compensator_and_a_shaper_then_the_lockstep_rig_runs_them_as_the_one_process_loop(design, tmp_path):
+    """The controller node runs an order-1 compensator and a shaped reference exactly as control_law says."""
+    from flexarm_ros import emulated_loop, gain_check
+    from flexarm_ros.control_law import Compensator, Shaper
+
+    _, record = design
+    k_theta, k_w = record["gain_si"]
+    lag = float(np.exp(-1.0 / (RATE_HZ * 0.2)))  # z follows the hub error with a 0.2 s time constant
+    compensator = Compensator.from_packed([[lag, 1.0 - lag, 0.0], [0.5, k_theta, k_w]])
+    shaper = Shaper((0.0, 0.6), (0.5, 0.5))
+    config = preset(CONFIG)
+    model = arm_model.build(config, n=config.design.n_segments, discretization=config.design.discretization,
+                            widths=record["widths"])
+    gain_check.check_compensator(gain_check.SampledLoop(model.physical, RATE_HZ, 0.05), compensator)  # premise
+    path = tmp_path / "compensated.json"
+    design_record.write_json_atomic(path, design_record.with_law(record, compensator, RATE_HZ, shaper))
+    summary = rig.run(CONFIG, step_rad=STEP_RAD, duration_s=4.0, out_dir=tmp_path / "run", install_dir=INSTALL_DIR,
+                      control_rate_hz=RATE_HZ, design_file=path, clock="sim")
+    samples = summary["samples_agreement"]
+    assert samples["steps_missing"] == 0 and samples["same_times"], samples
+    for key, row in samples["samples"].items():
+        assert row["max_abs_difference"] <= 1e-12, (key, row)
+    # and the law did act: the static gain's loop is another trajectory
+    static = emulated_loop.simulate_lockstep(model, config, record["gain_si"], STEP_RAD, 4.0, RATE_HZ)
+    with np.load(summary["files"]["npz"]) as f:
+        voltage = f["ground_truth"][1:, 6]
+    n = min(len(voltage), len(static.voltage))
+    assert np.max(np.abs(voltage[:n] - static.voltage[:n])) > 1e-3
+
+
 @pytest.fixture(scope="module")
 def running_rig(design, tmp_path_factory):
     """The wall-clock rig with the controller started late: 1 s after the designer's gain is latched."""

@@ -5,7 +5,7 @@ with its parameters, or loads ``load_design`` instead, writes the record atomica
 to ``design_file`` (a computed design only; the record it replaces is kept as
 ``<stem>.previous<suffix>``, design_record.write_keeping_previous; a design that
 fails touches neither file) and publishes ``controller/gain``
-latched (contract layout, data = the record's gain_si). ``designer/redesign``
+latched (contract layout: the record's gain_si, or its compensator packed). ``designer/redesign``
 (std_srvs/Trigger) does it again with the current parameters; a failure keeps the
 last published gain and answers success=False with the reason.
 """
@@ -99,6 +99,7 @@ class Designer(Node):
         try:
             gain_si, record, done = self._design()
             gain = gain_check.check_finite_gain(gain_si)
+            compensator, _, _ = design_record.law_of(record)
         except Exception as err:  # noqa: BLE001 - config, model, design and file errors alike: report, keep the gain
             self._failures += 1
             self._problem = f"{type(err).__name__}: {err}"
@@ -108,8 +109,9 @@ class Designer(Node):
         self._gain, self._record = gain.tolist(), record
         self._designs += 1
         self._problem = ""
-        self._pub.publish(common.gain_to_msg(gain))
-        message = f"{done}; published gain K_theta={gain[0]:.6g} V/rad, K_w={gain[1]:.6g} V/m"
+        self._pub.publish(common.compensator_to_msg(compensator))
+        law = "gain" if compensator.order == 0 else f"order-{compensator.order} compensator, D"
+        message = f"{done}; published {law} K_theta={gain[0]:.6g} V/rad, K_w={gain[1]:.6g} V/m"
         self.get_logger().info(message)
         return True, message
 

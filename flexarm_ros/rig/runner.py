@@ -93,6 +93,13 @@ def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
         params["designer"]["load_design"] = design  # publish this design's gain instead of designing again
         params["plant"]["design_file"] = design  # and emulate the beam of that design (its widths)
         params["controller"]["design_file"] = design  # and judge gains on that beam
+        _, rate_hz, shaper = design_record.law_of(design_record.load(design))
+        if rate_hz is not None and rate_hz != float(settings.control_rate_hz):
+            raise RigError(f"{design}: its compensator is discrete at {rate_hz:g} Hz, the rig runs at "
+                           f"{settings.control_rate_hz:g} Hz")
+        if shaper is not None:  # the design's reference shaper, run by the controller
+            params["controller"].update(shaper_times_s=[float(t) for t in shaper.times_s],
+                                        shaper_amplitudes=[float(a) for a in shaper.amplitudes])
     params["designer"]["design_file"] = str((Path(out_dir) / "designer_design.json").resolve())  # a redesign's record
     if settings.clock == "sim":  # the plant starts paused; Rig.run_lockstep starts simulated time
         params["plant"].update(lockstep=True, paused=True)
@@ -366,8 +373,9 @@ def _compare_lockstep(config, design, data, t0, step_rad, duration_s, rate_hz, s
     from .. import emulated_loop, simulation
 
     traj = lockstep_trajectory(data)
-    replica = emulated_loop.simulate_lockstep(_model_of(config, design), config, design["gain_si"], step_rad,
-                                              duration_s, rate_hz)
+    compensator, _, shaper = design_record.law_of(design)
+    replica = emulated_loop.simulate_lockstep(_model_of(config, design), config, compensator, step_rad,
+                                              duration_s, rate_hz, **({"shaper": shaper} if shaper else {}))
     samples = lockstep_agreement(traj, replica)
     emu = simulation.step_metrics(trajectory_of(traj), step_rad).as_dict()
     off = simulation.step_metrics(replica, step_rad).as_dict()
@@ -385,6 +393,9 @@ def _compare_wall(config, design, data, t0, step_rad, duration_s, rate_hz, statu
     """Wall clock: against the ideal sampled loop, within a bound for what the real-time loop adds."""
     from .. import simulation
 
+    if "compensator" in design or "shaper" in design:
+        raise RigError("the wall-clock comparison is with the ideal loop of a static gain; run a compensator or a "
+                       "shaped reference with --clock sim (compared with the replica of the same loop)")
     gain_si = np.asarray(design["gain_si"], dtype=float)
     traj = emulated_trajectory(data, t0)
     emu = simulation.step_metrics(trajectory_of(traj), step_rad, traj["start_rad"])
