@@ -128,6 +128,27 @@ def agreement_tolerance(config, gain_si, offline, offline_camera_rate, reference
             "origin_uncertainty_s": dt_origin, "tracker_noise_m": sigma_w}
 
 
+def lockstep_tolerance(offline: dict, rate_hz: float) -> dict:
+    """Per-metric tolerance of a lockstep run against its one-process replica.
+
+    Equal samples give equal figures, and times move by whole physics steps, so half a step tells equal times
+    from unequal ones; the other figures may differ by rounding only (1e-9 relative).
+
+    Parameters
+    ----------
+    offline : dict
+        The replica's metrics (``METRIC_KEYS``).
+    rate_hz : float
+        The physics (= encoder) rate.
+
+    Returns
+    -------
+    dict
+        Tolerance per metric.
+    """
+    return {k: (0.5 / rate_hz if k.endswith("_s") else 1e-9 * max(abs(offline[k]), 1e-12)) for k in METRIC_KEYS}
+
+
 def compare(emulated: dict, offline: dict, tolerance: dict) -> dict:
     """Metric by metric: the difference and whether it lies within the tolerance.
 

@@ -92,3 +92,13 @@ def test_the_agreement_module_imports_without_ros():
     code = "import sys, flexarm_ros.agreement; print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_given_a_lockstep_replica_then_times_may_differ_by_less_than_half_a_step_and_the_rest_by_rounding():
+    from flexarm_ros.agreement import METRIC_KEYS, lockstep_tolerance
+
+    offline = {k: 2.0 for k in METRIC_KEYS} | {"overshoot_percent": 0.0}
+    tol = lockstep_tolerance(offline, 200.0)
+    assert tol["settling_time_s"] == tol["rise_time_s"] == 0.0025  # half of a 5 ms step: one sample apart fails
+    assert tol["peak_voltage_v"] == pytest.approx(2e-9)
+    assert tol["overshoot_percent"] == pytest.approx(1e-21)  # a zero figure: a floor, not 0 (which nothing meets)

@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import design_record
 from ..parameters import resolve_config
-from ..agreement import METRIC_KEYS, agreement_tolerance, compare, lockstep_agreement
+from ..agreement import agreement_tolerance, compare, lockstep_agreement, lockstep_tolerance
 from .analysis import (emulated_trajectory, lockstep_trajectory, recorder_latency, safe_episodes, save_recording,
                        trajectory_of)
 from .errors import RigError
@@ -379,9 +379,7 @@ def _compare_lockstep(config, design, data, t0, step_rad, duration_s, rate_hz, s
     samples = lockstep_agreement(traj, replica)
     emu = simulation.step_metrics(trajectory_of(traj), step_rad).as_dict()
     off = simulation.step_metrics(replica, step_rad).as_dict()
-    # a figure of equal samples is equal; times move by whole steps, so half a step tells equal from not
-    tolerance = {k: (0.5 / rate_hz if k.endswith("_s") else 1e-9 * max(abs(off[k]), 1e-12)) for k in METRIC_KEYS}
-    rows = compare(emu, off, tolerance)
+    rows = compare(emu, off, lockstep_tolerance(off, rate_hz))
     offline_traj = simulation.Trajectory(t=replica.t, theta=replica.theta, tip=replica.tip, voltage=replica.voltage)
     return {"traj": traj, "offline_traj": offline_traj, "rows": rows, "emulated": emu, "offline": off,
             "offline_is": "flexarm_ros.emulated_loop.simulate_lockstep: the same loop in one process",
