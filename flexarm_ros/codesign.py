@@ -68,14 +68,17 @@ class ShapeObjective:
         return performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight,
                                          d.deflection_weight)
 
+    def problem(self, model: arm_model.ArmModel) -> design.Problem:
+        """The inner-loop problem of one model: its dimensionless A, B, the fed-back outputs' C and Q, R, X."""
+        return design.Problem.of(model.dimensionless.A, model.dimensionless.B, model.output_matrix(self.outputs),
+                                 *self.weights(model))
+
     def solve(self, widths) -> InnerSolution:
         """The ILO at these widths; raises design.DesignError / ModelError when there is no J."""
         self.evaluations += 1
         model = self.model(widths)
-        problem = design.Problem.of(model.dimensionless.A, model.dimensionless.B,
-                                    model.output_matrix(self.outputs), *self.weights(model))
-        result = design.output_feedback_lqr(problem.A, problem.B, problem.C, problem.Q, problem.R, problem.X,
-                                            K0=self._last_gain, method=self.method)
+        problem = self.problem(model)
+        result = design.output_feedback_lqr(problem, K0=self._last_gain, method=self.method)
         self.lyapunov_pairs += result.evaluations
         self._last_gain = result.K
         solution = InnerSolution(np.asarray(widths, dtype=float), model, result, problem)

@@ -31,7 +31,6 @@ import scipy.linalg as sla
 import scipy.optimize as sopt
 from scipy.linalg import lapack
 
-METHODS = ("moerder-calise", "bfgs")
 STALLED_GTOL = 1e-5  # eq (40) residual accepted when J is flat to rounding along the search direction
 AGREEMENT_RTOL = 1e-5  # two routes to one J must agree this well; FE at n = 24 (||A|| ~ 1e10) differs by ~1e-6
 BACKWARD_TOL = 1e-10  # backward error of a Lyapunov solution (rounding: ~1e-16)
@@ -161,15 +160,20 @@ def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluati
     j_s = 0.5 * float(np.sum(S * qbar))  # the same cost from the adjoint
     norm_ac = np.linalg.norm(ac)
     pac, acs = P @ ac, ac @ S
-    backward = max(  # of P (eq 38) and of S (eq 39), which feeds every gradient
-        np.linalg.norm(pac.T + pac + qbar) / max(2 * norm_ac * np.linalg.norm(P) + np.linalg.norm(qbar), 1e-300),
-        np.linalg.norm(acs + acs.T + X) / max(2 * norm_ac * np.linalg.norm(S) + np.linalg.norm(X), 1e-300))
+    # backward errors of P (eq 38) and of S (eq 39, which feeds every gradient)
+    backward_p = np.linalg.norm(pac.T + pac + qbar) / max(2 * norm_ac * np.linalg.norm(P) + np.linalg.norm(qbar),
+                                                          1e-300)
+    backward_s = np.linalg.norm(acs + acs.T + X) / max(2 * norm_ac * np.linalg.norm(S) + np.linalg.norm(X), 1e-300)
     if not (np.isfinite(j_p) and j_p > 0):
         raise NumericalError(f"J = {j_p!r} is not a finite positive number")
-    if abs(j_p - j_s) > check_tol * abs(j_p) or not backward < BACKWARD_TOL:
+    if not backward_p < BACKWARD_TOL:
+        raise NumericalError(f"P (eq 38) not trustworthy: backward error {backward_p:.2g}, not below {BACKWARD_TOL:g}")
+    if not backward_s < BACKWARD_TOL:
+        raise NumericalError(f"S (eq 39) not trustworthy: backward error {backward_s:.2g}, not below {BACKWARD_TOL:g}")
+    if abs(j_p - j_s) > check_tol * abs(j_p):
         raise NumericalError(
-            f"Lyapunov solution not trustworthy: tr(PX)/2 = {j_p:.6g} vs tr(S Qbar)/2 = {j_s:.6g}, "
-            f"backward error {backward:.2g} (closed loop too close to undamped?)"
+            f"two routes to J disagree: tr(PX)/2 = {j_p:.6g} vs tr(S Qbar)/2 = {j_s:.6g} "
+            "(closed loop too close to undamped?)"
         )
     ps_ct = P @ S @ C.T
     gradient = R @ K @ (C @ S @ C.T) - B.T @ ps_ct
@@ -335,79 +339,169 @@ def _exact_inverse_hessian(problem: Problem, ev: Evaluation):
     return (inverse if np.all(np.isfinite(inverse)) else None), ev.K.size
 
 
-def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise",
+@dataclass(frozen=True)
+class Step:
+    """One iteration's proposal: the search direction and the first step length to try along it."""
+
+    direction: np.ndarray
+    length: float = 1.0
+    final: bool = False  # take this step if its one try is accepted, then stop
+    evaluations: int = 0  # Lyapunov pairs spent choosing it (the exact Hessian's columns)
+
+
+class MoerderCaliseStep:
+    """The paper's ILO: towards Kbar = R^-1 B^T P S C^T (C S C^T)^-1 (eq 40), gamma carried over.
+
+    Each iteration starts from twice the last accepted gamma (at most 1), so the
+    halvings of a hard stretch are not repeated every iteration.
+    """
+
+    name = "moerder-calise"
+
+    def __init__(self, problem: Problem, rtol: float):
+        self.problem = problem
+        self.gamma = 1.0
+
+    def step(self, ev: Evaluation) -> Step:
+        p = self.problem
+        kbar = np.linalg.solve(p.R, p.B.T @ ev.P @ ev.S @ p.C.T)
+        kbar = np.linalg.solve((p.C @ ev.S @ p.C.T).T, kbar.T).T  # eq (40)
+        return Step(kbar - ev.K, self.gamma)
+
+    def refused(self) -> bool:
+        """No step along the direction lowered J: nothing else to try (False)."""
+        return False
+
+    def accepted(self, ev: Evaluation, trial: Evaluation, length: float) -> None:
+        self.gamma = min(1.0, 2.0 * length)
+
+
+class BFGSStep:
+    """Quasi-Newton on dJ/dK (eq 40 is dJ/dK = 0), the first inverse Hessian the exact one where that is
+    positive definite; a refused step restarts once from a fresh first inverse Hessian."""
+
+    name = "bfgs"
+
+    def __init__(self, problem: Problem, rtol: float):
+        self.problem = problem
+        self.rtol = rtol
+        self.inverse_hessian = None
+        self.restarted = False
+
+    def step(self, ev: Evaluation) -> Step:
+        exact, spent = _exact_inverse_hessian(self.problem, ev)
+        if exact is not None:
+            self.inverse_hessian = exact
+        elif self.inverse_hessian is None:
+            self.inverse_hessian = (np.eye(ev.K.size) / max(np.linalg.norm(ev.gradient), 1e-300)
+                                    * max(1.0, np.linalg.norm(ev.K)))
+        direction = -(self.inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
+        # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
+        # (quadratic convergence puts K at the rounding of J) unless J's rounding refuses it.
+        final = exact is not None and -0.5 * float(np.sum(ev.gradient * direction)) < self.rtol * ev.J
+        return Step(direction, 1.0, final, spent)
+
+    def refused(self) -> bool:
+        """No step along the direction lowered J: restart from a fresh first inverse Hessian, once (True)."""
+        if self.restarted:
+            return False
+        self.inverse_hessian, self.restarted = None, True
+        return True
+
+    def accepted(self, ev: Evaluation, trial: Evaluation, length: float) -> None:
+        self.restarted = False
+        s = (trial.K - ev.K).reshape(-1)
+        yv = (trial.gradient - ev.gradient).reshape(-1)
+        sy = float(s @ yv)
+        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
+            rho = 1.0 / sy
+            eye = np.eye(s.size)
+            self.inverse_hessian = ((eye - rho * np.outer(s, yv)) @ self.inverse_hessian
+                                    @ (eye - rho * np.outer(yv, s)) + rho * np.outer(s, s))
+
+
+STEPS = {step.name: step for step in (MoerderCaliseStep, BFGSStep)}
+METHODS = tuple(STEPS)
+
+
+def output_feedback_lqr(problem: Problem, *matrices, K0=None, method: str = "moerder-calise",
                         rtol: float = 1e-10, gtol: float = 1e-7, max_iterations: int = 500) -> OutputFeedbackResult:
     """Optimal static output feedback u = -K y for J = 1/2 tr(P X) (eqs 30-40).
 
-    method "moerder-calise": the paper's ILO, the update K + gamma (Kbar - K) with
-    Kbar = R^-1 B^T P S C^T (C S C^T)^-1 (eq 40), gamma halved until the loop
-    stays stable and J decreases (Armijo); each iteration starts from twice the
-    last accepted gamma (at most 1), so the halvings are not repeated every
-    iteration. "bfgs": quasi-Newton on dJ/dK with the same safeguarded line
-    search, its first inverse Hessian the exact one (``cost_hessian``) where
-    that is positive definite, so a warm start converges in a few steps.
-    Stops when the eq (40) residual is below ``gtol`` or J improves by less than
-    ``rtol`` relatively (the paper's criterion). ``evaluations`` counts cost
-    evaluations plus one per Hessian column (each a Lyapunov pair).
-    The final gain goes through ``verify``; an outer loop therefore never
-    sees, let alone optimises towards, a J that fails it.
+    One loop for both methods: the method's step object proposes a direction
+    and a first step length, ``_accept`` backtracks (halving) until the loop
+    stays stable, the cost checks of ``evaluate`` pass and J decreases
+    (Armijo). "moerder-calise" (``MoerderCaliseStep``) is the paper's ILO,
+    K + gamma (Kbar - K) with Kbar from eq (40); "bfgs" (``BFGSStep``) is
+    quasi-Newton with the exact first inverse Hessian (``cost_hessian``), so a
+    warm start converges in a few steps. The final gain goes through
+    ``verify``; an outer loop therefore never sees, let alone optimises
+    towards, a J that fails it.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights, ``Problem.of(A, B, C, Q, R, X)``. The six
+        matrices may be passed instead (``output_feedback_lqr(A, B, C, Q, R, X)``),
+        for callers that have no Problem.
+    K0 : array_like, optional
+        Initial gain, shape (inputs, outputs). If it does not stabilise (or its
+        cost fails the checks) a spectral-abscissa search starts from it; from
+        zero when omitted.
+    method : {"moerder-calise", "bfgs"}
+        The step (``METHODS``).
+    rtol : float
+        Stop when J improves by less than this, relatively (the paper's criterion).
+    gtol : float
+        Stop when the eq (40) residual ``stationarity_residual`` is below this.
+    max_iterations : int
+        Iterations before giving up (``converged`` is then False).
+
+    Returns
+    -------
+    OutputFeedbackResult
+        The gain K, J, P (eq 38), S (eq 39), the iterations and whether the run
+        converged, the eq (40) residual, ``evaluations`` (cost evaluations plus
+        one per Hessian column, each a Lyapunov pair), the method and the
+        closed loop's spectral abscissa.
+
+    Raises
+    ------
+    ValueError
+        An unknown method, or matrices of the wrong shape (``Problem.of``).
+    DesignError
+        No stabilising gain found; ``NumericalError`` when the final J fails ``verify``.
     """
-    if method not in METHODS:
+    if method not in STEPS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    problem = Problem.of(A, B, C, Q, R, X)
+    if matrices:
+        problem = Problem.of(problem, *matrices)
+    if not isinstance(problem, Problem):
+        raise TypeError(f"expected a Problem (or the six matrices A, B, C, Q, R, X), got {type(problem).__name__}")
+    stepper = STEPS[method](problem, rtol)
     ev = _stabilizing_evaluation(problem, K0)
     evaluations = 1
-    inverse_hessian = None
-    restarted = False
     converged = False
     iterations = 0
-    gamma = 1.0
-    final = False
     for iterations in range(1, max_iterations + 1):
         if stationarity_residual(problem, ev) < gtol:
             converged = True
             break
-        if method == "moerder-calise":
-            kbar = np.linalg.solve(problem.R, problem.B.T @ ev.P @ ev.S @ problem.C.T)
-            kbar = np.linalg.solve((problem.C @ ev.S @ problem.C.T).T, kbar.T).T  # eq (40)
-            direction = kbar - ev.K
-        else:
-            exact, spent = _exact_inverse_hessian(problem, ev)
-            evaluations += spent
-            if exact is not None:
-                inverse_hessian = exact
-            elif inverse_hessian is None:
-                inverse_hessian = (np.eye(ev.K.size) / max(np.linalg.norm(ev.gradient), 1e-300)
-                                   * max(1.0, np.linalg.norm(ev.K)))
-            direction = -(inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
-            # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
-            # (quadratic convergence puts K at the rounding of J) unless J's rounding refuses it.
-            final = exact is not None and -0.5 * float(np.sum(ev.gradient * direction)) < rtol * ev.J
-        trial, tries, step = _accept(problem, ev, direction, step=gamma if method == "moerder-calise" else 1.0,
-                                     max_halvings=1 if final else 40)
-        evaluations += tries
-        if final:
+        step = stepper.step(ev)
+        trial, tries, length = _accept(problem, ev, step.direction, step=step.length,
+                                       max_halvings=1 if step.final else 40)
+        evaluations += step.evaluations + tries
+        if step.final:
             ev = trial if trial is not None else ev
             converged = True
             break
-        if trial is None and method == "bfgs" and not restarted:
-            inverse_hessian, restarted = None, True  # restart from a fresh first inverse Hessian once
-            continue
         if trial is None:
+            if stepper.refused():
+                continue
             # No step lowers J at working precision: a minimum if eq (40) nearly holds.
             converged = stationarity_residual(problem, ev) < STALLED_GTOL
             break
-        restarted = False
-        gamma = min(1.0, 2.0 * step)
-        if method == "bfgs":
-            s = (trial.K - ev.K).reshape(-1)
-            yv = (trial.gradient - ev.gradient).reshape(-1)
-            sy = float(s @ yv)
-            if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
-                rho = 1.0 / sy
-                eye = np.eye(s.size)
-                inverse_hessian = ((eye - rho * np.outer(s, yv)) @ inverse_hessian @ (eye - rho * np.outer(yv, s))
-                                   + rho * np.outer(s, s))
+        stepper.accepted(ev, trial, length)
         improvement = (ev.J - trial.J) / ev.J
         ev = trial
         if improvement < rtol:

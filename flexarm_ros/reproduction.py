@@ -178,10 +178,7 @@ def optimal_cost(config: ArmConfig, widths=None) -> design.OutputFeedbackResult:
 def lqr_problem(config: ArmConfig, widths=None) -> design.Problem:
     """The inner-loop problem (A, B, C, Q, R, X) of one config."""
     objective = codesign.ShapeObjective(config)
-    model = objective.model(np.ones(config.design.n_segments) if widths is None else widths)
-    q, r, x = objective.weights(model)
-    return design.Problem.of(model.dimensionless.A, model.dimensionless.B, model.output_matrix(objective.outputs),
-                             q, r, x)
+    return objective.problem(objective.model(np.ones(config.design.n_segments) if widths is None else widths))
 
 
 def cost_at_gain(config: ArmConfig, gain, widths=None) -> float:

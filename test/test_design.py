@@ -81,9 +81,7 @@ def rig(n, **changes):
 
 def rig_problem(n, feedback=("theta", "tip")):
     objective = codesign.ShapeObjective(rig(n, feedback=feedback))
-    model = objective.model(np.ones(n))
-    q, r, x = objective.weights(model)
-    return model.dimensionless.A, model.dimensionless.B, model.output_matrix(objective.outputs), q, r, x
+    return objective.problem(objective.model(np.ones(n)))
 
 
 # --------------------------------------------------------------------------- the cost and its gradient
@@ -103,7 +101,7 @@ def test_cost_and_gradient_equal_the_hand_derived_closed_form():
 def test_both_methods_reach_the_hand_derived_optimum(method):
     """Given the velocity-feedback oscillator (open loop undamped, no K0),
     when the optimal output feedback is designed, then k = sqrt(2) and J = 2 sqrt(2)."""
-    result = design.output_feedback_lqr(*velocity_feedback_problem(), method=method)
+    result = design.output_feedback_lqr(design.Problem.of(*velocity_feedback_problem()), method=method)
     assert result.converged
     assert result.K[0, 0] == pytest.approx(K_STAR, rel=1e-6)
     assert result.J == pytest.approx(J_STAR, rel=1e-10)
@@ -121,7 +119,7 @@ def test_full_state_feedback_optimum_is_the_riccati_gain(method):
     p_are = sla.solve_continuous_are(A, B, Q, R)
     k_are = np.linalg.solve(R, B.T @ p_are)
     k0 = B.T @ sla.solve_continuous_are(A, B, 10.0 * np.eye(4), np.eye(2))
-    result = design.output_feedback_lqr(A, B, np.eye(4), Q, R, X, K0=k0, method=method)
+    result = design.output_feedback_lqr(design.Problem.of(A, B, np.eye(4), Q, R, X), K0=k0, method=method)
     assert result.converged
     np.testing.assert_allclose(result.K, k_are, rtol=1e-5, atol=1e-6 * np.abs(k_are).max())
     assert result.J == pytest.approx(0.5 * np.trace(p_are @ X), rel=1e-9)
@@ -174,7 +172,7 @@ def test_both_inner_methods_agree_on_the_rig():
     """Given the rig at n = 12 (26 states) with theta and tip fed back, when both inner-loop methods
     design the gain from a cold start, then their J agree to 1e-6 relative, both satisfy eq (40),
     and each gain is the other's: J is flat about the optimum."""
-    results = {m: design.output_feedback_lqr(*rig_problem(12), method=m) for m in METHODS}
+    results = {m: design.output_feedback_lqr(rig_problem(12), method=m) for m in METHODS}
     for r in results.values():
         assert r.converged and r.abscissa < 0
         assert r.residual < 1e-3  # eq (40) to the paper's stopping rule (relative J improvement)
@@ -258,7 +256,7 @@ def test_a_plant_no_output_feedback_can_stabilise_is_refused_with_a_reason():
     B = np.array([[0.0], [1.0]])
     C = np.eye(2)
     with pytest.raises(design.DesignError, match="no stabilising output-feedback gain"):
-        design.output_feedback_lqr(A, B, C, np.eye(2), np.eye(1), np.eye(2))
+        design.output_feedback_lqr(design.Problem.of(A, B, C, np.eye(2), np.eye(1), np.eye(2)))
 
 
 @pytest.mark.parametrize("name, index, bad", [
@@ -270,9 +268,12 @@ def test_a_plant_no_output_feedback_can_stabilise_is_refused_with_a_reason():
     ("X", 5, np.eye(3)),
 ])
 def test_a_wrongly_shaped_matrix_is_named(name, index, bad):
-    """Given one matrix of the wrong shape, when a gain is designed, then ValueError names that matrix."""
+    """Given one matrix of the wrong shape, when the problem is built (or a gain designed from the six matrices),
+    then ValueError names that matrix."""
     args = list(velocity_feedback_problem())
     args[index] = bad
+    with pytest.raises(ValueError, match=rf"^{name} has shape"):
+        design.Problem.of(*args)
     with pytest.raises(ValueError, match=rf"^{name} has shape"):
         design.output_feedback_lqr(*args)
 
@@ -280,9 +281,9 @@ def test_a_wrongly_shaped_matrix_is_named(name, index, bad):
 def test_an_asymmetric_weight_and_an_indefinite_r_are_refused():
     args = list(velocity_feedback_problem())
     with pytest.raises(ValueError, match="Q must be symmetric"):
-        design.output_feedback_lqr(args[0], args[1], args[2], np.array([[1.0, 1.0], [0.0, 1.0]]), *args[4:])
+        design.Problem.of(args[0], args[1], args[2], np.array([[1.0, 1.0], [0.0, 1.0]]), *args[4:])
     with pytest.raises(ValueError, match="R must be positive definite"):
-        design.output_feedback_lqr(*args[:4], np.array([[-1.0]]), args[5])
+        design.Problem.of(*args[:4], np.array([[-1.0]]), args[5])
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -293,7 +294,7 @@ def test_a_destabilising_initial_gain_is_replaced_by_a_stabilising_one(method):
     assert design.spectral_abscissa(problem, [[-1.0]]) > 0
     start = design.stabilizing_gain(problem, [[-1.0]])
     assert design.spectral_abscissa(problem, start) < -problem.stability_margin
-    result = design.output_feedback_lqr(*velocity_feedback_problem(), K0=[[-1.0]], method=method)
+    result = design.output_feedback_lqr(problem, K0=[[-1.0]], method=method)
     assert result.K[0, 0] == pytest.approx(K_STAR, rel=1e-6)
 
 
@@ -363,14 +364,14 @@ def test_the_stabilising_search_finds_a_gain_for_a_full_state_plant_from_zero():
     assert design.spectral_abscissa(problem, np.zeros((2, 4))) > 0
     assert design.spectral_abscissa(problem, design.stabilizing_gain(problem)) < 0
     p_are = sla.solve_continuous_are(A, B, Q, R)
-    result = design.output_feedback_lqr(A, B, np.eye(4), Q, R, X, method="bfgs")
+    result = design.output_feedback_lqr(problem, method="bfgs")
     assert result.J == pytest.approx(0.5 * np.trace(p_are @ X), rel=1e-9)
 
 
 def test_a_finer_fd_rig_is_not_refused_for_a_residual_that_is_only_rounding():
     """Given the rig at n = 16 (34 states, ||A|| ~ 1e6), when both methods design the gain, then both
     succeed and agree (the Lyapunov check is a backward error, not a residual relative to ||Qbar||)."""
-    results = [design.output_feedback_lqr(*rig_problem(16), method=m) for m in METHODS]
+    results = [design.output_feedback_lqr(rig_problem(16), method=m) for m in METHODS]
     assert results[0].J == pytest.approx(results[1].J, rel=1e-6)
 
 
