@@ -9,6 +9,7 @@ earlier output.
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 import pytest
@@ -317,17 +318,19 @@ def test_a_nearly_undamped_closed_loop_is_rejected():
     assert objective.try_solve(np.ones(config.design.n_segments)) is None
 
 
-def test_a_cost_failing_its_cross_check_is_a_numerical_error():
-    """Given a damped oscillator whose damping sits just beyond the stability margin (J ~ 1/damping,
-    P ill-conditioned), when J is evaluated, then it is refused with NumericalError or UnstableGain,
-    never returned."""
-    omega = 1e4  # stiff enough that damping 1e-12 is inside rounding of the Schur form
+def test_a_stiff_oscillator_damped_just_beyond_the_margin_is_refused_by_trsyl_as_nearly_singular():
+    """Given an undamped oscillator at omega = 1e4 with velocity feedback k = 4 x the stability margin (poles
+    -k/2 +- i omega: stable with margin, but Ac and -Ac share an eigenvalue to within rounding of the Schur form),
+    when J is evaluated, then the triangular Sylvester solve refuses it as nearly singular, naming why."""
+    omega = 1e4
     A = np.array([[0.0, 1.0], [-omega**2, 0.0]])
     B = np.array([[0.0], [1.0]])
     C = np.array([[0.0, 1.0]])
     problem = design.Problem.of(A, B, C, np.eye(2), np.eye(1), np.eye(2))
-    k = 4.0 * problem.stability_margin  # abscissa -k/2: just left of the margin
-    with pytest.raises((design.NumericalError, design.UnstableGain)):
+    k = 4.0 * problem.stability_margin
+    assert np.max(np.linalg.eigvals(A - B * k @ C).real) < -problem.stability_margin  # not an UnstableGain
+    with pytest.raises(design.NumericalError, match=r"^Lyapunov equation nearly singular \(a closed-loop pole is "
+                                                    r"close to undamped\)$"):
         design.evaluate(problem, [[k]])
 
 
@@ -409,18 +412,85 @@ def test_given_a_pole_exactly_at_minus_the_margin_then_it_is_unstable_the_compar
                                       np.eye(2)), np.zeros((1, 2)), check_tol=1.0)
 
 
-def test_given_a_lyapunov_solution_off_by_1e_minus_8_then_the_backward_error_check_refuses_it(monkeypatch):
-    # tr(PX) vs tr(S Qbar) cannot see a relative error of 1e-8 (their tolerance is 1e-5): only the backward error can
+def perturbed_solve(monkeypatch, which: str, factor: float):
+    """Replace the Lyapunov solve so that P (which = "P", eq 38) or S ("S", eq 39) comes back times ``factor``."""
     solve = design._lyapunov_solve
 
     def off(t, u, rhs, adjoint):
         y = solve(t, u, rhs, adjoint)
-        return y * (1 + 1e-8) if adjoint else y
+        return y * factor if adjoint == (which == "P") else y
 
-    problem = scalar_problem()
     monkeypatch.setattr(design, "_lyapunov_solve", off)
-    with pytest.raises(design.NumericalError, match="not trustworthy"):
-        design.evaluate(problem, [[0.0]])
+
+
+@pytest.mark.parametrize("which", ["P", "S"])
+def test_given_p_or_s_off_just_beyond_the_backward_tolerance_then_its_own_check_refuses_it(monkeypatch, which):
+    """Scalar plant a = -1, q = 2, x = 3: P = 1, S = 3/2, ||Ac|| = 1. Scaled by (1 + d) either has the backward
+    error |2 a y d| / (2 |a| |y| (1 + d) + |rhs|) = d / (2 + d). Set 10 % inside and 10 % outside BACKWARD_TOL:
+    the first is accepted, the second refused by that solution's own check. (The two routes to J differ by
+    ~2e-10 relative, far inside their 1e-5: only the backward error can see this.)"""
+    for ratio, refused in ((0.9, False), (1.1, True)):
+        b = ratio * design.BACKWARD_TOL
+        monkeypatch.undo()
+        perturbed_solve(monkeypatch, which, 1 + 2 * b / (1 - b))  # d / (2 + d) = b
+        if refused:
+            eq = "38" if which == "P" else "39"
+            with pytest.raises(design.NumericalError, match=rf"^{which} \(eq {eq}\) not trustworthy: backward error "
+                                                            rf"1\.1e-10, not below 1e-10$"):
+                design.evaluate(scalar_problem(), [[0.0]])
+        else:
+            assert design.evaluate(scalar_problem(), [[0.0]]).J == pytest.approx(1.5, rel=1e-9)
+
+
+@pytest.mark.parametrize("which", ["P", "S"])
+def test_given_a_backward_error_exactly_at_the_tolerance_then_it_is_refused_the_comparison_is_strict(
+        monkeypatch, which):
+    """P = 3 instead of 1 (or S = 9/2 instead of 3/2) on the scalar plant: backward error |-2 y + rhs| / (2 y + rhs)
+    = 4/8 = 1/2 exactly (every norm of a 1x1 of small integers is exact); with BACKWARD_TOL = 1/2 that is
+    refused, with the next float above it accepted (check_tol = 1: the two routes to J now differ 3x)."""
+    perturbed_solve(monkeypatch, which, 3.0)
+    monkeypatch.setattr(design, "BACKWARD_TOL", 0.5)
+    with pytest.raises(design.NumericalError, match=rf"^{which} \(eq 3[89]\) not trustworthy"):
+        design.evaluate(scalar_problem(), [[0.0]], check_tol=10.0)
+    monkeypatch.setattr(design, "BACKWARD_TOL", np.nextafter(0.5, 1.0))
+    design.evaluate(scalar_problem(), [[0.0]], check_tol=10.0)
+
+
+def test_given_p_with_a_tiny_backward_error_but_a_wrong_j_then_the_two_routes_disagree(monkeypatch):
+    """A backward-stable P can still be inaccurate where the Lyapunov operator is ill-conditioned. Ac = diag(-1e-8,
+    -1), Q = I, X = diag(0, 1): P = diag(5e7, 1/2), S = diag(0, 1/2), J = 1/4 by both routes. P off by 1e-4
+    relative has the backward error ||diag(2e-8 * 5e3, 2 * 5e-5)|| / (2 * 5e7 + sqrt 2) ~ 1.4e-12, far below
+    BACKWARD_TOL, but moves
+    tr(PX)/2 by 1e-4 relative: only tr(PX) against tr(S Qbar) sees it."""
+    problem = design.Problem.of(np.diag([-1e-8, -1.0]), [[1.0], [1.0]], np.eye(2), np.eye(2), [[1.0]],
+                                np.diag([0.0, 1.0]))
+    assert design.evaluate(problem, np.zeros((1, 2))).J == pytest.approx(0.25, rel=1e-12)
+    perturbed_solve(monkeypatch, "P", 1 + 1e-4)
+    wrong_p = np.diag([5e7, 0.5]) * (1 + 1e-4)
+    residual = 2 * np.diag([-1e-8, -1.0]) @ wrong_p + np.eye(2)
+    assert np.linalg.norm(residual) / (2 * np.linalg.norm(wrong_p) + np.sqrt(2)) < 0.1 * design.BACKWARD_TOL
+    with pytest.raises(design.NumericalError, match=r"^two routes to J disagree: tr\(PX\)/2 = 0\.250025 vs "
+                                                    r"tr\(S Qbar\)/2 = 0\.25 \(closed loop too close to undamped\?\)$"):
+        design.evaluate(problem, np.zeros((1, 2)))
+    design.evaluate(problem, np.zeros((1, 2)), check_tol=1.01e-4)  # the disagreement is 1e-4 relative
+
+
+def test_given_a_lyapunov_solution_near_the_overflow_limit_then_trsyls_rescaling_is_undone():
+    """Ac = -1/4, rhs = -1e300: Ac^T Y + Y Ac = rhs gives Y = 2e300. trsyl divides the right-hand side by ~1e300
+    to keep its intermediate results below its overflow guard (|c| > 1e292 |a + a|) and returns that scale; the
+    solution must be divided by it again. (evaluate itself refuses any J beyond ~1e154: the squared Frobenius
+    norms of its backward errors overflow, which refuses, never accepts.)"""
+    for adjoint in (True, False):
+        y = design._lyapunov_solve(np.array([[-0.25]]), np.eye(1), np.array([[-1e300]]), adjoint=adjoint)
+        assert y[0, 0] == pytest.approx(2e300, rel=1e-12)
+
+
+def test_given_trsyl_refusing_its_arguments_then_the_refusal_is_a_numerical_error(monkeypatch):
+    """LAPACK reports a bad argument as info < 0 (the arguments here are always conforming, so a stand-in
+    trsyl reports it)."""
+    monkeypatch.setattr(design, "lapack", types.SimpleNamespace(dtrsyl=lambda *args, **kwargs: (args[2], 1.0, -3)))
+    with pytest.raises(design.NumericalError, match=r"^LAPACK trsyl rejected its arguments$"):
+        design.evaluate(scalar_problem(), [[0.0]])
 
 
 def ill_conditioned_evaluation(schur: bool):
@@ -464,3 +534,68 @@ def test_given_a_j_that_the_independent_lyapunov_solve_does_not_reproduce_then_v
     with pytest.raises(design.NumericalError, match="independent Lyapunov solve"):
         design.verify(*well_conditioned_evaluation(j_factor=1 + 1e-4))
     design.verify(*well_conditioned_evaluation(j_factor=1 + 5e-6))  # within rtol = 1e-5
+
+
+EPS = np.finfo(float).eps
+
+
+def triangular_evaluation(a: float, m: float = 0.0, j: float | None = None, order: str = "slow last"):
+    """Ac = [[-a, m], [0, -1]] (K = 0, Q = I, R = 1, X = I), or [[-1, 0], [m, -a]] with the slow pole last.
+
+    Its poles are -a and -1, each with the eigenvalue condition number sqrt(1 + m^2 / (1 - a)^2) (the left
+    eigenvector of -a is [1, m / (1 - a)]), and ||Ac||_1 = max(a, |m| + 1). P by hand (eq 38 entry by entry,
+    upper form): p11 = 1 / (2a), p12 = m p11 / (1 + a), p22 = (1 + 2 m p12) / 2, and J = (p11 + p22) / 2.
+    """
+    if order == "slow first":
+        ac, b, c = np.array([[-a, m], [0.0, -1.0]]), [[0.0], [1.0]], [[1.0, 0.0]]
+    else:
+        ac, b, c = np.array([[-1.0, 0.0], [m, -a]]), [[1.0], [0.0]], [[0.0, 1.0]]
+    problem = design.Problem.of(ac, b, c, np.eye(2), [[1.0]], np.eye(2))
+    p11 = 1 / (2 * a)
+    p12 = m * p11 / (1 + a)
+    p22 = (1 + 2 * m * p12) / 2
+    ev = design.Evaluation(K=np.zeros((1, 1)), J=(p11 + p22) / 2 if j is None else j, gradient=np.zeros((1, 1)),
+                           P=np.eye(2), S=np.eye(2), abscissa=-a)
+    return problem, ev
+
+
+def analytic_uncertainty(a: float, m: float) -> float:
+    """100 eps ||Ac||_1 cond(-a), from the closed forms of ``triangular_evaluation``."""
+    return 100 * EPS * max(a, abs(m) + 1) * math.sqrt(1 + m**2 / (1 - a) ** 2)
+
+
+def test_given_a_well_conditioned_pole_exactly_at_its_rounding_uncertainty_then_verify_refuses_it_naming_it():
+    """Ac = diag(-1, -100 eps): cond = 1 and ||Ac||_1 = 1, so the slow pole's uncertainty is 100 eps, exactly its
+    distance from the axis: refused (the comparison is <=), and the message names that pole, not the first; a pole
+    0.1 % further left is accepted."""
+    problem, ev = triangular_evaluation(100 * EPS)
+    with pytest.raises(design.NumericalError, match=r"^closed-loop pole -2\.22e-14\+0j is within its rounding "
+                                                    r"uncertainty 2\.2e-14 of the imaginary axis: J cannot be trusted "
+                                                    r"\(the loop is as good as undamped\)$"):
+        design.verify(problem, ev)
+    design.verify(*triangular_evaluation(1.001 * 100 * EPS))
+
+
+@pytest.mark.parametrize("order", ["slow first", "slow last"])
+def test_given_a_non_normal_loop_then_the_pole_must_clear_eps_times_the_1_norm_times_its_condition_number(order):
+    """Ac = [[-a, 3], [0, -1]]: cond(-a) = sqrt(1 + 9 / (1 - a)^2) ~ 3.16 and ||Ac||_1 = 4 (its 2-norm, Frobenius
+    norm and inf-norm are 3.3, 3.2 and 3 or 4), from the closed forms. A pole 0.1 % inside 100 eps ||Ac||_1 cond
+    is refused, 0.1 % outside accepted (with J by hand)."""
+    m = 3.0
+    u = analytic_uncertainty(0.0, m)
+    u = analytic_uncertainty(u, m)  # a ~ 1e-13 moves cond by ~1e-13: one more step is exact to rounding
+    with pytest.raises(design.NumericalError, match="within its rounding uncertainty"):
+        design.verify(*triangular_evaluation(0.999 * u, m, order=order))
+    design.verify(*triangular_evaluation(1.001 * u, m, order=order))
+
+
+def test_given_a_j_off_by_exactly_rtol_then_verify_accepts_it_the_comparison_is_inclusive():
+    """Ac = -I, Q = X = I: the independent solve gives P = I/2 exactly, J = 1/2. A claimed J = 1/4 is off by
+    exactly 1 x 1/4: accepted with rtol = 1, refused with the float below 1."""
+    problem, ev = triangular_evaluation(1.0, j=0.25)
+    assert np.array_equal(sla.solve_continuous_lyapunov(-np.eye(2), -np.eye(2)), np.eye(2) / 2)
+    design.verify(problem, ev, rtol=1.0)
+    with pytest.raises(design.NumericalError, match=r"^J = 0\.25 from the Schur pair but 0\.5 from an independent "
+                                                    r"Lyapunov solve: the closed loop is too ill-conditioned to "
+                                                    r"trust$"):
+        design.verify(problem, ev, rtol=np.nextafter(1.0, 0.0))
