@@ -27,12 +27,18 @@ def undamped(config):
 @pytest.mark.parametrize("discretization", ["fd", "fe"])
 def test_given_a_constant_voltage_when_the_arm_has_settled_into_rotation_then_hub_speed_is_the_motor_steady_state(
         rig, discretization):
-    """Steady rotation: no beam bending, so tau = 0 and b theta_m' = K_m v / R (eq 24): theta' = r K_m v / (R b)."""
+    """Steady rotation: no beam bending, so the motor's torque balances its own friction. With the rotor at
+    theta_m' = theta' / r (docs/model.md: theta = r theta_m), the current is i = (v - K_b theta_m') / R and
+    K_m i = B_m theta_m', so theta_m' = K_m v / (R B_m + K_m K_b) and theta' = r K_m v / (R B_m + K_m K_b).
+    From the config's raw constants, not from the model's lumped b = B_m + K_b K_m / R."""
     model = arm_model.build(rig, n=8, discretization=discretization)
     ss = model.physical
     volts = 1.0
     m = rig.motor
-    expected = m.gear_ratio * m.torque_constant_n_m_per_a * volts / (m.resistance_ohm * m.viscous_n_m_s_per_rad)
+    r, k_m, k_b, b_m, ohm = (m.gear_ratio, m.torque_constant_n_m_per_a, m.back_emf_v_s_per_rad,
+                             m.friction_n_m_s_per_rad, m.resistance_ohm)
+    expected = r * k_m * volts / (ohm * b_m + k_m * k_b)
+    assert k_m * k_b > 10 * ohm * b_m  # the back-emf dominates the damping: a wrong share of it shows
     ad, bd = simulation.zoh(ss.A, ss.B, 0.01)
     x = np.zeros(ss.A.shape[0])
     for _ in range(6000):  # 60 s: many mechanical time constants
