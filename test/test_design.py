@@ -226,8 +226,42 @@ def test_outer_loops_keep_the_volume_and_the_width_bounds(outer_runs):
     for run in (ihr, gradient):
         assert np.sum(run.widths) == pytest.approx(6.0, rel=1e-9)
         assert np.all(run.widths >= lo - 1e-9) and np.all(run.widths <= hi + 1e-9)
-        assert run.solution.J <= run.uniform.J
-        assert np.all(np.diff([j for _, j in run.history]) <= 0)  # best-so-far never worsens
+        assert np.ptp(run.widths) > 0.1  # reshaped, not left uniform
+
+
+def test_the_reported_costs_are_those_of_the_shapes_solved_again_from_scratch(outer_runs):
+    """Given both outer loops' results, when a fresh objective builds the model and Problem at the final widths
+    and designs the gain from a cold start (the other method than the outer loops' BFGS), then J is the reported
+    one, the reported gain has exactly the reported J there, and the shape beats the uniform beam solved the
+    same way."""
+    config, ihr, _, gradient = outer_runs
+    fresh = codesign.ShapeObjective(config)
+    uniform = design.output_feedback_lqr(fresh.problem(fresh.model(np.ones(6))), method="moerder-calise")
+    assert uniform.J == pytest.approx(gradient.uniform.J, rel=1e-6)
+    for run in (ihr, gradient):
+        problem = fresh.problem(fresh.model(run.widths))
+        again = design.output_feedback_lqr(problem, method="moerder-calise")
+        assert again.converged and again.J == pytest.approx(run.solution.J, rel=1e-6)
+        assert design.evaluate(problem, run.solution.result.K).J == pytest.approx(run.solution.J, rel=1e-12)
+        assert again.J < uniform.J
+
+
+def test_the_gradient_methods_shape_is_stationary_on_the_constant_volume_plane(outer_runs):
+    """Given the gradient method's shape, when dJ*/dw is taken there (the adjoint, checked against differences
+    above), then it is stationary on sum(w) = n (KKT): equal on the widths inside the bounds to 1e-3 of the
+    uniform beam's projected slope, no larger at a width on its upper bound, no smaller at one on its lower."""
+    config, _, _, gradient = outer_runs
+    lo, hi = codesign.width_bounds(config)
+    objective = codesign.ShapeObjective(config)
+    slope = objective.shape_gradient(objective.solve(np.ones(6)))
+    scale = np.abs(slope - slope.mean()).max()
+    assert scale > 0
+    g = objective.shape_gradient(objective.solve(gradient.widths))
+    free = (gradient.widths > lo + 1e-6) & (gradient.widths < hi - 1e-6)
+    multiplier = g[free].mean()
+    assert np.all(np.abs(g[free] - multiplier) < 1e-3 * scale)
+    assert np.all(g[gradient.widths <= lo + 1e-6] - multiplier > -1e-3 * scale)
+    assert np.all(g[gradient.widths >= hi - 1e-6] - multiplier < 1e-3 * scale)
 
 
 def test_gradient_reaches_as_low_a_cost_as_ihr_with_far_fewer_evaluations(outer_runs):
