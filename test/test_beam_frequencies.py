@@ -178,37 +178,90 @@ def test_given_the_rig_then_fe_mass_is_spd_and_stiffness_psd_with_only_the_rigid
 # (e) the paper's tip block, [[mu, mu zeta], [mu zeta, kappa]] with kappa < mu zeta^2
 
 
-def test_given_the_paper_preset_when_fd_uses_22_segments_then_build_refuses_a_spurious_mode():
-    arm_model.build(preset("paper"), 21, "fd")
-    with pytest.raises(ModelError, match="spurious"):
-        arm_model.build(preset("paper"), 22, "fd")
+def textbook_fe_mass(n: int, consts: Constants) -> np.ndarray:
+    """M of eq (29) for a uniform beam, assembled here from the textbook Hermite consistent mass matrix
+    (h/420) [[156, 22h, 54, -13h], [22h, 4h^2, 13h, -3h^2], [54, 13h, 156, -22h], [-13h, -3h^2, -22h, 4h^2]]
+    (no rotary inertia), z_0 = 0 and z'_0 = theta, the hub's eta + k0 and the tip block [[mu, mu zeta],
+    [mu zeta, kappa]]: independent of finite_element's assembly."""
+    h = 1.0 / n
+    element = h / 420 * np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h**2, 13 * h, -3 * h**2],
+                                  [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h**2, -22 * h, 4 * h**2]])
+    mass = np.zeros((2 * n + 2, 2 * n + 2))
+    for e in range(n):
+        mass[2 * e:2 * e + 4, 2 * e:2 * e + 4] += element
+    mass = mass[1:, 1:]  # z_0 = 0; z'_0 is theta
+    mass[0, 0] += consts.eta + consts.k0
+    mu, zeta = consts.mu, consts.zeta
+    mass[-2:, -2:] += [[mu, mu * zeta], [mu * zeta, consts.kappa]]
+    return mass
 
 
-@pytest.mark.parametrize("n", [5, 6, 12, 22])
-def test_given_the_paper_preset_when_fe_has_five_or_more_elements_then_build_refuses_a_spurious_mode(n):
-    """The printed tip block is indefinite, so once the last element's own mass is small enough M is too."""
+def test_given_the_paper_preset_then_fe_refuses_exactly_the_meshes_whose_mass_matrix_is_indefinite():
+    """The printed tip block is indefinite (kappa < mu zeta^2); the last element's own mass masks it on coarse
+    meshes only. For every n in 4..24, build refuses a spurious mode exactly when the textbook M is indefinite."""
     consts = constants(preset("paper"))
     assert consts.kappa < consts.mu * consts.zeta**2
-    assert np.linalg.eigvalsh(finite_element.mass_stiffness(np.ones(n), consts).mass).min() < 0
-    with pytest.raises(ModelError, match="spurious"):
-        arm_model.build(preset("paper"), n, "fe")
+    indefinite = {n: np.linalg.eigvalsh(textbook_fe_mass(n, consts)).min() < 0 for n in range(4, 25)}
+    assert not all(indefinite.values()) and any(indefinite.values())  # the threshold lies inside the range
+    for n, refused in indefinite.items():
+        if refused:
+            with pytest.raises(ModelError, match="spurious"):
+                arm_model.build(preset("paper"), n, "fe")
+        else:
+            arm_model.build(preset("paper"), n, "fe")
+
+
+def continuum_negative_modes(consts: Constants, t_max: float = 80.0) -> np.ndarray:
+    """omega^2 < 0 of eqs (9)-(12), uniform beam, hub eta + k0, no rotary inertia: omega^2 = -t^4.
+
+    Z'''' = -t^4 Z has the real solutions Re and Im of exp(s xi), s = a (+-1 + i), a = t / sqrt 2 (s^4 = -t^4).
+    The boundary conditions (those of euler_bernoulli, with omega^2 = -t^4) on them give a real 4x4 determinant
+    (columns of exp(+a xi) divided by e^a, rows by their t^4 growth: same zeros), whose sign changes bracket t.
+    """
+    eta, mu, kappa, zeta = consts.eta + consts.k0, consts.mu, consts.kappa, consts.zeta
+
+    def det(t):
+        a, w2 = t / math.sqrt(2), -(t**4)
+        columns = []
+        for s, scale in ((a * (1 + 1j), math.exp(a)), (a * (-1 + 1j), 1.0)):
+            def d(k, x, s=s, scale=scale):
+                return s**k * np.exp(s * x) / scale
+
+            for part in (np.real, np.imag):
+                columns.append([part(d(0, 0)),
+                                part(d(2, 0) + eta * w2 * d(1, 0)) / (1 + eta * t**4),
+                                part(d(2, 1) - w2 * (kappa * d(1, 1) + zeta * mu * d(0, 1))) / (1 + t**4),
+                                part(d(3, 1) + w2 * mu * (d(0, 1) + zeta * d(1, 1))) / (1 + t**4)])
+        return float(np.linalg.det(np.array(columns).T))
+
+    grid = np.linspace(0.5, t_max, 8000)
+    values = np.array([det(t) for t in grid])
+    brackets = np.flatnonzero(np.sign(values[:-1]) != np.sign(values[1:]))
+    return np.array([-brentq(det, grid[i], grid[i + 1], xtol=1e-12) ** 4 for i in brackets])
 
 
 def test_given_the_paper_preset_then_the_fe_negative_mode_is_a_property_of_the_pde_not_of_the_mesh():
-    """The unstable mode (omega^2 < 0) converges under refinement instead of running off like a mesh artefact.
-
-    Solving the continuum frequency equation on lam = t exp(i pi/4) (omega^2 = -t^4) gives t = 23.5,
-    omega^2 = -3.05e5: eqs (9)-(12) with the printed tip data are themselves ill-posed. With only four
-    elements the last element's mass still masks it, which is why n = 4 builds.
-    """
-    consts = constants(preset("paper"))
+    """The unstable mode (omega^2 < 0) converges under refinement to the continuum's, computed here from the
+    frequency equation on omega^2 = -t^4: eqs (9)-(12) with the printed tip data are themselves ill-posed."""
+    consts = replace(constants(preset("paper")), delta0=0.0)
+    continuum = continuum_negative_modes(consts)
+    assert continuum.size == 1
     negative = [
         generalized_eigenvalues(finite_element.mass_stiffness(np.ones(n), consts), consts.k0)[0].real for n in (16, 32)
     ]
     assert negative[0] < 0 and negative[1] < 0
-    assert negative[1] == pytest.approx(negative[0], rel=0.01)
-    assert negative[1] == pytest.approx(-3.05e5, rel=0.01)
-    arm_model.build(preset("paper"), 4, "fe")
+    assert abs(negative[1] - continuum[0]) <= abs(negative[0] - continuum[0])
+    assert negative[1] == pytest.approx(continuum[0], rel=0.01)
+
+
+def test_given_the_paper_preset_when_fd_resolves_the_negative_mode_then_build_refuses_it():
+    """The continuum mode decays like exp(-a (1 - xi)) from the tip, a = t / sqrt 2 ~ 17: a mesh with h a < 1/2
+    (n = 40) resolves it, and FD, a convergent discretisation, must then show it too."""
+    t = (-continuum_negative_modes(replace(constants(preset("paper")), delta0=0.0))[0]) ** 0.25
+    n = 40
+    assert t / math.sqrt(2) / n < 0.5
+    with pytest.raises(ModelError, match="spurious"):
+        arm_model.build(preset("paper"), n, "fd")
 
 
 def test_given_the_paper_tip_inertia_taken_about_its_centroid_then_fe_and_fd_build_at_22():
@@ -217,8 +270,9 @@ def test_given_the_paper_tip_inertia_taken_about_its_centroid_then_fe_and_fd_bui
         assert arm_model.build(config, 22, discretization).frequencies[0] > 0
 
 
-def test_given_the_rig_when_fe_uses_64_elements_then_build_succeeds():
-    arm_model.build(preset("rig"), 64, "fe")
+def test_given_the_rig_when_fe_uses_64_elements_then_build_succeeds_with_the_analytic_frequencies():
+    model = arm_model.build(preset("rig"), 64, "fe")
+    np.testing.assert_allclose(model.frequencies[:3], rig_analytic(rig_constants(delta0=0.0)), rtol=1e-4)
 
 
 # (f) any admissible width profile

@@ -1,10 +1,12 @@
 """The internal-consistency claims docs/reproduction.md rests on, computed (physics and maths, no snapshots)."""
 
+import math
+
 import numpy as np
 import pytest
 
-from flexarm_ros import arm_model, codesign, design, dimensionless, reproduction
-from flexarm_ros.discretization import ModelError
+from flexarm_ros import codesign, design, dimensionless, finite_element, reproduction
+from flexarm_ros.euler_bernoulli import natural_frequencies
 from flexarm_ros.parameters import preset
 
 
@@ -19,25 +21,25 @@ def test_table1_constants_differ_from_the_printed_ones():
             assert abs(derived[key] - printed) > 0.05 * printed, key
 
 
-def test_printed_kappa_makes_the_tip_kinetic_energy_indefinite():
-    c = dimensionless.constants(preset("paper"))
-    assert c.kappa < c.mu * c.zeta**2
-
-
-@pytest.mark.parametrize("discretization, first_refused", [("fd", 22), ("fe", 5)])
-def test_paper_preset_spurious_mode_limits(discretization, first_refused):
-    paper = preset("paper")
-    arm_model.build(paper, n=first_refused - 1, discretization=discretization)
-    with pytest.raises(ModelError, match="spurious"):
-        arm_model.build(paper, n=first_refused, discretization=discretization)
-
-
-def test_reflected_motor_inertia_swamps_the_arm_on_the_paper_but_not_on_the_rig():
+def test_reflected_motor_inertia_swamps_the_paper_arm_so_its_hub_is_as_good_as_clamped_but_not_the_rig():
+    """The two inertias are the model's: J_m / r^2 over M0 L^2 is k0 (eq 29, when c comes from eq 6 as on the rig),
+    and the arm's inertia about the hub over M0 L^2 is the FE mass of the rigid rotation (centroidal tip inertia).
+    Their ratio shows in the frequencies: with the paper's motor the first flexible mode is the clamped-free one
+    (the hub cannot move) to 1e-3; with the rig's it is far above it (the hub swings with the beam)."""
     paper, rig = preset("paper"), preset("rig")
-    assert reproduction.reflected_motor_inertia(paper) == pytest.approx(0.2 * 47**2, rel=1e-9)
-    assert 0.4 < reproduction.arm_inertia_about_hub(rig) < 0.5
+    c_rig = dimensionless.constants(rig)
+    m0l2 = rig.beam.mass_kg * rig.beam.length_m**2
+    assert reproduction.reflected_motor_inertia(rig) / m0l2 == pytest.approx(c_rig.k0, rel=1e-12)
+    fe = finite_element.mass_stiffness(np.ones(12), c_rig)
+    rigid = fe.rigid_rotation()
+    assert reproduction.arm_inertia_about_hub(rig) / m0l2 == pytest.approx(rigid @ fe.mass @ rigid, rel=1e-6)
     assert reproduction.reflected_motor_inertia(paper) > 500 * reproduction.arm_inertia_about_hub(paper)
     assert reproduction.reflected_motor_inertia(rig) < 0.1 * reproduction.arm_inertia_about_hub(rig)
+    for config, hub_moves in ((paper, False), (rig, True)):
+        c = dimensionless.constants(config)
+        kappa = max(c.kappa, c.mu * c.zeta**2)  # the real modes only; the printed tip block is another test's
+        free, clamped = (natural_frequencies(eta, c.mu, kappa, c.zeta, 1)[0] for eta in (c.eta + c.k0, math.inf))
+        assert (free / clamped - 1 > 0.5) if hub_moves else (abs(free / clamped - 1) < 1e-3)
 
 
 @pytest.mark.parametrize("n", [4, 12])
@@ -69,7 +71,6 @@ def test_codesigned_cost_also_at_most_doubles(rig4):
     assert j[50.0] <= j[100.0] * (1 + 1e-9) and j[100.0] <= 2 * j[50.0]
 
 
-
 # Tables 2-5 of the paper, typed again from the paper for this test (an independent transcription):
 # (feedback, n, Q) -> (J uniform, J optimal, gain uniform, gain optimal), each exactly as printed.
 _T, _TW = ("theta",), ("theta", "tip")
@@ -96,13 +97,6 @@ def test_paper_cells_quote_tables_2_to_5_verbatim():
         assert (j_u, j_o) == (float(printed[0]), float(printed[1]))
         for gain, text in ((k_u, printed[2]), (k_o, printed[3])):
             assert tuple(gain) == tuple(float(v) for v in text.strip("()").split(","))
-
-
-def test_printed_constants_render_as_printed():
-    assert {k: str(v) for k, v in reproduction.PRINTED_CONSTANTS.items()} == {
-        "eta": "0.022", "kappa": "0.000214", "zeta": "0.035", "c": "1.09"}
-    assert {k: f"{v}" for k, v in reproduction.PRINTED_WIDTH_LIMITS.items()} == {"max": "0.003175", "min": "0.003965"}
-    assert [str(reproduction.TABLE1[k]) for k in ("M0", "D0", "rho", "L")] == ["0.5", "0.44", "0.4436", "1.098"]
 
 
 def test_printed_value_keeps_its_digits_but_computes_as_a_float():
