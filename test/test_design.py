@@ -431,7 +431,7 @@ def test_given_no_initial_state_weight_then_j_is_zero_and_refused_as_not_positiv
 
 
 def test_given_a_non_finite_gain_then_evaluate_refuses_it_naming_why():
-    with pytest.raises(design.NumericalError, match="gain has non-finite entries"):
+    with pytest.raises(design.NumericalError, match="^gain has non-finite entries$"):
         design.evaluate(scalar_problem(), [[math.nan]])
 
 
@@ -457,12 +457,15 @@ def perturbed_solve(monkeypatch, which: str, factor: float):
     monkeypatch.setattr(design, "_lyapunov_solve", off)
 
 
+@pytest.mark.parametrize("scale", [1.0, 1e-3], ids=["unit", "small"])
 @pytest.mark.parametrize("which", ["P", "S"])
-def test_given_p_or_s_off_just_beyond_the_backward_tolerance_then_its_own_check_refuses_it(monkeypatch, which):
-    """Scalar plant a = -1, q = 2, x = 3: P = 1, S = 3/2, ||Ac|| = 1. Scaled by (1 + d) either has the backward
-    error |2 a y d| / (2 |a| |y| (1 + d) + |rhs|) = d / (2 + d). Set 10 % inside and 10 % outside BACKWARD_TOL:
-    the first is accepted, the second refused by that solution's own check. (The two routes to J differ by
-    ~2e-10 relative, far inside their 1e-5: only the backward error can see this.)"""
+def test_given_p_or_s_off_just_beyond_the_backward_tolerance_then_its_own_check_refuses_it(monkeypatch, which, scale):
+    """Scalar plant a = -1, q = 2 s, x = 3 s: P = s, S = 3 s / 2, ||Ac|| = 1. Scaled by (1 + d) either has the
+    backward error |2 a y d| / (2 |a| |y| (1 + d) + |rhs|) = d / (2 + d), whatever s (s = 1e-3 puts the
+    normalisation below 1). Set 10 % inside and 10 % outside BACKWARD_TOL: the first is accepted, the second
+    refused by that solution's own check. (The two routes to J differ by ~2e-10 relative, far inside their 1e-5:
+    only the backward error can see this.)"""
+    problem = scalar_problem(q=2 * scale, x=3 * scale)
     for ratio, refused in ((0.9, False), (1.1, True)):
         b = ratio * design.BACKWARD_TOL
         monkeypatch.undo()
@@ -471,9 +474,9 @@ def test_given_p_or_s_off_just_beyond_the_backward_tolerance_then_its_own_check_
             eq = "38" if which == "P" else "39"
             with pytest.raises(design.NumericalError, match=rf"^{which} \(eq {eq}\) not trustworthy: backward error "
                                                             rf"1\.1e-10, not below 1e-10$"):
-                design.evaluate(scalar_problem(), [[0.0]])
+                design.evaluate(problem, [[0.0]])
         else:
-            assert design.evaluate(scalar_problem(), [[0.0]]).J == pytest.approx(1.5, rel=1e-9)
+            assert design.evaluate(problem, [[0.0]]).J == pytest.approx(1.5 * scale**2, rel=1e-9)
 
 
 @pytest.mark.parametrize("which", ["P", "S"])
