@@ -57,24 +57,83 @@ class ShapeObjective:
 
     @property
     def outputs(self) -> tuple[str, ...]:
+        """The fed-back outputs, e.g. ("theta", "tip") (eq 30's C)."""
         return tuple(self.config.design.feedback)
 
     def model(self, widths) -> arm_model.ArmModel:
+        """The arm (eqs 24-29) with these segment widths.
+
+        Parameters
+        ----------
+        widths : array_like
+            Segment widths relative to nominal, one per segment (``design.n_segments``).
+
+        Returns
+        -------
+        arm_model.ArmModel
+            Built with the config's discretisation.
+
+        Raises
+        ------
+        arm_model.ModelError
+            Widths the model refuses, or a spurious mode.
+        """
         d = self.config.design
         return arm_model.build(self.config, n=d.n_segments, discretization=d.discretization, widths=widths)
 
     def weights(self, model: arm_model.ArmModel):
+        """(Q, R, X) of eqs (31), (37) for this model (``performance_index.weights``).
+
+        Parameters
+        ----------
+        model : arm_model.ArmModel
+            The arm.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Q (2N, 2N), R (1, 1), X (2N, 2N).
+        """
         d = self.config.design
         return performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight,
                                          d.deflection_weight)
 
     def problem(self, model: arm_model.ArmModel) -> design.Problem:
-        """The inner-loop problem of one model: its dimensionless A, B, the fed-back outputs' C and Q, R, X."""
+        """The inner-loop problem of one model, built (and checked) once per shape.
+
+        Parameters
+        ----------
+        model : arm_model.ArmModel
+            The arm.
+
+        Returns
+        -------
+        design.Problem
+            Its dimensionless A, B (eq 28), the fed-back outputs' C (eq 30) and Q, R, X (eqs 31, 37).
+        """
         return design.Problem.of(model.dimensionless.A, model.dimensionless.B, model.output_matrix(self.outputs),
                                  *self.weights(model))
 
     def solve(self, widths) -> InnerSolution:
-        """The ILO at these widths; raises design.DesignError / ModelError when there is no J."""
+        """J*(w): the ILO at these widths (eqs 41-43), warm-started from the last good gain.
+
+        Parameters
+        ----------
+        widths : array_like
+            Segment widths relative to nominal.
+
+        Returns
+        -------
+        InnerSolution
+            The widths, model, optimal-gain result and Problem; also kept as ``best`` if J is the lowest so far.
+
+        Raises
+        ------
+        design.DesignError
+            No stabilising gain, or a J that fails its checks.
+        arm_model.ModelError
+            The model refuses these widths.
+        """
         self.evaluations += 1
         model = self.model(widths)
         problem = self.problem(model)
@@ -87,13 +146,27 @@ class ShapeObjective:
         return solution
 
     def try_solve(self, widths) -> InnerSolution | None:
+        """``solve``, or None where it raises DesignError or ModelError (no J for the outer loop)."""
         try:
             return self.solve(widths)
         except (design.DesignError, arm_model.ModelError):
             return None
 
     def shape_gradient(self, solution: InnerSolution, step: float = 1e-6) -> np.ndarray:
-        """dJ*/dw by the adjoint at the converged gain (see module docstring)."""
+        """dJ*/dw by the adjoint at the converged gain (see module docstring).
+
+        Parameters
+        ----------
+        solution : InnerSolution
+            A converged inner solve.
+        step : float
+            Central-difference step of dA/dw_k and dB/dw_k (the model only; no Lyapunov solve).
+
+        Returns
+        -------
+        numpy.ndarray
+            dJ*/dw_k = tr(S P dAc/dw_k), one per segment (envelope theorem: dJ/dK = 0 at the optimum).
+        """
         result = solution.result
         c = solution.model.output_matrix(self.outputs)
         sp = result.S @ result.P
@@ -123,6 +196,7 @@ class CodesignResult:
 
 
 def width_bounds(config: ArmConfig) -> tuple[float, float]:
+    """(min_width_ratio, max_width_ratio): the box of every segment's relative width."""
     return config.beam.min_width_ratio, config.beam.max_width_ratio
 
 
@@ -138,7 +212,20 @@ def _feasible_steps(widths, direction, lo, hi) -> tuple[float, float]:
 
 
 def volume_preserving_direction(n: int, rng: np.random.Generator) -> np.ndarray:
-    """Steps 4-5: +x on a random half of the segments, -x (the same samples) on the other half."""
+    """Steps 4-5: +x on a random half of the segments, -x (the same samples) on the other half.
+
+    Parameters
+    ----------
+    n : int
+        Number of segments.
+    rng : numpy.random.Generator
+        The run's generator.
+
+    Returns
+    -------
+    numpy.ndarray
+        A direction d with sum(d) = 0 (odd n: the segment left over gets 0), so sum(w) = n is kept.
+    """
     order = rng.permutation(n)
     half = n // 2
     samples = rng.standard_normal(half)
@@ -150,7 +237,29 @@ def volume_preserving_direction(n: int, rng: np.random.Generator) -> np.ndarray:
 
 def improving_hit_and_run(config: ArmConfig, seed: int = 0, max_evaluations: int = 300, factor: float = 1.0,
                           mul_tol: float = 1e-6, inner_method: str = "bfgs") -> CodesignResult:
-    """OLO of section 6 (steps 1-11), misprints mended as the module docstring says."""
+    """OLO of section 6 (steps 1-11), misprints mended as the module docstring says.
+
+    Parameters
+    ----------
+    config : ArmConfig
+        The arm and design settings (``design.n_segments``, feedback, weights).
+    seed : int
+        Seed of the random directions and steps (a run is reproducible).
+    max_evaluations : int
+        Inner solves allowed (step 10).
+    factor : float
+        FACTOR of step 9's TRIM.
+    mul_tol : float
+        Stop when the step multiplier MUL falls below this (step 10).
+    inner_method : str
+        The ILO's method (``design.METHODS``).
+
+    Returns
+    -------
+    CodesignResult
+        The best shape, its and the uniform beam's inner solutions, the history (evaluation, J) and counts;
+        ``converged`` when MUL fell below ``mul_tol``.
+    """
     start = time.perf_counter()
     rng = np.random.default_rng(seed)
     objective = ShapeObjective(config, method=inner_method)
@@ -185,6 +294,26 @@ def improving_hit_and_run(config: ArmConfig, seed: int = 0, max_evaluations: int
 def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 1e-9,
                      inner_method: str = "bfgs") -> CodesignResult:
     """SLSQP on the constant-volume box with the adjoint shape gradient.
+
+    Parameters
+    ----------
+    config : ArmConfig
+        The arm and design settings.
+    max_iterations : int
+        SLSQP iterations.
+    tol : float
+        SLSQP's ftol on the scaled J (below).
+    inner_method : str
+        The ILO's method (``design.METHODS``).
+
+    Returns
+    -------
+    CodesignResult
+        The best shape seen, its and the uniform beam's inner solutions, history and counts; ``converged``
+        as SLSQP reports.
+
+    Notes
+    -----
 
     J is scaled by its slope at the uniform beam (along the constant-volume
     plane), so that ``tol`` means the same for a plant where the shape buys
@@ -241,6 +370,29 @@ OPTIMIZERS = ("uniform", "ihr", "gradient")
 
 
 def codesign(config: ArmConfig, shape: str = "gradient", seed: int = 0, **options) -> CodesignResult:
+    """The co-design by one of ``OPTIMIZERS``.
+
+    Parameters
+    ----------
+    config : ArmConfig
+        The arm and design settings.
+    shape : {"uniform", "ihr", "gradient"}
+        "uniform": the ILO on the uniform beam only; "ihr": ``improving_hit_and_run``; "gradient":
+        ``gradient_descent``.
+    seed : int
+        IHR's seed.
+    **options
+        Passed to the optimiser.
+
+    Returns
+    -------
+    CodesignResult
+
+    Raises
+    ------
+    ValueError
+        An unknown shape optimiser.
+    """
     if shape == "ihr":
         return improving_hit_and_run(config, seed=seed, **options)
     if shape == "gradient":

@@ -11,7 +11,10 @@ the gradient follows from the adjoint (Lagrange multiplier) S of eq (39),
     dJ/dK = R K C S C^T - B^T P S C^T,
 
 and eq (40) is its stationarity condition. ``output_feedback_lqr`` is a plain
-function usable on any system, like ``control.lqr``.
+function usable on any system, like ``control.lqr``: it takes a ``Problem``
+(``Problem.of(A, B, C, Q, R, X)``, checked once by the caller) and runs one
+descent loop whose step, the method, is an object chosen once
+(``MoerderCaliseStep``: eq 40's fixed point, the paper's ILO; ``BFGSStep``).
 
 Both Lyapunov equations share one real Schur form of Ac (Bartels-Stewart:
 one ``schur``, two triangular Sylvester solves). Each cost is checked twice:
@@ -86,6 +89,28 @@ class Problem:
 
     @classmethod
     def of(cls, A, B, C, Q, R, X) -> "Problem":
+        """The checked problem: q' = A q + B u, y = C q, u = -K y, J = 1/2 tr(P X).
+
+        Parameters
+        ----------
+        A, B, C : array_like
+            Plant (n, n), input (n, m) and output (p, n) matrices (eqs 28-30).
+        Q, R : array_like
+            State (n, n) and input (m, m) weights of eq (31); symmetric, R positive definite.
+        X : array_like
+            E[q(0) q(0)^T], (n, n) and symmetric (eq 37).
+
+        Returns
+        -------
+        Problem
+            The six as float arrays (scalars promoted to 1x1).
+
+        Raises
+        ------
+        ValueError
+            A matrix of the wrong shape, with non-finite entries, an asymmetric weight or an R that is not
+            positive definite (the message names the matrix).
+        """
         A, B, C, Q, R, X = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, Q, R, X))
         n = A.shape[0]
         shapes = {"A": (A, (n, n)), "B": (B, (n, B.shape[1])), "C": (C, (C.shape[0], n)), "Q": (Q, (n, n)),
@@ -103,6 +128,7 @@ class Problem:
         return cls(A, B, C, Q, R, X)
 
     def gain_shape(self) -> tuple[int, int]:
+        """(inputs, outputs): the shape of K."""
         return self.B.shape[1], self.C.shape[0]
 
     @property
@@ -139,13 +165,36 @@ def _lyapunov_solve(t: np.ndarray, u: np.ndarray, rhs: np.ndarray, adjoint: bool
 
 
 def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluation:
-    """J(K) and dJ/dK, or UnstableGain / NumericalError.
+    """J(K) and dJ/dK (eqs 37-39), every number checked.
 
-    Checks: the backward errors of P and S, e.g. ||Ac^T P + P Ac + Qbar|| / (2 ||Ac|| ||P|| + ||Qbar||), must be
-    below ``BACKWARD_TOL`` (rounding gives ~1e-16; normalised by ||Qbar|| alone the residual of an
-    exact-to-rounding P grows like ||Ac|| ||P|| and refused every FD model beyond n ~ 14), and
-    tr(P X) and tr(S Qbar), the same J by two routes, must agree to ``check_tol`` relative: this is
-    the check that sees an ill-conditioned (nearly undamped) closed loop.
+    Checks, each with its own NumericalError: the backward error of P (eq 38) and, separately, of S (eq 39),
+    e.g. ||Ac^T P + P Ac + Qbar|| / (2 ||Ac|| ||P|| + ||Qbar||), must be below ``BACKWARD_TOL`` (rounding
+    gives ~1e-16; normalised by ||Qbar|| alone the residual of an exact-to-rounding P grows like ||Ac|| ||P||
+    and refused every FD model beyond n ~ 14); and tr(P X) and tr(S Qbar), the same J by two routes, must
+    agree to ``check_tol`` relative: this is the check that sees a P that is backward stable but inaccurate
+    (an ill-conditioned Lyapunov operator). trsyl's own near-singular flag refuses a closed loop whose poles
+    nearly mirror each other across the imaginary axis.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    K : array_like
+        The gain, reshaped to ``problem.gain_shape()``.
+    check_tol : float
+        Relative tolerance of tr(P X) against tr(S Qbar).
+
+    Returns
+    -------
+    Evaluation
+        K, J = 1/2 tr(P X), dJ/dK = R K C S C^T - B^T P S C^T, P, S, the spectral abscissa and Ac's Schur form.
+
+    Raises
+    ------
+    UnstableGain
+        Ac = A - B K C (eq 32) has a pole not left of ``-problem.stability_margin``.
+    NumericalError
+        A non-finite gain, a J that is not finite and positive, or a failed check (the message names which).
     """
     K = np.asarray(K, dtype=float).reshape(problem.gain_shape())
     if not np.all(np.isfinite(K)):
@@ -182,6 +231,21 @@ def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluati
 
 def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
     """d2J/dK2 at ``ev`` as a (K.size, K.size) matrix over K.reshape(-1), exact.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    ev : Evaluation
+        ``evaluate`` at the gain (its Schur form is reused when present).
+
+    Returns
+    -------
+    numpy.ndarray
+        The symmetric Hessian, (K.size, K.size).
+
+    Notes
+    -----
 
     Differentiating dJ/dK = R K C S C^T - B^T P S C^T along a gain direction E:
     dAc = -B E C, and dP, dS solve the Lyapunov equations of eqs (38)-(39)
@@ -222,6 +286,24 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
     * J from an independent Lyapunov solve (scipy's solve_continuous_lyapunov,
       its own Schur form) must agree with the Schur-pair J to ``rtol``: the
       tr(PX) = tr(S Qbar) check cannot see errors of the shared Schur form.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    ev : Evaluation
+        The final design's ``evaluate``.
+    rtol : float
+        Relative tolerance of the independent J.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    NumericalError
+        A pole within its rounding uncertainty of the axis, or an independent J that disagrees.
     """
     A, B, C = problem.A, problem.B, problem.C
     ac = A - B @ ev.K @ C
@@ -249,11 +331,39 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
 
 
 def stationarity_residual(problem: Problem, ev: Evaluation) -> float:
+    """The eq (40) residual ||dJ/dK|| / ||B^T P S C^T||.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    ev : Evaluation
+        ``evaluate`` at the gain.
+
+    Returns
+    -------
+    float
+        Zero at a stationary gain; relative to the size of the term eq (40) balances.
+    """
     target = problem.B.T @ ev.P @ ev.S @ problem.C.T
     return float(np.linalg.norm(ev.gradient) / max(np.linalg.norm(target), 1e-300))
 
 
 def spectral_abscissa(problem: Problem, K) -> float:
+    """The largest real part of the eigenvalues of Ac = A - B K C (eq 32).
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    K : array_like
+        The gain, reshaped to ``problem.gain_shape()``.
+
+    Returns
+    -------
+    float
+        Negative iff the closed loop is asymptotically stable.
+    """
     K = np.asarray(K, dtype=float).reshape(problem.gain_shape())
     return float(np.max(np.linalg.eigvals(problem.A - problem.B @ K @ problem.C).real))
 
@@ -306,7 +416,27 @@ def _stabilizing_evaluation(problem: Problem, K0=None, max_evaluations: int | No
 
 
 def stabilizing_gain(problem: Problem, K0=None) -> np.ndarray:
-    """A gain with A - B K C asymptotically stable, with margin, and a trustworthy cost (K0 if it is one)."""
+    """A gain with A - B K C asymptotically stable, with margin, and a trustworthy cost (K0 if it is one).
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    K0 : array_like, optional
+        Where the spectral-abscissa search starts (zero if omitted); returned as is if it already qualifies.
+
+    Returns
+    -------
+    numpy.ndarray
+        The gain, shape ``problem.gain_shape()``.
+
+    Raises
+    ------
+    DesignError
+        The search's budget is spent without a stabilising gain with a trustworthy cost.
+    ValueError
+        K0 has non-finite entries.
+    """
     return _stabilizing_evaluation(problem, K0).K
 
 
@@ -363,6 +493,7 @@ class MoerderCaliseStep:
         self.gamma = 1.0
 
     def step(self, ev: Evaluation) -> Step:
+        """Towards Kbar (eq 40) from ``ev``'s K, first tried with the carried-over gamma."""
         p = self.problem
         kbar = np.linalg.solve(p.R, p.B.T @ ev.P @ ev.S @ p.C.T)
         kbar = np.linalg.solve((p.C @ ev.S @ p.C.T).T, kbar.T).T  # eq (40)
@@ -373,6 +504,7 @@ class MoerderCaliseStep:
         return False
 
     def accepted(self, ev: Evaluation, trial: Evaluation, length: float) -> None:
+        """The next iteration starts from twice the accepted gamma, at most 1."""
         self.gamma = min(1.0, 2.0 * length)
 
 
@@ -389,6 +521,7 @@ class BFGSStep:
         self.restarted = False
 
     def step(self, ev: Evaluation) -> Step:
+        """The quasi-Newton direction at ``ev``, step 1; ``final`` when the Newton decrement is below rtol J."""
         exact, spent = _exact_inverse_hessian(self.problem, ev)
         if exact is not None:
             self.inverse_hessian = exact
@@ -409,6 +542,7 @@ class BFGSStep:
         return True
 
     def accepted(self, ev: Evaluation, trial: Evaluation, length: float) -> None:
+        """The BFGS update of the inverse Hessian from the step ev -> trial (skipped unless s^T y > 0)."""
         self.restarted = False
         s = (trial.K - ev.K).reshape(-1)
         yv = (trial.gradient - ev.gradient).reshape(-1)

@@ -31,6 +31,18 @@ def elastic_weight(model: ArmModel, deflection_weight: float = 1.0) -> np.ndarra
     is the trapezoid rule over the nodes (w_0 = 0), so the weight, and hence J,
     converges as n grows and FD and FE (whose slope DOFs get no weight) agree,
     instead of growing with the number of nodes.
+
+    Parameters
+    ----------
+    model : ArmModel
+        The arm (its second-order DOF layout and node positions).
+    deflection_weight : float
+        rho, the deflection's share.
+
+    Returns
+    -------
+    numpy.ndarray
+        W (2N, 2N): the position block and the same for the rates, block-diagonal.
     """
     so = model.second_order
     m = so.size
@@ -47,7 +59,31 @@ def elastic_weight(model: ArmModel, deflection_weight: float = 1.0) -> np.ndarra
 
 def weights(model: ArmModel, q_scale: float, r_scale: float, initial_state: str, state_weight: str,
             deflection_weight: float = 1.0):
-    """(Q, R, X) for the single-input arm."""
+    """(Q, R, X) for the single-input arm, eqs (31) and (37).
+
+    Parameters
+    ----------
+    model : ArmModel
+        The arm.
+    q_scale, r_scale : float
+        Scales of Q and of R = [r_scale].
+    initial_state : {"paper", "rigid"}
+        q(0) of X = q(0) q(0)^T: the paper's [1, 0, ..., 0], or the arm turned 1 rad undeformed.
+    state_weight : {"full", "elastic"}
+        Q = q_scale I, or q_scale ``elastic_weight``.
+    deflection_weight : float
+        rho of ``elastic_weight``.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Q (2N, 2N), R (1, 1), X (2N, 2N).
+
+    Raises
+    ------
+    ValueError
+        An unknown initial_state or state_weight.
+    """
     size = 2 * model.second_order.size
     if state_weight == "full":
         q = q_scale * np.eye(size)
