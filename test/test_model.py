@@ -116,10 +116,15 @@ def test_given_a_malformed_config_when_parsed_then_the_error_names_the_field(edi
 
 
 def test_given_the_paper_constants_when_built_then_the_printed_values_are_used_and_k0_is_the_reflected_inertia():
+    """A config's ``dimensionless:`` block replaces eqs (6)-(8) computed from its physical data (which differ)."""
     paper = preset("paper")
     consts = arm_model.constants(paper)
-    assert (consts.eta, consts.kappa, consts.zeta, consts.mu, consts.c_s) == (0.022, 0.000214, 0.035, 0.4, 1.09)
+    given = paper.dimensionless
+    assert (consts.eta, consts.kappa, consts.zeta, consts.mu, consts.c_s) == (given.eta, given.kappa, given.zeta,
+                                                                              given.mu, given.c_s)
+    computed = arm_model.constants(paper.model_copy(update={"dimensionless": None}))
+    assert computed.c_s != pytest.approx(given.c_s, rel=1e-3) and computed.eta != pytest.approx(given.eta, rel=1e-3)
     m, beam = paper.motor, paper.beam
-    expected_k0 = m.rotor_inertia_kg_m2 / m.gear_ratio**2 * beam.length_m / (beam.bending_rigidity_n_m2 * 1.09**2)
+    expected_k0 = m.rotor_inertia_kg_m2 / m.gear_ratio**2 * beam.length_m / (beam.bending_rigidity_n_m2 * given.c_s**2)
     assert consts.k0 == pytest.approx(expected_k0)
     assert dataclasses.asdict(consts)["k0"] > 900  # the motor dwarfs the arm (eta = 0.022)
