@@ -66,6 +66,8 @@ class Evaluation:
 
 @dataclass(frozen=True)
 class OutputFeedbackResult:
+    """What ``output_feedback_lqr`` returns: the gain, its J (eq 37) and the run's record."""
+
     K: np.ndarray
     J: float
     P: np.ndarray
@@ -488,7 +490,7 @@ class MoerderCaliseStep:
 
     name = "moerder-calise"
 
-    def __init__(self, problem: Problem, rtol: float):
+    def __init__(self, problem: Problem, rtol: float):  # rtol: the steps' common signature; unused here
         self.problem = problem
         self.gamma = 1.0
 
