@@ -161,7 +161,10 @@ def running_rig(design, tmp_path_factory):
                                clock="wall", node_params={"controller": WALL_CLOCK_TIMEOUTS})
     the_rig = rig.Rig(settings, out, start_controller=False)
     with the_rig:
-        time.sleep(1.0)  # the gain was published (and latched) before the controller exists
+        # the designer's gain is latched before the controller exists: the recorder has received it (Rig waits
+        # for it on entering; asked again here, a condition with a deadline, no fixed wait)
+        assert the_rig.wait_for_gain(timeout_s=60) == pytest.approx(design[1]["gain_si"])
+        assert "controller" not in the_rig.children
         the_rig.start("controller")
         the_rig.wait_running(timeout_s=30)
         yield the_rig
@@ -220,9 +223,14 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     _wait_commands(the_rig,
                    lambda: any(e[4].get("state") == "safe" for e in the_rig.recorder.controller_events_since(t_start)),
                    RECOVERY_S, "the controller to report 'safe'")
-    time.sleep(0.3)  # the outage goes on: only 0 V may come now
+    # the outage goes on: wait (a deadline, not a fixed time) until 0.35 s of commands after the first 0 V are
+    # recorded (the watchdog's 0 V while encoder samples are missing, one 0 V per sample while the tip is);
+    # only 0 V may be among them
+    first_zero = _wait_commands(the_rig, lambda: _first_zero_since(the_rig, t_start), RECOVERY_S, "a 0 V command")
+    _wait_commands(the_rig, lambda: len(_commands_since(the_rig, first_zero + 350_000_000)), RECOVERY_S,
+                   "0.35 s of commands into the outage")
     data = the_rig.recorder.snapshot()
-    first_zero = _first_zero_after(data["volt"], t_start)
+    assert _first_zero_after(data["volt"], t_start) == first_zero
     sensor = data[sensor_rows]
     last_sample_ns = sensor[sensor[:, 0] <= first_zero, 0].max()  # stamps: what the controller judges age by
     assert not np.any(sensor[:, 1] > first_zero + 50_000_000), f"{sensor_rows} samples still arriving in the outage"
@@ -247,6 +255,13 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
                    "'running' after the outage")
     the_rig.recorder.stop_recording()
     return events
+
+
+def _first_zero_since(the_rig, t_ns):
+    """The receipt time of the first 0 V command since ``t_ns``, or None (for waiting on it)."""
+    volt = _commands_since(the_rig, t_ns)
+    zeros = volt[volt[:, 1] == 0.0]
+    return int(zeros[0, 0]) if zeros.size else None
 
 
 def _first_zero_after(volt, t_ns) -> int:
