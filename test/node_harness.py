@@ -46,8 +46,6 @@ SENSOR = QoSProfile(depth=5, reliability=BEST_EFFORT, durability=VOLATILE)
 COMMAND = QoSProfile(depth=1, reliability=RELIABLE, durability=VOLATILE)
 # controller/setpoint, controller/gain (publisher), /diagnostics: "reliable, transient local, depth 1"
 LATCHED = QoSProfile(depth=1, reliability=RELIABLE, durability=TRANSIENT_LOCAL)
-# controller/gain as the controller subscribes: "controller depth 10"
-GAIN_SUBSCRIPTION = QoSProfile(depth=10, reliability=RELIABLE, durability=TRANSIENT_LOCAL)
 # controller/command: "reliable, volatile, depth 100"
 ECHO = QoSProfile(depth=100, reliability=RELIABLE, durability=VOLATILE)
 # tip_tracker/frame_done: "reliable, volatile, depth 50"
@@ -353,9 +351,13 @@ class ControllerBench:
         msg.point.y = w
         node, ignored = self.node, self.node._ignored_tip
         start, published_before = len(self.volts), self._published()
+        sample = node._encoder_ns
+        echoed = len(self.echoes_of(sample)) if sample is not None else 0
         self.tip.publish(msg)
         tip_ns = _ns(msg.header.stamp)
         assert self.rig.spin_until(lambda: node._ignored_tip > ignored or node._safety.tip_ns == tip_ns, 5.0)
+        if sample is not None and node._ignored_tip == ignored:  # taken: the current sample is commanded again
+            assert self.rig.spin_until(lambda: len(self.echoes_of(sample)) > echoed, 5.0)
         self._await_voltages(start, published_before)  # the command it updated, if any
 
     def send_encoder(self, theta, names=("hub",), stamp_ns=None):

@@ -145,12 +145,12 @@ def test_given_a_running_loop_when_the_encoder_sample_gets_older_than_encoder_ti
     assert pytest.approx(-0.6) in bench.send_encoder(0.3, stamp_ns=t0)
     # When: the clock moves on without a new encoder sample; a fresh tip deflection re-commands the old sample
     bench.set_clock(t0 + 50_000_000)
-    bench.send_tip(0.0, stamp_ns=t0 + 50_000_000)
-    assert [m.effort[0] for m in bench.echoes_of(t0)][-1] == pytest.approx(-0.6)  # 0.05 s old: still fresh
+    bench.send_tip(0.0, stamp_ns=t0 + 50_000_000)  # (waits for the echo of the command it updated)
+    assert len(bench.echoes_of(t0)) == 2 and bench.echoes_of(t0)[-1].effort[0] == pytest.approx(-0.6)  # fresh
     bench.set_clock(t0 + 51_000_000)
     bench.send_tip(0.0, stamp_ns=t0 + 51_000_000)
     # Then: 0.051 s old: 0 V, and why
-    assert rig.spin_until(lambda: [m.effort[0] for m in bench.echoes_of(t0)][-1] == 0.0)
+    assert len(bench.echoes_of(t0)) == 3 and bench.echoes_of(t0)[-1].effort[0] == 0.0
     assert rig.spin_until(lambda: bench.volts[-1][1].data == 0.0)
     assert "encoder sample stale" in bench.report()["reason"]
 
@@ -373,6 +373,12 @@ def test_given_a_running_loop_when_the_controller_leaves_then_the_last_voltage_r
         assert _break_deactivate(node, monkeypatch) == TransitionCallbackReturn.ERROR
     if leave in ("shutdown", "cleanup", "error"):
         assert node._pub is None  # the publisher is gone: that 0 V was the last word
+    # no callback of the node runs from here on (no watchdog can send the 0 V late); on exit main() destroys the
+    # node at once, which the acknowledged last 0 V must survive
+    rig.executor.remove_node(node)
+    if leave == "on_exit":
+        rig.nodes.remove(node)
+        node.destroy_node()
     # Then: the subscriber has a 0 V as the last command
     assert rig.spin_until(lambda: bench.volts[-1][1].data == 0.0, 5.0)
 

@@ -73,7 +73,8 @@ def test_given_the_designer_in_a_namespace_by___ns_then_its_gain_and_service_are
         published = names_in_graph(rig, node, "publishers", {"/rig/controller/gain", "/diagnostics"})
         assert "/controller/gain" not in published
         names_in_graph(rig, node, "services", {"/rig/designer/redesign"})
-        assert late_gains(rig, "/rig/controller/gain")
+        record = design_record.load(tmp_path / "design.json")
+        assert late_gains(rig, "/rig/controller/gain") == [pytest.approx(record["gain_si"])]
         assert redesign(rig, "/rig/designer/redesign").success
         got = rig.status_of("designer", lambda s, v: v["designs"] == "2", since=0)
         assert got is not None
