@@ -87,6 +87,8 @@ def test_given_the_controller_in_a_namespace_by___ns_then_its_topics_are_under_i
 
 
 def test_given_no_gain_when_encoder_samples_arrive_then_the_controller_commands_zero_volts_and_says_why(rig):
+    """Given no valid gain, when samples arrive, then each is answered with 0 V (commands did arrive) and the reason is
+    `no valid gain`."""
     bench = ControllerBench(rig)
     volts = []
     for theta in (0.3, -0.4, 1.0):
@@ -121,6 +123,8 @@ def test_given_the_safe_state_then_diagnostics_list_every_reason_that_holds_join
 
 
 def test_given_a_gain_and_samples_then_the_voltage_is_minus_k_times_the_error_saturated(rig):
+    """Given K = [2, -4], then v = -(K_theta (theta - ref) + K_w w), worked out by hand, saturated at the motor's 12 V
+    and at a lowered max_voltage_v."""
     bench = ControllerBench(rig, GOOD_GAIN)
     bench.send_setpoint(0.5)
     bench.send_tip(0.01)
@@ -189,6 +193,8 @@ def test_given_a_tip_gain_when_the_tip_deflection_is_older_than_tip_timeout_s_th
 
 
 def test_given_non_finite_samples_then_they_are_ignored_counted_and_command_nothing(rig):
+    """Given a running loop, when NaN/inf hub readings and an inf deflection arrive, then no command is computed from
+    them (no echo of their stamps before a later sample's), the last good values stand, and they are counted."""
     bench = ControllerBench(rig, GOOD_GAIN)
     bench.send_tip(0.0)
     assert pytest.approx(-0.4) in bench.send_encoder(0.2)
@@ -208,6 +214,8 @@ def test_given_non_finite_samples_then_they_are_ignored_counted_and_command_noth
 
 @pytest.mark.parametrize("names", [("wrist",), (), ("wrist", "elbow")])
 def test_given_a_joint_state_without_a_hub_joint_then_it_is_ignored_counted_and_commands_nothing(rig, names):
+    """Given a running loop, when a joint state without a joint named `hub` arrives, then nothing is commanded from it
+    (never the first joint by position), it is counted, and a message with `hub` among others is found by name."""
     # Given: a running loop on the hub at 0.2 rad
     bench = ControllerBench(rig, GOOD_GAIN)
     bench.send_tip(0.0)
@@ -224,6 +232,8 @@ def test_given_a_joint_state_without_a_hub_joint_then_it_is_ignored_counted_and_
 
 
 def test_given_a_setpoint_beyond_max_setpoint_rad_then_it_is_rejected_and_the_previous_one_kept(rig):
+    """Given setpoint 0.5 rad, when setpoints beyond +-max_setpoint_rad (3.14159 by default, narrowed at run time)
+    arrive, then they are rejected, counted, and the command still follows the last one taken."""
     # Given: a running loop at setpoint 0.5 rad
     bench = ControllerBench(rig, GOOD_GAIN)
     assert bench.node.get_parameter("max_setpoint_rad").value == pytest.approx(3.14159)
@@ -329,7 +339,7 @@ def test_given_the_plant_s_encoder_frozen_fault_in_lockstep_then_the_controller_
     # Then: +1 V (-2 (0 - 0.5)) from t = 0 through 0.300 s, 0 V from 0.305 s (200 Hz steps) on
     by_stamp = dict(efforts())
     assert [by_stamp[k * 5_000_000] for k in range(61)] == pytest.approx([1.0] * 61)
-    assert all(v == 0.0 for t, v in efforts() if t >= 305_000_000)
+    assert only_zeros([v for t, v in efforts() if t >= 305_000_000])
     assert abs(truth[-1][1].position[0]) > 2 * 2 * math.pi / RIG.encoder.counts_per_rev  # the hub did turn
     assert rig.status_of("controller", lambda s, v: "encoder frozen" in v["reason"], since=0)
     # When: the fault ends, the reading jumps to where the hub is: the latch clears and control resumes
@@ -384,6 +394,8 @@ def test_given_a_running_loop_when_the_controller_leaves_then_the_last_voltage_r
 
 
 def test_given_autostart_false_then_it_waits_unconfigured_and_commands_from_the_gain_parameters_once_active(rig):
+    """Given autostart false, then no publisher exists until configure; once active it commands from the gain
+    parameters (K_w = 0), and when deactivated only 0 V, reason `not active`."""
     bench = ControllerBench(rig, autostart=False, gain_v_per_rad=2.0)
     assert bench.node._pub is None
     assert bench.node.trigger_configure() == TransitionCallbackReturn.SUCCESS
@@ -400,6 +412,8 @@ def test_given_autostart_false_then_it_waits_unconfigured_and_commands_from_the_
 
 
 def test_given_negative_k_theta_then_it_really_destabilises_the_rig_model():
+    """Given K_theta < 0 (positive feedback), then the sampled loop, computed here, diverges, and [2, -4] is within the
+    bound."""
     assert sampled_radius([-1.0, 0.0], CHECK_RATE_HZ) > 1.001
     assert sampled_radius(GOOD_GAIN, CHECK_RATE_HZ) < math.exp(-MIN_DECAY_PER_S / CHECK_RATE_HZ)
     assert LOOP.spectral_radius([-1.0, 0.0]) == pytest.approx(sampled_radius([-1.0, 0.0], CHECK_RATE_HZ), rel=1e-9)
@@ -410,6 +424,8 @@ def test_given_negative_k_theta_then_it_really_destabilises_the_rig_model():
     ([1e-6, 0.0], "decays at 3.5e-7 /s: no margin"),
 ])
 def test_given_a_gain_only_the_continuous_loop_accepts_when_checked_then_the_sampled_check_refuses_it(gain, why):
+    """Given a gain the continuous loop calls stable, when checked as the controller does (200 Hz, 0.05 /s), then it is
+    refused, with the radius the docs give."""
     # Given: the continuous-time loop calls it stable (the old check accepted it)
     assert continuous_abscissa(gain) < 0
     # When: it is checked as the controller does, sampled at 200 Hz with a 0.05 /s decay margin
@@ -427,6 +443,8 @@ def test_given_a_gain_only_the_continuous_loop_accepts_when_checked_then_the_sam
 
 @pytest.mark.parametrize("which", ["good", "designed", "hub only"])
 def test_given_a_gain_with_margin_then_the_sampled_check_accepts_it_at_200_and_500_hz(which, designed_gain):
+    """Given a stabilising gain (hand-picked, designed now, hub only), then the sampled check accepts it at 200 and 500
+    Hz, and the sampled decay rate is the continuous one's."""
     gain = {"good": GOOD_GAIN, "designed": designed_gain, "hub only": [5.0, 0.0]}[which]
     for rate in (200.0, 500.0):
         loop = gain_check.SampledLoop(MODEL.physical, rate, 0.05)
@@ -449,6 +467,9 @@ def test_given_a_gain_with_margin_then_the_sampled_check_accepts_it_at_200_and_5
 ])
 def test_given_a_good_gain_when_a_bad_one_arrives_then_it_is_rejected_with_its_reason_and_the_good_one_stays(
         rig, bad, why, capfd):
+    """Given K = [2, -4], when a malformed (non-finite, wrong size, wrong layout, stride, data_offset) or destabilising
+    gain arrives on the topic, then it is rejected with a log line naming why, the good gain stays, and a later good
+    one is taken."""
     bench = ControllerBench(rig, GOOD_GAIN)
     capfd.readouterr()
     bench.send_gain(bad)
@@ -466,6 +487,8 @@ def test_given_a_good_gain_when_a_bad_one_arrives_then_it_is_rejected_with_its_r
 
 
 def test_given_a_gain_with_an_empty_layout_then_it_is_taken_and_a_contradicting_layout_is_not(rig):
+    """Given a running loop, when a gain with an empty layout and exactly two numbers arrives (what `ros2 topic pub`
+    users type), then it is taken; three numbers, or a layout of three outputs, are not."""
     # Given: a running loop, then what a `ros2 topic pub` user types: data only, no layout
     bench = ControllerBench(rig, GOOD_GAIN)
     bench.send_gain(Float64MultiArray(data=OTHER_GAIN))
@@ -482,6 +505,8 @@ def test_given_a_gain_with_an_empty_layout_then_it_is_taken_and_a_contradicting_
 
 
 def test_given_a_good_and_a_bad_latched_gain_on_the_topic_then_a_late_controller_takes_the_good_one(rig):
+    """Given two latched gains on the topic, a good one and a newer destabilising one, when a controller starts late,
+    then both reach it (depth 10) and it runs on the good one."""
     # Given: two latched publishers on controller/gain, the designer's good gain and a bad one typed by hand
     good = rig.probe.create_publisher(Float64MultiArray, "controller/gain", LATCHED)
     bad = rig.probe.create_publisher(Float64MultiArray, "controller/gain", LATCHED)
@@ -497,6 +522,7 @@ def test_given_a_good_and_a_bad_latched_gain_on_the_topic_then_a_late_controller
 
 
 def test_given_a_destabilising_initial_gain_parameter_then_it_is_refused_and_no_gain_is_in_force(rig):
+    """Given gain_v_per_rad = -1, then it is refused at configure and samples get 0 V."""
     bench = ControllerBench(rig, gain_v_per_rad=-1.0)
     assert bench.report()["rejected_gains"] == "1"
     bench.send_tip(0.0)
@@ -504,6 +530,8 @@ def test_given_a_destabilising_initial_gain_parameter_then_it_is_refused_and_no_
 
 
 def test_given_an_out_of_range_or_read_only_parameter_then_it_is_refused_with_a_reason_and_the_node_lives(rig):
+    """Given a running controller, when parameters out of their range or read-only ones are set, then each is refused
+    with a reason and control goes on."""
     bench = ControllerBench(rig, GOOD_GAIN)
     for name, value in (("max_voltage_v", 100.0), ("encoder_timeout_s", -1.0), ("tip_timeout_s", 10.0)):
         result = bench.node.set_parameters([Parameter(name, value=value)])[0]
@@ -519,6 +547,8 @@ def test_given_an_out_of_range_or_read_only_parameter_then_it_is_refused_with_a_
 
 
 def test_given_a_sample_then_the_controller_echoes_its_command_stamped_with_that_sample(rig):
+    """Given a sample, then controller/command echoes it: stamp = the sample's, names hub/tip, position = [theta, w]
+    used, effort[0] = the voltage."""
     bench = ControllerBench(rig, GOOD_GAIN)
     bench.send_tip(0.01)
     bench.send_encoder(0.3)
@@ -530,6 +560,8 @@ def test_given_a_sample_then_the_controller_echoes_its_command_stamped_with_that
 
 @pytest.mark.parametrize("hold_s", [0.0, 10.0])
 def test_given_a_stale_tip_when_a_fresh_one_comes_then_the_motor_waits_for_the_resume_hold(rig, hold_s):
+    """Given a stale tip (0 V), when a fresh deflection comes, then with resume_hold_s the motor stays at 0 V
+    (`resuming`), without it the command comes at once."""
     # Given: a running loop (tip timeout 1 s)
     bench = ControllerBench(rig, GOOD_GAIN, resume_hold_s=hold_s)
     bench.send_tip(0.0)
@@ -548,6 +580,8 @@ def test_given_a_stale_tip_when_a_fresh_one_comes_then_the_motor_waits_for_the_r
 
 
 def test_given_a_running_loop_then_diagnostics_on_the_topic_report_rate_latency_and_the_gain(rig):
+    """Given a running loop, then the periodic report on /diagnostics (flexarm/controller) says running, the gain, a
+    rate and a latency median <= p95."""
     diagnostics = rig.diagnostics()
     bench = ControllerBench(rig)
     bench.send_gain(GOOD_GAIN)

@@ -43,12 +43,14 @@ def redesign(rig, topic="designer/redesign"):
     return future.result()
 
 
-def late_gains(rig, topic="controller/gain"):
-    """What a subscriber that joins now receives on controller/gain (a reader deeper than the writer's history)."""
+def late_gains(rig, topic="controller/gain", all_of_the_history=False):
+    """What a subscriber that joins now receives on controller/gain (a reader deeper than the writer's history):
+    the first message, or with ``all_of_the_history`` whatever comes within 0.1 s of it."""
     got = []
     sub = rig.probe.create_subscription(Float64MultiArray, topic, got.append, DEEP_LATCHED)
     assert rig.spin_until(lambda: got)
-    rig.absence_window(0.1)  # anything else the writer's history holds would come with the first (in process)
+    if all_of_the_history:  # the claim is an absence (no second message): the rest of the history would come
+        rig.absence_window(0.1)  # with the first, in process, within microseconds
     rig.probe.destroy_subscription(sub)
     return [list(m.data) for m in got]
 
@@ -58,15 +60,17 @@ def test_given_a_designer_then_its_gain_is_latched_with_depth_1_and_its_topics_t
     node = designer(rig, tmp_path)
     assert_qos(rig, Float64MultiArray, "controller/gain", "publisher", LATCHED)
     assert_qos(rig, DiagnosticArray, "/diagnostics", "publisher", LATCHED)
-    first = late_gains(rig)
+    first = late_gains(rig, all_of_the_history=True)
     node.set_parameters([Parameter("q_scale", value=10.0)])  # another weighting: another gain
     assert redesign(rig).success
-    second = late_gains(rig)
+    second = late_gains(rig, all_of_the_history=True)
     assert len(first) == 1 and len(second) == 1 and second != first
     assert second[0] == pytest.approx(design_record.load(tmp_path / "design.json")["gain_si"])
 
 
 def test_given_the_designer_in_a_namespace_by___ns_then_its_gain_and_service_are_under_it(tmp_path):
+    """Given `-r __ns:=/rig`, then the gain and the redesign service are under /rig and the status is
+    flexarm/designer."""
     with running_rig(args=["--ros-args", "-r", "__ns:=/rig"]) as rig:
         rig.diagnostics()
         node = designer(rig, tmp_path)
@@ -84,6 +88,9 @@ def test_given_the_designer_in_a_namespace_by___ns_then_its_gain_and_service_are
 
 
 def test_given_the_designer_then_a_late_subscriber_gets_the_designed_gain_and_a_failed_redesign_keeps_it(rig, tmp_path):
+    """Given a designer, then a late subscriber gets the designed gain (stabilising, by the test's own check); when a
+    load or a design fails (missing file, unreadable config), then the gain and both record files stay; a hub-only
+    redesign is published."""
     path = tmp_path / "design.json"
     previous = tmp_path / "design.previous.json"
     assert design_record.previous_path(path) == previous
@@ -117,6 +124,8 @@ def test_given_the_designer_then_a_late_subscriber_gets_the_designed_gain_and_a_
 
 
 def test_given_bad_design_parameters_then_each_is_refused_with_a_reason_and_the_gain_stays(rig, tmp_path):
+    """Given a designer, when an unknown shape, discretization or feedback, or an out-of-range q_scale or n_segments is
+    set, then each is refused with a reason and the gain stays."""
     node = designer(rig, tmp_path)
     before = late_gains(rig)
     for name, value, why in (("shape", "random", "shape must be one of ['uniform', 'ihr', 'gradient']"),
@@ -131,11 +140,14 @@ def test_given_bad_design_parameters_then_each_is_refused_with_a_reason_and_the_
 
 
 def test_given_a_config_file_that_cannot_be_read_then_no_designer_starts_and_the_error_names_it(rig, tmp_path):
+    """Given a config_file that does not exist, then the designer does not start, and the error names the file."""
     with pytest.raises(Exception, match="missing.yaml"):
         designer(rig, tmp_path, config_file=str(tmp_path / "missing.yaml"))
 
 
 def test_given_an_invalid_design_file_to_load_then_the_designer_publishes_nothing(rig, tmp_path):
+    """Given load_design of a malformed record, then no gain is published (shown after discovery, over a window) and
+    the status is an error naming the field."""
     bad = tmp_path / "bad.json"
     bad.write_text('{"format": "flexarm_ros/design/1", "gain_si": [1.0, "x"]}')
     node = designer(rig, tmp_path, load_design=str(bad))

@@ -20,6 +20,8 @@ def _console_scripts():
 
 
 def test_given_the_launch_file_then_it_parses_and_names_the_four_executables_and_an_existing_params_file():
+    """Given rig.launch.py, then it names the four executables, the params file, and the arguments design, namespace
+    and clock with their defaults."""
     tree = ast.parse((ROOT / "launch" / "rig.launch.py").read_text())
     strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
     names = {"designer", "controller", "plant", "tip_tracker"}
@@ -47,6 +49,8 @@ def test_given_the_launch_file_then_it_parses_and_names_the_four_executables_and
 
 
 def test_given_the_rig_params_file_then_it_lists_every_node_parameter_at_its_default(tmp_path, monkeypatch):
+    """Given config/rig_params.yaml, then it lists every parameter of every node at its default, and its keys reach the
+    nodes in any namespace."""
     import yaml
 
     from flexarm_ros.nodes.designer import Designer

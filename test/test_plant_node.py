@@ -56,11 +56,15 @@ def test_given_a_lockstep_plant_when_probes_of_the_contract_qos_or_another_join_
 
 
 def test_given_a_wall_clock_plant_then_motor_voltage_takes_the_contract_qos_only(rig):
+    """Given a wall-clock plant, then a reliable volatile motor/voltage writer connects and a best-effort one is
+    refused."""
     rig.add(Plant(context=rig.context))
     assert_qos(rig, Float64, "motor/voltage", "subscription", COMMAND, [with_qos(COMMAND, reliability=BEST_EFFORT)])
 
 
 def test_given_the_plant_in_a_namespace_by___ns_then_its_topics_are_under_it_and_its_status_is_flexarm_plant():
+    """Given `-r __ns:=/rig`, then the plant's topics are under /rig (/clock and /diagnostics stay global) and its
+    status is flexarm/plant."""
     with running_rig(args=["--ros-args", "-r", "__ns:=/rig"]) as rig:
         diagnostics = rig.diagnostics()
         plant = lockstep_plant(rig, paused=True)
@@ -161,6 +165,9 @@ def test_given_a_design_file_then_the_plant_emulates_the_beam_of_its_widths(rig,
 
 
 def test_given_a_stalled_controller_in_lockstep_then_the_plant_waits_then_times_out_and_says_so(rig):
+    """Given a lockstep plant whose controller stops answering, then simulated time holds for lockstep_timeout_s, then
+    goes on, counted and reported on /diagnostics, the input falls to 0 V after command_timeout_s, and the
+    controller is waited for again once it answers."""
     # Given: a lockstep plant whose controller answers, then stops answering
     plant = lockstep_plant(rig, lockstep_timeout_s=0.5)
     truth = rig.listen(JointState, "plant/ground_truth", DEEP_SENSOR)
@@ -188,6 +195,8 @@ def test_given_a_stalled_controller_in_lockstep_then_the_plant_waits_then_times_
 
 
 def test_given_a_command_during_a_step_then_the_plant_holds_the_previous_voltage_over_it(rig):
+    """Given a wall-clock plant at rest, when 2 V arrives during a step, then that step integrates the 0 V held from
+    its start and the 2 V drives the next (never over time before it arrived)."""
     # Given: a plant at rest, stepped by hand (not spun), its clock started
     plant = Plant(context=rig.context, parameter_overrides=[Parameter("command_timeout_s", value=10.0)])
     try:
@@ -206,6 +215,8 @@ def test_given_a_command_during_a_step_then_the_plant_holds_the_previous_voltage
 
 
 def test_given_a_non_finite_command_then_the_plant_commands_zero_volts_and_counts_it(rig):
+    """Given a plant driven at 5 V, when NaN and inf commands arrive, then the input is a fresh 0 V (not the previous 5
+    V), counted."""
     # Given: a plant driven at 5 V
     plant = Plant(context=rig.context)
     try:
@@ -252,6 +263,8 @@ def test_given_a_stall_longer_than_max_step_s_on_the_wall_clock_then_the_step_is
 
 
 def test_given_a_frozen_encoder_fault_then_the_plant_repeats_the_last_value_with_fresh_stamps(rig):
+    """Given encoder_frozen and 5 V, then the arm turns while every encoder sample carries the first reading (0.3 rad
+    in counts), with fresh stamps."""
     plant = lockstep_plant(rig, paused=True, initial_angle_rad=0.3, encoder_frozen=True)
     encoder = rig.listen(JointState, "hub/joint_states", DEEP_SENSOR)
     truth = rig.listen(JointState, "plant/ground_truth", DEEP_SENSOR)

@@ -65,6 +65,8 @@ class TrackerBench:
 
 
 def test_given_a_tracker_when_probes_of_the_contract_qos_or_another_join_then_only_the_contract_ones_connect(rig):
+    """QoS of every tracker topic, typed out from docs/interface.md: matching probes connect, a reliable reader of
+    tip/deflection and a transient-local reader of frame_done are refused."""
     rig.add(TipTracker(context=rig.context))
     assert_qos(rig, PointStamped, "tip/deflection", "publisher", SENSOR, [with_qos(SENSOR, reliability=RELIABLE)])
     assert_qos(rig, Header, "tip_tracker/frame_done", "publisher", FRAME_DONE,
@@ -75,6 +77,7 @@ def test_given_a_tracker_when_probes_of_the_contract_qos_or_another_join_then_on
 
 
 def test_given_the_tracker_in_a_namespace_by___ns_then_its_topics_are_under_it_and_its_status_is_flexarm_tip_tracker():
+    """Given `-r __ns:=/rig`, then the tracker's topics are under /rig and its status is flexarm/tip_tracker."""
     with running_rig(args=["--ros-args", "-r", "__ns:=/rig"]) as rig:
         rig.diagnostics()
         node = rig.add(TipTracker(context=rig.context))
@@ -90,6 +93,8 @@ def test_given_the_tracker_in_a_namespace_by___ns_then_its_topics_are_under_it_a
 
 
 def test_given_rendered_frames_then_the_tracker_publishes_the_deflection_and_nothing_for_bad_images(rig):
+    """Given a rendered frame of the marker at w, then the deflection (frame hub, the image's stamp, point.x = L); for
+    bad frames nothing (a later good frame's deflection comes first), each answered on frame_done with why."""
     # Given: a tracker with the default marker_distance_m 0: derived from the config, the beam length
     bench = TrackerBench(rig)
     assert bench.node.get_parameter("marker_distance_m").value == 0.0
