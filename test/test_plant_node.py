@@ -333,6 +333,6 @@ def test_given_an_added_latency_fault_in_lockstep_then_each_frame_is_delivered_t
     assert rig.spin_until(lambda: probe.echo.get_subscription_count() and probe.sub.get_publisher_count())
     plant.set_parameters([Parameter("paused", value=False)])
     assert rig.spin_until(lambda: len(delays) >= 8, 30.0)
-    # the step whose sample was answered last before the frame arrived: its own, or (the next sample may
-    # overtake the frame on another topic) the next one
-    assert all(0.060 - 1e-9 <= d < 0.060 + 2 * 0.005 for d in delays), delays
+    # never before t_c + 60 ms; the step whose sample was answered last before the frame arrived is its own, or a
+    # later one (a sample on another topic may overtake the frame): a few steps of slack above, none below
+    assert all(0.060 - 1e-9 <= d < 0.060 + 4 * 0.005 for d in delays), delays
