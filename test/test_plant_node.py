@@ -215,24 +215,21 @@ def test_given_a_command_during_a_step_then_the_plant_holds_the_previous_voltage
 
 
 def test_given_a_non_finite_command_then_the_plant_commands_zero_volts_and_counts_it(rig):
-    """Given a plant driven at 5 V, when NaN and inf commands arrive, then the input is a fresh 0 V (not the previous 5
-    V), counted."""
-    # Given: a plant driven at 5 V
-    plant = Plant(context=rig.context)
-    try:
-        plant._on_voltage(Float64(data=5.0))
-        first_ns = plant._command_ns
-        assert plant._input_v(plant.get_clock().now().nanoseconds) == 5.0
-        # When: NaN, then inf, arrive
-        for bad in (math.nan, math.inf):
-            plant._on_voltage(Float64(data=bad))
-        # Then: a fresh command of 0 V (not the previous 5 V, not "no command"), counted in the diagnostics
-        assert plant._command_ns >= first_ns and plant._voltage == 0.0
-        assert plant._input_v(plant.get_clock().now().nanoseconds) == 0.0
-        values = _values(plant._diagnostics.publish())
-        assert (values["nonfinite_commands"], values["commanded"]) == ("2", "True")
-    finally:
-        plant.destroy_node()
+    """Given a wall-clock plant driven at 5 V (on motor/voltage), when NaN, then inf, arrive, then the voltage held
+    over the following steps (ground truth effort[0]) is 0 V, a fresh command (not 'no command'), counted."""
+    plant = rig.add(Plant(context=rig.context, parameter_overrides=[Parameter("command_timeout_s", value=10.0)]))
+    truth = rig.listen(JointState, "plant/ground_truth", DEEP_SENSOR)
+    volts = rig.probe.create_publisher(Float64, "motor/voltage", COMMAND)
+    assert rig.spin_until(lambda: volts.get_subscription_count())
+    volts.publish(Float64(data=5.0))
+    assert rig.spin_until(lambda: truth and truth[-1][1].effort[0] == 5.0)
+    for bad in (math.nan, math.inf):
+        n = len(truth)
+        volts.publish(Float64(data=bad))
+        assert rig.spin_until(lambda: len(truth) > n and truth[-1][1].effort[0] == 0.0)
+    assert rig.spin_until(lambda: plant._nonfinite_commands == 2)
+    values = _values(plant._diagnostics.publish())
+    assert (values["nonfinite_commands"], values["commanded"], values["voltage_v"]) == ("2", "True", "0")
 
 
 def test_given_a_stall_longer_than_max_step_s_on_the_wall_clock_then_the_step_is_cut_and_counted(rig):
