@@ -332,12 +332,16 @@ class ControllerBench:
         msg = msg_or_values if isinstance(msg_or_values, Float64MultiArray) else gain_message(msg_or_values)
         node, rejected = self.node, self.node._rejected_gains
         try:
-            wanted = tuple(common.gain_from_msg(msg).tolist())
+            wanted = common.compensator_from_msg(msg).packed()
         except gain_check.GainError:
             wanted = None
+
+        def taken():
+            return (wanted is not None and node._compensator is not None
+                    and node._compensator.packed().shape == wanted.shape
+                    and bool(np.all(node._compensator.packed() == wanted)))
         self.gain.publish(msg)
-        assert self.rig.spin_until(
-            lambda: node._rejected_gains > rejected or (wanted is not None and node._gain == wanted), 5.0)
+        assert self.rig.spin_until(lambda: node._rejected_gains > rejected or taken(), 5.0)
 
     def send_setpoint(self, rad):
         """Publish a setpoint; wait until the controller has taken it or ignored it."""

@@ -7,6 +7,7 @@ Expectations come from the control law, the docs and physics; the timing rules a
 import math
 import time
 
+import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
@@ -17,9 +18,10 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from flexarm_ros import codesign, design_record, gain_check
 from flexarm_ros.nodes.controller import Controller
-from node_harness import (BEST_EFFORT, COMMAND, DEEP_RELIABLE, ECHO, LATCHED, MODEL, RIG, SENSOR, TRANSIENT_LOCAL,
+from node_harness import (BEST_EFFORT, COMMAND, DEEP_RELIABLE, DEEP_SENSOR, ECHO, LATCHED, MODEL, RELIABLE, RIG,
+                          SENSOR, TRANSIENT_LOCAL,
                           VOLATILE, ControllerBench, assert_qos, continuous_abscissa, gain_message, lockstep_plant,
-                          names_in_graph, only_zeros, running_rig, sampled_radius, stamp_ns, with_qos)
+                          names_in_graph, only_zeros, running_rig, sampled_radius, stamp_ns, time_msg, with_qos)
 
 GOOD_GAIN = [2.0, -4.0]  # V/rad, V/m: stabilising (checked below by an independent computation)
 OTHER_GAIN = [1.0, -4.0]
@@ -598,3 +600,80 @@ def test_given_a_running_loop_then_diagnostics_on_the_topic_report_rate_latency_
         "running", "", "2", "-4")
     assert 0 < float(values["latency_median_ms"]) <= float(values["latency_p95_ms"])
     assert float(values["control_rate_hz"]) > 0 and values["rejected_gains"] == "0"
+
+
+# --------------------------------------------------------------------------- a compensator on controller/gain
+
+# z+ = 0.9 z + 0.1 (theta - r),  u = -(0.5 z + 2.0 (theta - r)): a lag beside a hub gain, no tip feedback
+LAG = [[0.9, 0.1, 0.0], [0.5, 2.0, 0.0]]
+
+
+def lag_message(packed=LAG, stride=None):
+    from flexarm_ros.control_law import Compensator
+    from flexarm_ros.nodes import common
+
+    msg = common.compensator_to_msg(Compensator.from_packed(packed))
+    if stride is not None:
+        msg.layout.dim[0].stride = stride
+    return msg
+
+
+def test_given_an_order_1_compensator_when_samples_arrive_then_the_voltages_follow_its_difference_equation(rig):
+    """Given a lag compensator on controller/gain (checked stabilising independently), when encoder samples come,
+    then each voltage is -(C z + D e) with z stepped once per sample by hand, and a repeated sample (a lockstep
+    plant's resend: same stamp, same reading) is answered with the same voltage without stepping z again."""
+    from flexarm_ros.control_law import Compensator
+
+    loop = gain_check.SampledLoop(MODEL.physical, 200.0, 0.05)
+    assert loop.compensator_radius(Compensator.from_packed(LAG)) < loop.bound  # the premise, by gain_check's rule
+    bench = ControllerBench(rig, sim_time=True)
+    bench.send_gain(lag_message())
+    assert bench.node._compensator.order == 1
+    z, volts = 0.0, []
+    expected = []
+    for theta in (0.1, 0.2, 0.3):
+        expected.append(-(0.5 * z + 2.0 * theta))
+        z = 0.9 * z + 0.1 * theta
+    first = bench.step(0.1, dt_s=0.005)
+    volts.append(first[-1])
+    stamp = bench.last_stamp_ns
+    repeat = JointState(name=["hub"], position=[0.1])
+    repeat.header.stamp = time_msg(stamp)
+    bench.encoder.publish(repeat)
+    assert rig.spin_until(lambda: len(bench.echoes_of(stamp)) >= 2, 5.0), "the repeated sample was not answered"
+    assert bench.echoes_of(stamp)[1].effort[0] == pytest.approx(expected[0], abs=1e-12)
+    volts += [bench.step(theta, dt_s=0.005)[-1] for theta in (0.2, 0.3)]
+    assert volts == pytest.approx(expected, abs=1e-12)
+
+
+def test_given_a_compensator_running_when_the_encoder_goes_stale_and_returns_then_it_restarts_from_the_sample(rig):
+    """Given the lag compensator after samples that wound its state up, when the encoder goes stale (0 V) and a
+    fresh sample comes, then the first command is -D e alone: no state from before the outage reaches the motor."""
+    bench = ControllerBench(rig, sim_time=True, encoder_timeout_s=0.05, watchdog_rate_hz=100.0)
+    bench.send_gain(lag_message())
+    for _ in range(20):
+        bench.step(0.3, dt_s=0.005)
+    wound = bench.node._law._x[0]
+    assert wound > 0.1  # the state holds a memory of the error
+    bench.set_clock(bench.t_ns + 200_000_000)  # 0.2 s without samples: stale
+    assert rig.spin_until(lambda: bench.node._decision.safe, 5.0)
+    bench.t_ns += 200_000_000
+    after = bench.step(0.3, dt_s=0.005)
+    assert after[-1] == pytest.approx(-2.0 * 0.3, abs=1e-12)  # and not -(0.5 * wound + 0.6)
+
+
+@pytest.mark.parametrize("bad, why", [
+    (dict(stride=5), "strides must be (6, 3)"),
+    (dict(packed=[[1.5, 0.0, 0.0], [0.0, 2.0, 0.0]]), "order-1 compensator does not stabilise"),
+])
+def test_given_a_good_compensator_when_an_inconsistent_one_arrives_then_it_is_rejected_and_the_good_one_kept(
+        rig, capfd, bad, why):
+    """Given the lag compensator in force, when a compensator with a wrong stride or a diverging state arrives, then
+    it is rejected with a log line naming why and the lag compensator stays."""
+    bench = ControllerBench(rig, sim_time=True)
+    bench.send_gain(lag_message())
+    capfd.readouterr()
+    bench.send_gain(lag_message(**bad))
+    log = [line for line in capfd.readouterr().err.splitlines() if "rejected gain" in line]
+    assert len(log) == 1 and why in log[0] and "order-1 compensator, D [2, 0]" in log[0], log
+    assert np.array_equal(bench.node._compensator.packed(), np.array(LAG))

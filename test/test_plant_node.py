@@ -20,8 +20,8 @@ from std_msgs.msg import Float64, Float64MultiArray, Header
 from flexarm_ros import arm_model, vision
 from flexarm_ros.nodes.plant import Plant
 from node_harness import (BEST_EFFORT, CLOCK, COMMAND, DEEP_SENSOR, ECHO, FRAME_DONE, LATCHED, MODEL, RELIABLE, RIG,
-                          SENSOR, SERIES, TRANSIENT_LOCAL, ControllerProbe, assert_qos, exact_response, lockstep_plant, names_in_graph,
-                          running_rig, seconds, with_qos)
+                          SENSOR, SERIES, TRANSIENT_LOCAL, ControllerProbe, assert_qos, exact_response, lockstep_plant,
+                          names_in_graph, running_rig, seconds, with_qos)
 
 COUNT_RAD = 2 * math.pi / RIG.encoder.counts_per_rev  # one encoder count
 

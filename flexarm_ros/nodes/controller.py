@@ -317,8 +317,12 @@ class Controller(LifecycleNode):
 
     def _reject_gain(self, reason: str):
         self._rejected_gains += 1
-        kept = "none" if self._compensator is None else _describe(self._compensator)
-        self.get_logger().error(f"rejected gain: {reason}; keeping the last good gain: {kept}")
+        kept = "none"
+        if self._compensator is not None:
+            kept = f"[{self._gain[0]:.6g}, {self._gain[1]:.6g}]"
+            if self._compensator.order:
+                kept = f"(order-{self._compensator.order} compensator, D {kept})"
+        self.get_logger().error(f"rejected gain: {reason}; keeping the last good gain {kept}")
         self._diagnostics.publish()
 
     # ------------------------------------------------------------------ output
