@@ -140,7 +140,7 @@ def main():
     start = time.perf_counter()
     inner_loop(ARGS.repeat)
     outer_loop(ARGS.ihr_evaluations)
-    print(f"\ntotal {time.perf_counter() - start:.1f} s")
+    print(f"\ntotal {time.perf_counter() - start:.1f} s; load average {os.getloadavg()[0]:.1f} at the end")
 
 
 if __name__ == "__main__":

@@ -11,12 +11,17 @@ Targets, in turn and alone on the CPU, in one run:
 * ``controller``: the real node process (``flexarm_ros.nodes.controller``, or the colcon
   install's executable with --install-dir);
 * ``echo``: a bare rclpy node (this file with --echo) that subscribes JointState and
-  publishes Float64 on motor/voltage immediately, spun the way the nodes are: the floor.
+  publishes Float64 on motor/voltage immediately, spun the way the nodes are: the floor;
+* ``controller-events``: the same controller code spun with rclpy.experimental.EventsExecutor
+  instead of the SingleThreadedExecutor it spins on the wall clock (``python -c`` that replaces
+  ``flexarm_ros.nodes.common._executor_for``, then the node's ``main()``; the package is unchanged):
+  what the executor costs in latency, side by side with the other two (docs/benchmarks.md, Executors).
 
 Reported per target and rate: median, p95, p99 and max latency, achieved rate and the
 jitter of command inter-arrival (std, p99). Targets: the controller adds < 0.1 ms to the
 echo's median and holds >= 95 % of 500 Hz.
-Not a test: it measures. Usage: bench/bench_latency.py [--seconds 8] [--rates 200 500] [--markdown]
+Not a test: it measures, and prints the load average it ran under.
+Usage: bench/bench_latency.py [--seconds 8] [--rates 200 500] [--targets echo controller controller-events]
 """
 
 from __future__ import annotations
@@ -153,9 +158,15 @@ class Probe:
 
 
 def analyse(sent: np.ndarray, received, first: int, scale: float, rate_hz: float, seconds: float) -> dict:
-    """Match each command to the latest sample with its code sent before it; latency and arrival statistics."""
+    """Match each command to the latest sample with its code sent before it; latency and arrival statistics.
+
+    Only a sample's first command counts: later ones with the same code (the controller also commands on each
+    tip deflection, 100 Hz here, with the latest sample's theta) are not answers to it. Until this was so, a
+    controller was credited with 132-151 % of the samples answered.
+    """
     codes = np.arange(sent.size) % CODES
     lat_ms, arrivals = [], []
+    answered = set()  # a sample is answered once: the controller also commands when a tip deflection arrives
     for t_ns, data in received:
         if data == 0.0:
             continue  # a safe-state 0 V, not an answer to a sample
@@ -163,8 +174,9 @@ def analyse(sent: np.ndarray, received, first: int, scale: float, rate_hz: float
         if not 0 <= code < CODES:
             continue
         candidates = np.flatnonzero((codes == code) & (sent <= t_ns) & (sent > 0))
-        if candidates.size == 0 or candidates[-1] < first:
+        if candidates.size == 0 or candidates[-1] < first or candidates[-1] in answered:
             continue
+        answered.add(candidates[-1])
         lat_ms.append((t_ns - sent[candidates[-1]]) * 1e-6)
         arrivals.append(t_ns)
     expected = sent.size - first
@@ -184,9 +196,23 @@ def analyse(sent: np.ndarray, received, first: int, scale: float, rate_hz: float
     }
 
 
+EVENTS_CONTROLLER = """\
+import sys
+import flexarm_ros.nodes.common as common
+from rclpy.experimental import EventsExecutor
+common._executor_for = lambda node, context: EventsExecutor(context=context)
+print("bench_latency: this controller spins EventsExecutor", file=sys.stderr)
+from flexarm_ros.nodes import controller
+sys.exit(controller.main())
+"""
+TARGETS = ("echo", "controller", "controller-events")
+
+
 def target_command(target: str, install_dir, config: str, controller_command: str | None = None) -> list[str]:
     if target == "echo":
         return [sys.executable, str(Path(__file__).resolve()), "--echo"]
+    if target == "controller-events":  # the package as the environment has it (the install's, if given)
+        return [sys.executable, "-c", EVENTS_CONTROLLER, "--ros-args", "-p", f"config_file:={config}"]
     if controller_command:
         return shlex.split(controller_command)
     return rig.node_command("controller", install_dir, {"config_file": config})
@@ -251,6 +277,12 @@ def verdict(rows) -> list[str]:
                        f"{100 * c['rate_fraction']:.1f} % of the rate"
                        + (f" (target >= 95 % at 500 Hz: {'met' if c['rate_fraction'] >= 0.95 else 'NOT met'})"
                           if rate == 500 else ""))
+        ev = by.get((rate, "controller-events"), {})
+        if ev.get("answered") and e.get("answered") and c.get("answered"):
+            out.append(f"{rate:g} Hz: the controller on EventsExecutor adds "
+                       f"{(ev['median_ms'] - e['median_ms']) * 1e3:+.0f} us to the echo's median "
+                       f"({(ev['median_ms'] - c['median_ms']) * 1e3:+.0f} us against the controller on "
+                       f"SingleThreadedExecutor); holds {100 * ev['rate_fraction']:.1f} % of the rate")
     return out
 
 
@@ -259,6 +291,7 @@ def main(argv=None) -> int:
     p.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--seconds", type=float, default=8.0, help="measured seconds per target and rate")
     p.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0])
+    p.add_argument("--targets", nargs="+", choices=TARGETS, default=list(TARGETS))
     p.add_argument("--install-dir", default=rig.default_install_dir(),
                    help="colcon install dir whose controller executable to run (default $FLEXARM_INSTALL_DIR)")
     p.add_argument("--config", default="rig")
@@ -289,20 +322,21 @@ def main(argv=None) -> int:
     try:
         probe.publish_gain(gain)
         for rate in args.rates:
-            for target in ("echo", "controller"):
+            for target in args.targets:
                 child = rig.start_process(f"{target}_{rate:g}hz", target_command(target, args.install_dir, args.config,
                                                                          args.controller_command),
                                           env, Path(args.out) / "logs")
                 children.append(child)
                 try:
                     wait_answering(probe, child)
-                    result = probe.run(rate, args.seconds, scale=gain[0] if target == "controller" else 1.0)
+                    result = probe.run(rate, args.seconds, scale=gain[0] if target.startswith("controller") else 1.0)
                 finally:
                     shm.track()
                     rig.stop_processes([child])
                 rows.append((rate, target, result))
-                print(f"  {rate:g} Hz {target:10s}: median {result.get('median_ms', math.nan):.3f} ms, "
-                      f"{result.get('answered')}/{result.get('expected')} answered", flush=True)
+                print(f"  {rate:g} Hz {target:17s}: median {result.get('median_ms', math.nan):.3f} ms, "
+                      f"{result.get('answered')}/{result.get('expected')} answered; "
+                      f"load average {os.getloadavg()[0]:.2f}", flush=True)
     finally:
         probe.close()
         cleanup = shm.cleanup()
@@ -311,6 +345,7 @@ def main(argv=None) -> int:
     elapsed = time.monotonic() - started
     print(text)
     print("\n".join(notes))
+    print(f"load average {', '.join(f'{v:.2f}' for v in os.getloadavg())} at the end")
     print(f"ROS domain {domain} (localhost discovery); {elapsed:.0f} s; shm files left by the run: "
           f"{len(cleanup['left_by_run'])}, removed {len(cleanup['removed'])}, "
           f"zombies remaining {cleanup['remaining']}, "

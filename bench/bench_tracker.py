@@ -15,6 +15,7 @@ Not a test: it asserts nothing, it measures. Usage: bench/bench_tracker.py [--fr
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import shlex
 import sys
@@ -85,7 +86,9 @@ def main(argv=None) -> int:
     print("command:", " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]))
     print(
         f"python {platform.python_version()}, numpy {np.__version__}, cv2 {cv2.__version__} "
-        f"(threads {cv2.getNumThreads()}), {platform.machine()}"
+        f"(threads {cv2.getNumThreads()}), {platform.machine()}, {os.cpu_count()} CPUs, load average "
+        f"{', '.join(f'{v:.2f}' for v in os.getloadavg())} at the start, "
+        f"{time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}"
     )
     print(
         f"camera {camera.width_px}x{camera.height_px}, f = {camera.focal_length_px:g} px, d = {distance:.3f} m, "
@@ -111,7 +114,8 @@ def main(argv=None) -> int:
             f"{r['rms_px'] * r['mm_per_px']:7.4f} {r['max_px'] * r['mm_per_px']:7.4f} | {r['missed']}"
         )
     print(f"\n(noise {rig.camera.noise_std:g} is the rig default; errors are of the warm result; "
-          f"{time.perf_counter() - started:.1f} s)")
+          f"{time.perf_counter() - started:.1f} s; load average "
+          f"{', '.join(f'{v:.2f}' for v in os.getloadavg())} at the end)")
     return 0
 
 
