@@ -33,12 +33,15 @@ test: colcon
 test-fast: venv
 	$(BIN)/python -m pytest -q -m "not e2e" test
 
+# Every benchmark in bench/, one after another (docs/benchmarks.md); each prints the load average it ran under.
+# The rig's benchmarks run the colcon install's executables; bench_executor_lockstep runs the source tree's.
+BENCHMARKS := $(sort $(wildcard bench/bench_*.py))
+
 bench: colcon
-	$(BIN)/python bench/bench_design.py
-	$(BIN)/python bench/bench_tracker.py
-	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_latency.py
-	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_lockstep.py
-	FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python bench/bench_node_restart.py
+	@set -e; for b in $(BENCHMARKS); do \
+		echo "== $$b ($$(date -u '+%Y-%m-%d %H:%M:%S UTC'), load average $$(cut -d' ' -f1-3 /proc/loadavg))"; \
+		FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python $$b; \
+	done
 
 # Mutation testing (docs/mutation.md) of safety.py, gain_check.py, lockstep.py and the functions of design.py
 # that make J trustworthy; config in setup.cfg [mutmut] (rclpy-free tests only, no ROS process).
