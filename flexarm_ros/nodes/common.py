@@ -186,9 +186,12 @@ def single_threaded_blas() -> int:
     """Make every loaded OpenBLAS single-threaded (numpy and scipy each bundle one); how many were set.
 
     The nodes' matrices are tiny (tens of states), where BLAS threads buy nothing, and on
-    a loaded two-core machine waking them costs milliseconds per call: a 27-state expm
-    took 10-20 ms instead of 35 us, starving the 500 Hz emulator. Linux only (reads
-    /proc/self/maps); elsewhere a no-op. Affects the whole process.
+    a loaded two-core machine waking them can cost milliseconds per call, far more than the
+    2 ms period of a 500 Hz emulator: the plant's 27 x 27 ZOH expm took a median 12.8 and
+    20.0 ms with OpenBLAS's 2 threads against 0.21 ms with one, in 2 of 4 runs of
+    bench/bench_blas_threads.py at load average 8-9 (2026-12-15; in the other two runs
+    0.17-0.19 ms against 0.14-0.18 ms). Linux only (reads /proc/self/maps); elsewhere a
+    no-op. Affects the whole process.
     """
     import ctypes
 
@@ -218,11 +221,19 @@ def single_threaded_blas() -> int:
 def _executor_for(node, context):
     """EventsExecutor in simulated time, SingleThreadedExecutor on the wall clock.
 
-    In lockstep every physics step costs each node a wakeup, and SingleThreadedExecutor's wait-set rebuild
-    (~0.3-1 ms of Python per wakeup for a node with services) made 12 s of simulated time take 14 s. On the
-    wall clock the EventsExecutor's timers ran late here (200 Hz -> 169 Hz, gaps to 116 ms;
-    bench/bench_executor_timers.py), and there the plant's physics and the controller's watchdog are timers;
-    in lockstep the physics is driven by the answers and the watchdog by /clock.
+    In lockstep every physics step costs each node a wakeup, and SingleThreadedExecutor rebuilds its wait set
+    at every wakeup. Measured on 2026-12-15 on this 2-core machine at load average 7.6-12 (docs/benchmarks.md,
+    Executors): bench/bench_executor_wakeup.py, CPU per encoder sample, SingleThreadedExecutor 1.2 ms (bare
+    node) and 1.9 ms (the controller, a lifecycle node with services) against 0.33 and 0.65 ms with
+    EventsExecutor; bench/bench_executor_lockstep.py, the 12 s lockstep step in 46.0 s of wall time with every
+    node on SingleThreadedExecutor against 13.1 s on EventsExecutor (medians of 2 runs each).
+    On the wall clock the plant's physics and the controller's watchdog are timers (in lockstep the physics
+    is driven by the answers and the watchdog by /clock). SingleThreadedExecutor is kept there because
+    EventsExecutor's timers were once seen to run late; bench/bench_executor_timers.py has not shown that
+    since: within the scatter of two runs on 2026-12-13 (load < 1.2), and on 2026-12-15 at load 7.6-8.4
+    EventsExecutor held more ticks (197.8 against 176.0 Hz of 200 Hz, 454.2 against 334.7 Hz of 500 Hz,
+    medians of 2 rounds), though one of its rounds had the larger longest gap (61.6 against 14.8 ms at
+    200 Hz). So no current measurement backs the wall-clock choice; it stands until one decides it.
     """
     simulated = node.get_parameter("use_sim_time").value or (
         node.has_parameter("lockstep") and node.get_parameter("lockstep").value)
