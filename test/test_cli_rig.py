@@ -239,6 +239,11 @@ def offline_loops(uniform_design_file):
     return config, np.asarray(record["gain_si"]), loop(200.0), loop(config.camera.rate_hz)
 
 
+class _Metrics(dict):
+    def as_dict(self):
+        return dict(self)
+
+
 def test_given_the_rig_when_the_wall_clock_tolerance_is_derived_then_it_is_the_documented_sum(offline_loops):
     """With the camera-rate loop equal to the 200 Hz loop the sample-and-hold term vanishes, and what is left
     is the stated remainder: one encoder count, the origin uncertainty 2 / rate + latency, a 2 % floor."""
@@ -252,11 +257,14 @@ def test_given_the_rig_when_the_wall_clock_tolerance_is_derived_then_it_is_the_d
     assert tol["overshoot_percent"] == pytest.approx(100 * q / 0.5 + 0.5, rel=1e-12)
     assert tol["final_error_rad"] == pytest.approx(q + 0.02 * abs(o["final_error_rad"]), rel=1e-12)
     assert tol["settling_time_s"] > 2 * same["origin_uncertainty_s"] + 0.02 * o["settling_time_s"]
-    # the camera's sample-and-hold effect is added twice, metric by metric
-    cam = rig.agreement_tolerance(config, gain, off, off_cam, 0.5, 200.0, 0.001, traj)["tolerance"]
-    oc = off_cam.as_dict()
-    for k in rig.METRIC_KEYS:
-        assert cam[k] - tol[k] == pytest.approx(2 * abs(o[k] - oc[k]), rel=1e-9, abs=1e-15), k
+    # the camera's sample-and-hold effect is added twice, metric by metric: the real camera-rate loop, and one
+    # that differs from the 200 Hz loop in every metric (the rig's overshoot is 0 at both rates)
+    shifted = _Metrics({k: v + 0.01 * (i + 1) for i, (k, v) in enumerate(o.items())})
+    for other in (off_cam, shifted):
+        cam = rig.agreement_tolerance(config, gain, off, other, 0.5, 200.0, 0.001, traj)["tolerance"]
+        oc = other.as_dict()
+        for k in rig.METRIC_KEYS:
+            assert cam[k] - tol[k] == pytest.approx(2 * abs(o[k] - oc[k]), rel=1e-9, abs=1e-15), k
 
 
 def test_given_more_latency_when_the_tolerance_is_derived_then_only_the_times_widen_by_twice_the_latency(
