@@ -188,10 +188,10 @@ def single_threaded_blas() -> int:
     The nodes' matrices are tiny (tens of states), where BLAS threads buy nothing, and on
     a loaded two-core machine waking them can cost milliseconds per call, far more than the
     2 ms period of a 500 Hz emulator: the plant's 27 x 27 ZOH expm took a median 12.8 and
-    20.0 ms with OpenBLAS's 2 threads against 0.21 ms with one, in 2 of 4 runs of
-    bench/bench_blas_threads.py at load average 8-9 (2026-12-15; in the other two runs
-    0.17-0.19 ms against 0.14-0.18 ms). Linux only (reads /proc/self/maps); elsewhere a
-    no-op. Affects the whole process.
+    20.0 ms with OpenBLAS's 2 threads against 0.21 ms with one, in 2 of 5 runs of
+    bench/bench_blas_threads.py at load average 8-9 (2026-12-15; in the other three runs
+    0.12-0.19 ms against 0.12-0.18 ms; docs/benchmarks.md, BLAS threads). Linux only (reads
+    /proc/self/maps); elsewhere a no-op. Affects the whole process.
     """
     import ctypes
 
@@ -222,18 +222,20 @@ def _executor_for(node, context):
     """EventsExecutor in simulated time, SingleThreadedExecutor on the wall clock.
 
     In lockstep every physics step costs each node a wakeup, and SingleThreadedExecutor rebuilds its wait set
-    at every wakeup. Measured on 2026-12-15 on this 2-core machine at load average 7.6-12 (docs/benchmarks.md,
-    Executors): bench/bench_executor_wakeup.py, CPU per encoder sample, SingleThreadedExecutor 1.2 ms (bare
-    node) and 1.9 ms (the controller, a lifecycle node with services) against 0.33 and 0.65 ms with
-    EventsExecutor; bench/bench_executor_lockstep.py, the 12 s lockstep step in 46.0 s of wall time with every
-    node on SingleThreadedExecutor against 13.1 s on EventsExecutor (medians of 2 runs each).
+    at every wakeup. Measured in two sessions on 2026-12-15 on this 2-core machine at load average 7.6-12
+    (docs/benchmarks.md, Executors): bench/bench_executor_wakeup.py, CPU per encoder sample,
+    SingleThreadedExecutor 0.74-1.2 ms (bare node) and 1.4-1.9 ms (the controller, a lifecycle node with
+    services) against 0.22-0.33 and 0.38-0.65 ms with EventsExecutor; bench/bench_executor_lockstep.py, the
+    12 s lockstep step in 33.4-46.0 s of wall time with every node on SingleThreadedExecutor against
+    13.1-13.5 s on EventsExecutor (medians of 2 runs each per session).
     On the wall clock the plant's physics and the controller's watchdog are timers (in lockstep the physics
     is driven by the answers and the watchdog by /clock). SingleThreadedExecutor is kept there because
     EventsExecutor's timers were once seen to run late; bench/bench_executor_timers.py has not shown that
-    since: within the scatter of two runs on 2026-12-13 (load < 1.2), and on 2026-12-15 at load 7.6-8.4
-    EventsExecutor held more ticks (197.8 against 176.0 Hz of 200 Hz, 454.2 against 334.7 Hz of 500 Hz,
-    medians of 2 rounds), though one of its rounds had the larger longest gap (61.6 against 14.8 ms at
-    200 Hz). So no current measurement backs the wall-clock choice; it stands until one decides it.
+    since: within the scatter of two runs on 2026-12-13 (load < 1.2), and in two runs on 2026-12-15 at load
+    6.1-8.4 EventsExecutor held more ticks (197.7-197.8 against 176.0-177.7 Hz of 200 Hz, 454.2-470.0 against
+    334.7-368.0 Hz of 500 Hz, medians of 2 rounds each), though in 5 of 8 comparisons it had the longer
+    longest gap (up to 61.6 against 14.8 ms at 200 Hz). So no current measurement backs the wall-clock
+    choice; it stands until one decides it.
     """
     simulated = node.get_parameter("use_sim_time").value or (
         node.has_parameter("lockstep") and node.get_parameter("lockstep").value)

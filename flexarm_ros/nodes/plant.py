@@ -68,8 +68,9 @@ class Plant(Node):
         self._paused = common.declare(self, "paused", False, "lockstep only: hold simulated time (e.g. until "
                                       "every node is up)")
         # The description's "~0.3 ms" per wakeup: bench/bench_executor_wakeup.py, CPU per sample on EventsExecutor
-        # (what nodes in simulated time spin), measured 0.33 ms for a bare node and 0.65 ms for the controller
-        # at load average 7.6-8.9 (2026-12-15; docs/benchmarks.md, Executors); 1.2-1.9 ms on SingleThreadedExecutor.
+        # (what nodes in simulated time spin), measured 0.22-0.33 ms for a bare node and 0.38-0.65 ms for the
+        # controller at load average 7.6-9.0 (2026-12-15, two sessions; docs/benchmarks.md, Executors);
+        # 0.74-1.9 ms on SingleThreadedExecutor.
         clock_rate_hz = common.declare(self, "clock_rate_hz", 50.0, "lockstep only: /clock is published every "
                                        "physics step that falls on this rate, Hz (every wakeup costs each node "
                                        "~0.3 ms of CPU; samples carry their own stamps)", read_only=True,
