@@ -2,9 +2,10 @@
 
 The parser and the mapping to the rig's settings are checked without starting the rig (the runner's
 ``Rig``/``run`` replaced by spies); one short lockstep ``flexarm rig`` run (e2e, ~15 s) checks that the
-options reach the nodes and the summary. ``agreement_tolerance`` and ``compare`` are checked as the
-summary uses them: a row agrees iff |emulated - offline| <= its tolerance, and the wall-clock bound is the
-sum the docstring of ``agreement_tolerance`` states.
+options reach the nodes and the summary. ``agreement.compare`` and ``agreement.agreement_tolerance`` are checked as the
+summary uses them (test_agreement.py checks the rest): a row agrees iff |emulated - offline| <= its tolerance,
+the lockstep summary's verdict is compare() of its own rows, and the wall-clock bound's camera term is twice
+the sample-and-hold difference of every metric.
 """
 
 from __future__ import annotations
@@ -12,14 +13,13 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import math
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from flexarm_ros import arm_model, cli, design_record, reproduction, rig, simulation
+from flexarm_ros import agreement, arm_model, cli, design_record, reproduction, rig, simulation
 from flexarm_ros.parameters import preset
 from flexarm_ros.rig import runner
 
@@ -201,28 +201,18 @@ def test_given_the_demo_when_run_then_it_prints_the_readme_headline_and_steps_th
 # --------------------------------------------------------------------------- agreement_tolerance and compare
 
 def test_given_a_row_when_compared_then_it_agrees_exactly_when_the_difference_is_within_its_tolerance():
-    keys = rig.METRIC_KEYS
+    keys = agreement.METRIC_KEYS
     offline = {k: 1.0 for k in keys}
     tolerance = {k: 0.25 for k in keys}
-    within = rig.compare({k: 1.25 for k in keys}, offline, tolerance)
-    beyond = rig.compare({k: 1.2500001 for k in keys}, offline, tolerance)
-    below = rig.compare({k: 0.7499999 for k in keys}, offline, tolerance)
+    within = agreement.compare({k: 1.25 for k in keys}, offline, tolerance)
+    beyond = agreement.compare({k: 1.2500001 for k in keys}, offline, tolerance)
+    below = agreement.compare({k: 0.7499999 for k in keys}, offline, tolerance)
     assert list(within) == list(keys)
     assert all(r["agrees"] for r in within.values())
     assert not any(r["agrees"] for r in beyond.values()) and not any(r["agrees"] for r in below.values())
     assert within["rise_time_s"] == {"emulated": 1.25, "offline": 1.0, "difference": 0.25, "tolerance": 0.25,
                                      "agrees": True}
     assert below["rise_time_s"]["difference"] < 0  # emulated - offline, signed
-
-
-def test_given_a_metric_not_reached_when_compared_then_it_agrees_only_if_neither_loop_reached_it():
-    keys = rig.METRIC_KEYS
-    tolerance = {k: 1.0 for k in keys}
-    neither = rig.compare({k: math.nan for k in keys}, {k: math.nan for k in keys}, tolerance)
-    one = rig.compare({k: math.nan for k in keys}, {k: 1.0 for k in keys}, tolerance)
-    other = rig.compare({k: 1.0 for k in keys}, {k: math.nan for k in keys}, tolerance)
-    assert all(r["agrees"] for r in neither.values())
-    assert not any(r["agrees"] for r in one.values()) and not any(r["agrees"] for r in other.values())
 
 
 @pytest.fixture(scope="module")
@@ -234,7 +224,7 @@ def offline_loops(uniform_design_file):
 
     def loop(rate_hz):
         traj = simulation.simulate_step(model, record["gain_si"], 0.5, 12.0, rate_hz, config.motor.max_voltage_v)
-        return traj, simulation.step_metrics(traj.t, traj.theta, traj.tip, traj.voltage, 0.5)
+        return traj, simulation.step_metrics(traj, 0.5)
 
     return config, np.asarray(record["gain_si"]), loop(200.0), loop(config.camera.rate_hz)
 
@@ -244,37 +234,20 @@ class _Metrics(dict):
         return dict(self)
 
 
-def test_given_the_rig_when_the_wall_clock_tolerance_is_derived_then_it_is_the_documented_sum(offline_loops):
-    """With the camera-rate loop equal to the 200 Hz loop the sample-and-hold term vanishes, and what is left
-    is the stated remainder: one encoder count, the origin uncertainty 2 / rate + latency, a 2 % floor."""
+def test_given_a_camera_rate_effect_when_the_tolerance_is_derived_then_each_metric_gets_twice_the_difference(
+        offline_loops):
+    """The sample-and-hold term is 2 |offline - offline at the camera rate|, metric by metric (test_agreement.py
+    checks the other terms): for the real camera-rate loop, and for one that differs in every metric (the rig's
+    overshoot is 0 at both rates, so a wrong factor there would go unseen)."""
     config, gain, (traj, off), (_, off_cam) = offline_loops
-    q = 2 * math.pi / config.encoder.counts_per_rev
-    same = rig.agreement_tolerance(config, gain, off, off, 0.5, 200.0, 0.001, traj)
-    assert same["encoder_quantum_rad"] == q
-    assert same["origin_uncertainty_s"] == pytest.approx(2 / 200.0 + 0.001, rel=1e-15)
     o = off.as_dict()
-    tol = same["tolerance"]
-    assert tol["overshoot_percent"] == pytest.approx(100 * q / 0.5 + 0.5, rel=1e-12)
-    assert tol["final_error_rad"] == pytest.approx(q + 0.02 * abs(o["final_error_rad"]), rel=1e-12)
-    assert tol["settling_time_s"] > 2 * same["origin_uncertainty_s"] + 0.02 * o["settling_time_s"]
-    # the camera's sample-and-hold effect is added twice, metric by metric: the real camera-rate loop, and one
-    # that differs from the 200 Hz loop in every metric (the rig's overshoot is 0 at both rates)
+    without = agreement.agreement_tolerance(config, gain, off, off, 0.5, 200.0, 0.001, traj)["tolerance"]
     shifted = _Metrics({k: v + 0.01 * (i + 1) for i, (k, v) in enumerate(o.items())})
     for other in (off_cam, shifted):
-        cam = rig.agreement_tolerance(config, gain, off, other, 0.5, 200.0, 0.001, traj)["tolerance"]
+        with_camera = agreement.agreement_tolerance(config, gain, off, other, 0.5, 200.0, 0.001, traj)["tolerance"]
         oc = other.as_dict()
-        for k in rig.METRIC_KEYS:
-            assert cam[k] - tol[k] == pytest.approx(2 * abs(o[k] - oc[k]), rel=1e-9, abs=1e-15), k
-
-
-def test_given_more_latency_when_the_tolerance_is_derived_then_only_the_times_widen_by_twice_the_latency(
-        offline_loops):
-    config, gain, (traj, off), (_, off_cam) = offline_loops
-    base = rig.agreement_tolerance(config, gain, off, off_cam, 0.5, 200.0, 0.0, traj)["tolerance"]
-    late = rig.agreement_tolerance(config, gain, off, off_cam, 0.5, 200.0, 0.010, traj)["tolerance"]
-    for k in rig.METRIC_KEYS:
-        widened = 0.020 if k in ("rise_time_s", "settling_time_s") else 0.0
-        assert late[k] - base[k] == pytest.approx(widened, abs=1e-12), k
+        for k in agreement.METRIC_KEYS:
+            assert with_camera[k] - without[k] == pytest.approx(2 * abs(o[k] - oc[k]), rel=1e-9, abs=1e-15), k
 
 
 # --------------------------------------------------------------------------- one real run
