@@ -362,8 +362,9 @@ def append_section(path: Path, command: str, text: str, notes, args, elapsed: fl
     """Write this benchmark's section of ``path``, replacing only an earlier one of the same heading."""
     body = (f"{SECTION}\n\n`{command}` ({time.strftime('%Y-%m-%d')}; {versions()}; {elapsed:.0f} s)\n\n"
             f"Cross-process sensor-to-command latency: the probe times each JointState sample from publication "
-            f"to the motor/voltage that answers it, for the controller process and for a bare rclpy echo node "
-            f"(the floor: one DDS hop each way plus rclpy's spin), {args.seconds:g} s per target and rate, "
+            f"to the motor/voltage that answers it, for the controller process, for a bare rclpy echo node "
+            f"(the floor: one DDS hop each way plus rclpy's spin) and for the controller spun with "
+            f"EventsExecutor (controller-events), {args.seconds:g} s per target and rate, "
             f"targets run one at a time. Jitter = command inter-arrival: std, and p99 of |gap - period|.\n\n"
             f"{text}\n\n" + "\n".join(f"- {n}" for n in notes) + "\n")
     old = path.read_text() if path.exists() else ""
