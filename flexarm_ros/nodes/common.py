@@ -262,19 +262,19 @@ def _executor_for(node, context):
     """EventsExecutor in simulated time, SingleThreadedExecutor on the wall clock.
 
     In lockstep every physics step costs each node a wakeup, and SingleThreadedExecutor rebuilds its wait set
-    at every wakeup. Measured in two sessions on 2026-12-15 on this 2-core machine at load average 7.6-12
+    at every wakeup. Measured in three sessions on 2026-12-15 on this 2-core machine at load average 3.6-12
     (docs/benchmarks.md, Executors): bench/bench_executor_wakeup.py, CPU per encoder sample,
     SingleThreadedExecutor 0.74-1.2 ms (bare node) and 1.4-1.9 ms (the controller, a lifecycle node with
     services) against 0.22-0.33 and 0.38-0.65 ms with EventsExecutor; bench/bench_executor_lockstep.py, the
-    12 s lockstep step in 33.4-46.0 s of wall time with every node on SingleThreadedExecutor against
-    13.1-13.5 s on EventsExecutor (medians of 2 runs each per session).
+    12 s lockstep step in 25.1-46.0 s of wall time with every node on SingleThreadedExecutor against
+    8.6-13.5 s on EventsExecutor (medians of 2 runs each per session).
     On the wall clock the plant's physics and the controller's watchdog are timers (in lockstep the physics
     is driven by the answers and the watchdog by /clock). SingleThreadedExecutor is kept there because
     EventsExecutor's timers were once seen to run late; bench/bench_executor_timers.py has not shown that
-    since: within the scatter of two runs on 2026-12-13 (load < 1.2), and in two runs on 2026-12-15 at load
-    6.1-8.4 EventsExecutor held more ticks (197.7-197.8 against 176.0-177.7 Hz of 200 Hz, 454.2-470.0 against
-    334.7-368.0 Hz of 500 Hz, medians of 2 rounds each), though in 5 of 8 comparisons it had the longer
-    longest gap (up to 61.6 against 14.8 ms at 200 Hz). So no current measurement backs the wall-clock
+    since: within the scatter of two runs on 2026-12-13 (load < 1.2), and in three runs on 2026-12-15 at
+    load 6.1-8.4 EventsExecutor held more ticks (197.7-200.0 against 176.0-190.8 Hz of 200 Hz, 454.2-470.0
+    against 330.5-368.0 Hz of 500 Hz, medians of 2 rounds each); the longest single gap was its in 5 of 12
+    comparisons (up to 61.6 against 14.8 ms at 200 Hz). So no current measurement backs the wall-clock
     choice; it stands until one decides it.
     """
     simulated = node.get_parameter("use_sim_time").value or (
