@@ -11,7 +11,10 @@ the gradient follows from the adjoint (Lagrange multiplier) S of eq (39),
     dJ/dK = R K C S C^T - B^T P S C^T,
 
 and eq (40) is its stationarity condition. ``output_feedback_lqr`` is a plain
-function usable on any system, like ``control.lqr``.
+function usable on any system, like ``control.lqr``: it takes a ``Problem``
+(``Problem.of(A, B, C, Q, R, X)``, checked once by the caller) and runs one
+descent loop whose step, the method, is an object chosen once
+(``MoerderCaliseStep``: eq 40's fixed point, the paper's ILO; ``BFGSStep``).
 
 Both Lyapunov equations share one real Schur form of Ac (Bartels-Stewart:
 one ``schur``, two triangular Sylvester solves). Each cost is checked twice:
@@ -31,7 +34,6 @@ import scipy.linalg as sla
 import scipy.optimize as sopt
 from scipy.linalg import lapack
 
-METHODS = ("moerder-calise", "bfgs")
 STALLED_GTOL = 1e-5  # eq (40) residual accepted when J is flat to rounding along the search direction
 AGREEMENT_RTOL = 1e-5  # two routes to one J must agree this well; FE at n = 24 (||A|| ~ 1e10) differs by ~1e-6
 BACKWARD_TOL = 1e-10  # backward error of a Lyapunov solution (rounding: ~1e-16)
@@ -64,6 +66,8 @@ class Evaluation:
 
 @dataclass(frozen=True)
 class OutputFeedbackResult:
+    """What ``output_feedback_lqr`` returns: the gain, its J (eq 37) and the run's record."""
+
     K: np.ndarray
     J: float
     P: np.ndarray
@@ -87,6 +91,28 @@ class Problem:
 
     @classmethod
     def of(cls, A, B, C, Q, R, X) -> "Problem":
+        """The checked problem: q' = A q + B u, y = C q, u = -K y, J = 1/2 tr(P X).
+
+        Parameters
+        ----------
+        A, B, C : array_like
+            Plant (n, n), input (n, m) and output (p, n) matrices (eqs 28-30).
+        Q, R : array_like
+            State (n, n) and input (m, m) weights of eq (31); symmetric, R positive definite.
+        X : array_like
+            E[q(0) q(0)^T], (n, n) and symmetric (eq 37).
+
+        Returns
+        -------
+        Problem
+            The six as float arrays (scalars promoted to 1x1).
+
+        Raises
+        ------
+        ValueError
+            A matrix of the wrong shape, with non-finite entries, an asymmetric weight or an R that is not
+            positive definite (the message names the matrix).
+        """
         A, B, C, Q, R, X = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, Q, R, X))
         n = A.shape[0]
         shapes = {"A": (A, (n, n)), "B": (B, (n, B.shape[1])), "C": (C, (C.shape[0], n)), "Q": (Q, (n, n)),
@@ -104,6 +130,7 @@ class Problem:
         return cls(A, B, C, Q, R, X)
 
     def gain_shape(self) -> tuple[int, int]:
+        """(inputs, outputs): the shape of K."""
         return self.B.shape[1], self.C.shape[0]
 
     @property
@@ -140,13 +167,36 @@ def _lyapunov_solve(t: np.ndarray, u: np.ndarray, rhs: np.ndarray, adjoint: bool
 
 
 def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluation:
-    """J(K) and dJ/dK, or UnstableGain / NumericalError.
+    """J(K) and dJ/dK (eqs 37-39), every number checked.
 
-    Checks: the backward errors of P and S, e.g. ||Ac^T P + P Ac + Qbar|| / (2 ||Ac|| ||P|| + ||Qbar||), must be
-    below ``BACKWARD_TOL`` (rounding gives ~1e-16; normalised by ||Qbar|| alone the residual of an
-    exact-to-rounding P grows like ||Ac|| ||P|| and refused every FD model beyond n ~ 14), and
-    tr(P X) and tr(S Qbar), the same J by two routes, must agree to ``check_tol`` relative: this is
-    the check that sees an ill-conditioned (nearly undamped) closed loop.
+    Checks, each with its own NumericalError: the backward error of P (eq 38) and, separately, of S (eq 39),
+    e.g. ||Ac^T P + P Ac + Qbar|| / (2 ||Ac|| ||P|| + ||Qbar||), must be below ``BACKWARD_TOL`` (rounding
+    gives ~1e-16; normalised by ||Qbar|| alone the residual of an exact-to-rounding P grows like ||Ac|| ||P||
+    and refused every FD model beyond n ~ 14); and tr(P X) and tr(S Qbar), the same J by two routes, must
+    agree to ``check_tol`` relative: this is the check that sees a P that is backward stable but inaccurate
+    (an ill-conditioned Lyapunov operator). trsyl's own near-singular flag refuses a closed loop whose poles
+    nearly mirror each other across the imaginary axis.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    K : array_like
+        The gain, reshaped to ``problem.gain_shape()``.
+    check_tol : float
+        Relative tolerance of tr(P X) against tr(S Qbar).
+
+    Returns
+    -------
+    Evaluation
+        K, J = 1/2 tr(P X), dJ/dK = R K C S C^T - B^T P S C^T, P, S, the spectral abscissa and Ac's Schur form.
+
+    Raises
+    ------
+    UnstableGain
+        Ac = A - B K C (eq 32) has a pole not left of ``-problem.stability_margin``.
+    NumericalError
+        A non-finite gain, a J that is not finite and positive, or a failed check (the message names which).
     """
     K = np.asarray(K, dtype=float).reshape(problem.gain_shape())
     if not np.all(np.isfinite(K)):
@@ -161,15 +211,20 @@ def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluati
     j_s = 0.5 * float(np.sum(S * qbar))  # the same cost from the adjoint
     norm_ac = np.linalg.norm(ac)
     pac, acs = P @ ac, ac @ S
-    backward = max(  # of P (eq 38) and of S (eq 39), which feeds every gradient
-        np.linalg.norm(pac.T + pac + qbar) / max(2 * norm_ac * np.linalg.norm(P) + np.linalg.norm(qbar), 1e-300),
-        np.linalg.norm(acs + acs.T + X) / max(2 * norm_ac * np.linalg.norm(S) + np.linalg.norm(X), 1e-300))
+    # backward errors of P (eq 38) and of S (eq 39, which feeds every gradient)
+    backward_p = np.linalg.norm(pac.T + pac + qbar) / max(2 * norm_ac * np.linalg.norm(P) + np.linalg.norm(qbar),
+                                                          1e-300)
+    backward_s = np.linalg.norm(acs + acs.T + X) / max(2 * norm_ac * np.linalg.norm(S) + np.linalg.norm(X), 1e-300)
     if not (np.isfinite(j_p) and j_p > 0):
         raise NumericalError(f"J = {j_p!r} is not a finite positive number")
-    if abs(j_p - j_s) > check_tol * abs(j_p) or not backward < BACKWARD_TOL:
+    if not backward_p < BACKWARD_TOL:
+        raise NumericalError(f"P (eq 38) not trustworthy: backward error {backward_p:.2g}, not below {BACKWARD_TOL:g}")
+    if not backward_s < BACKWARD_TOL:
+        raise NumericalError(f"S (eq 39) not trustworthy: backward error {backward_s:.2g}, not below {BACKWARD_TOL:g}")
+    if abs(j_p - j_s) > check_tol * abs(j_p):
         raise NumericalError(
-            f"Lyapunov solution not trustworthy: tr(PX)/2 = {j_p:.6g} vs tr(S Qbar)/2 = {j_s:.6g}, "
-            f"backward error {backward:.2g} (closed loop too close to undamped?)"
+            f"two routes to J disagree: tr(PX)/2 = {j_p:.6g} vs tr(S Qbar)/2 = {j_s:.6g} "
+            "(closed loop too close to undamped?)"
         )
     ps_ct = P @ S @ C.T
     gradient = R @ K @ (C @ S @ C.T) - B.T @ ps_ct
@@ -178,6 +233,21 @@ def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluati
 
 def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
     """d2J/dK2 at ``ev`` as a (K.size, K.size) matrix over K.reshape(-1), exact.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    ev : Evaluation
+        ``evaluate`` at the gain (its Schur form is reused when present).
+
+    Returns
+    -------
+    numpy.ndarray
+        The symmetric Hessian, (K.size, K.size).
+
+    Notes
+    -----
 
     Differentiating dJ/dK = R K C S C^T - B^T P S C^T along a gain direction E:
     dAc = -B E C, and dP, dS solve the Lyapunov equations of eqs (38)-(39)
@@ -218,6 +288,24 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
     * J from an independent Lyapunov solve (scipy's solve_continuous_lyapunov,
       its own Schur form) must agree with the Schur-pair J to ``rtol``: the
       tr(PX) = tr(S Qbar) check cannot see errors of the shared Schur form.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    ev : Evaluation
+        The final design's ``evaluate``.
+    rtol : float
+        Relative tolerance of the independent J.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    NumericalError
+        A pole within its rounding uncertainty of the axis, or an independent J that disagrees.
     """
     A, B, C = problem.A, problem.B, problem.C
     ac = A - B @ ev.K @ C
@@ -245,11 +333,39 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
 
 
 def stationarity_residual(problem: Problem, ev: Evaluation) -> float:
+    """The eq (40) residual ||dJ/dK|| / ||B^T P S C^T||.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    ev : Evaluation
+        ``evaluate`` at the gain.
+
+    Returns
+    -------
+    float
+        Zero at a stationary gain; relative to the size of the term eq (40) balances.
+    """
     target = problem.B.T @ ev.P @ ev.S @ problem.C.T
     return float(np.linalg.norm(ev.gradient) / max(np.linalg.norm(target), 1e-300))
 
 
 def spectral_abscissa(problem: Problem, K) -> float:
+    """The largest real part of the eigenvalues of Ac = A - B K C (eq 32).
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    K : array_like
+        The gain, reshaped to ``problem.gain_shape()``.
+
+    Returns
+    -------
+    float
+        Negative iff the closed loop is asymptotically stable.
+    """
     K = np.asarray(K, dtype=float).reshape(problem.gain_shape())
     return float(np.max(np.linalg.eigvals(problem.A - problem.B @ K @ problem.C).real))
 
@@ -302,7 +418,27 @@ def _stabilizing_evaluation(problem: Problem, K0=None, max_evaluations: int | No
 
 
 def stabilizing_gain(problem: Problem, K0=None) -> np.ndarray:
-    """A gain with A - B K C asymptotically stable, with margin, and a trustworthy cost (K0 if it is one)."""
+    """A gain with A - B K C asymptotically stable, with margin, and a trustworthy cost (K0 if it is one).
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    K0 : array_like, optional
+        Where the spectral-abscissa search starts (zero if omitted); returned as is if it already qualifies.
+
+    Returns
+    -------
+    numpy.ndarray
+        The gain, shape ``problem.gain_shape()``.
+
+    Raises
+    ------
+    DesignError
+        The search's budget is spent without a stabilising gain with a trustworthy cost.
+    ValueError
+        K0 has non-finite entries.
+    """
     return _stabilizing_evaluation(problem, K0).K
 
 
@@ -335,79 +471,173 @@ def _exact_inverse_hessian(problem: Problem, ev: Evaluation):
     return (inverse if np.all(np.isfinite(inverse)) else None), ev.K.size
 
 
-def output_feedback_lqr(A, B, C, Q, R, X, K0=None, method: str = "moerder-calise",
+@dataclass(frozen=True)
+class Step:
+    """One iteration's proposal: the search direction and the first step length to try along it."""
+
+    direction: np.ndarray
+    length: float = 1.0
+    final: bool = False  # take this step if its one try is accepted, then stop
+    evaluations: int = 0  # Lyapunov pairs spent choosing it (the exact Hessian's columns)
+
+
+class MoerderCaliseStep:
+    """The paper's ILO: towards Kbar = R^-1 B^T P S C^T (C S C^T)^-1 (eq 40), gamma carried over.
+
+    Each iteration starts from twice the last accepted gamma (at most 1), so the
+    halvings of a hard stretch are not repeated every iteration.
+    """
+
+    name = "moerder-calise"
+
+    def __init__(self, problem: Problem, rtol: float):  # rtol: the steps' common signature; unused here
+        self.problem = problem
+        self.gamma = 1.0
+
+    def step(self, ev: Evaluation) -> Step:
+        """Towards Kbar (eq 40) from ``ev``'s K, first tried with the carried-over gamma."""
+        p = self.problem
+        kbar = np.linalg.solve(p.R, p.B.T @ ev.P @ ev.S @ p.C.T)
+        kbar = np.linalg.solve((p.C @ ev.S @ p.C.T).T, kbar.T).T  # eq (40)
+        return Step(kbar - ev.K, self.gamma)
+
+    def refused(self) -> bool:
+        """No step along the direction lowered J: nothing else to try (False)."""
+        return False
+
+    def accepted(self, ev: Evaluation, trial: Evaluation, length: float) -> None:
+        """The next iteration starts from twice the accepted gamma, at most 1."""
+        self.gamma = min(1.0, 2.0 * length)
+
+
+class BFGSStep:
+    """Quasi-Newton on dJ/dK (eq 40 is dJ/dK = 0), the first inverse Hessian the exact one where that is
+    positive definite; a refused step restarts once from a fresh first inverse Hessian."""
+
+    name = "bfgs"
+
+    def __init__(self, problem: Problem, rtol: float):
+        self.problem = problem
+        self.rtol = rtol
+        self.inverse_hessian = None
+        self.restarted = False
+
+    def step(self, ev: Evaluation) -> Step:
+        """The quasi-Newton direction at ``ev``, step 1; ``final`` when the Newton decrement is below rtol J."""
+        exact, spent = _exact_inverse_hessian(self.problem, ev)
+        if exact is not None:
+            self.inverse_hessian = exact
+        elif self.inverse_hessian is None:
+            self.inverse_hessian = (np.eye(ev.K.size) / max(np.linalg.norm(ev.gradient), 1e-300)
+                                    * max(1.0, np.linalg.norm(ev.K)))
+        direction = -(self.inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
+        # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
+        # (quadratic convergence puts K at the rounding of J) unless J's rounding refuses it.
+        final = exact is not None and -0.5 * float(np.sum(ev.gradient * direction)) < self.rtol * ev.J
+        return Step(direction, 1.0, final, spent)
+
+    def refused(self) -> bool:
+        """No step along the direction lowered J: restart from a fresh first inverse Hessian, once (True)."""
+        if self.restarted:
+            return False
+        self.inverse_hessian, self.restarted = None, True
+        return True
+
+    def accepted(self, ev: Evaluation, trial: Evaluation, length: float) -> None:
+        """The BFGS update of the inverse Hessian from the step ev -> trial (skipped unless s^T y > 0)."""
+        self.restarted = False
+        s = (trial.K - ev.K).reshape(-1)
+        yv = (trial.gradient - ev.gradient).reshape(-1)
+        sy = float(s @ yv)
+        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
+            rho = 1.0 / sy
+            eye = np.eye(s.size)
+            self.inverse_hessian = ((eye - rho * np.outer(s, yv)) @ self.inverse_hessian
+                                    @ (eye - rho * np.outer(yv, s)) + rho * np.outer(s, s))
+
+
+STEPS = {step.name: step for step in (MoerderCaliseStep, BFGSStep)}
+METHODS = tuple(STEPS)
+
+
+def output_feedback_lqr(problem: Problem, *matrices, K0=None, method: str = "moerder-calise",
                         rtol: float = 1e-10, gtol: float = 1e-7, max_iterations: int = 500) -> OutputFeedbackResult:
     """Optimal static output feedback u = -K y for J = 1/2 tr(P X) (eqs 30-40).
 
-    method "moerder-calise": the paper's ILO, the update K + gamma (Kbar - K) with
-    Kbar = R^-1 B^T P S C^T (C S C^T)^-1 (eq 40), gamma halved until the loop
-    stays stable and J decreases (Armijo); each iteration starts from twice the
-    last accepted gamma (at most 1), so the halvings are not repeated every
-    iteration. "bfgs": quasi-Newton on dJ/dK with the same safeguarded line
-    search, its first inverse Hessian the exact one (``cost_hessian``) where
-    that is positive definite, so a warm start converges in a few steps.
-    Stops when the eq (40) residual is below ``gtol`` or J improves by less than
-    ``rtol`` relatively (the paper's criterion). ``evaluations`` counts cost
-    evaluations plus one per Hessian column (each a Lyapunov pair).
-    The final gain goes through ``verify``; an outer loop therefore never
-    sees, let alone optimises towards, a J that fails it.
+    One loop for both methods: the method's step object proposes a direction
+    and a first step length, ``_accept`` backtracks (halving) until the loop
+    stays stable, the cost checks of ``evaluate`` pass and J decreases
+    (Armijo). "moerder-calise" (``MoerderCaliseStep``) is the paper's ILO,
+    K + gamma (Kbar - K) with Kbar from eq (40); "bfgs" (``BFGSStep``) is
+    quasi-Newton with the exact first inverse Hessian (``cost_hessian``), so a
+    warm start converges in a few steps. The final gain goes through
+    ``verify``; an outer loop therefore never sees, let alone optimises
+    towards, a J that fails it.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights, ``Problem.of(A, B, C, Q, R, X)``. The six
+        matrices may be passed instead (``output_feedback_lqr(A, B, C, Q, R, X)``),
+        for callers that have no Problem.
+    K0 : array_like, optional
+        Initial gain, shape (inputs, outputs). If it does not stabilise (or its
+        cost fails the checks) a spectral-abscissa search starts from it; from
+        zero when omitted.
+    method : {"moerder-calise", "bfgs"}
+        The step (``METHODS``).
+    rtol : float
+        Stop when J improves by less than this, relatively (the paper's criterion).
+    gtol : float
+        Stop when the eq (40) residual ``stationarity_residual`` is below this.
+    max_iterations : int
+        Iterations before giving up (``converged`` is then False).
+
+    Returns
+    -------
+    OutputFeedbackResult
+        The gain K, J, P (eq 38), S (eq 39), the iterations and whether the run
+        converged, the eq (40) residual, ``evaluations`` (cost evaluations plus
+        one per Hessian column, each a Lyapunov pair), the method and the
+        closed loop's spectral abscissa.
+
+    Raises
+    ------
+    ValueError
+        An unknown method, or matrices of the wrong shape (``Problem.of``).
+    DesignError
+        No stabilising gain found; ``NumericalError`` when the final J fails ``verify``.
     """
-    if method not in METHODS:
+    if method not in STEPS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    problem = Problem.of(A, B, C, Q, R, X)
+    if matrices:
+        problem = Problem.of(problem, *matrices)
+    if not isinstance(problem, Problem):
+        raise TypeError(f"expected a Problem (or the six matrices A, B, C, Q, R, X), got {type(problem).__name__}")
+    stepper = STEPS[method](problem, rtol)
     ev = _stabilizing_evaluation(problem, K0)
     evaluations = 1
-    inverse_hessian = None
-    restarted = False
     converged = False
     iterations = 0
-    gamma = 1.0
-    final = False
     for iterations in range(1, max_iterations + 1):
         if stationarity_residual(problem, ev) < gtol:
             converged = True
             break
-        if method == "moerder-calise":
-            kbar = np.linalg.solve(problem.R, problem.B.T @ ev.P @ ev.S @ problem.C.T)
-            kbar = np.linalg.solve((problem.C @ ev.S @ problem.C.T).T, kbar.T).T  # eq (40)
-            direction = kbar - ev.K
-        else:
-            exact, spent = _exact_inverse_hessian(problem, ev)
-            evaluations += spent
-            if exact is not None:
-                inverse_hessian = exact
-            elif inverse_hessian is None:
-                inverse_hessian = (np.eye(ev.K.size) / max(np.linalg.norm(ev.gradient), 1e-300)
-                                   * max(1.0, np.linalg.norm(ev.K)))
-            direction = -(inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
-            # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
-            # (quadratic convergence puts K at the rounding of J) unless J's rounding refuses it.
-            final = exact is not None and -0.5 * float(np.sum(ev.gradient * direction)) < rtol * ev.J
-        trial, tries, step = _accept(problem, ev, direction, step=gamma if method == "moerder-calise" else 1.0,
-                                     max_halvings=1 if final else 40)
-        evaluations += tries
-        if final:
+        step = stepper.step(ev)
+        trial, tries, length = _accept(problem, ev, step.direction, step=step.length,
+                                       max_halvings=1 if step.final else 40)
+        evaluations += step.evaluations + tries
+        if step.final:
             ev = trial if trial is not None else ev
             converged = True
             break
-        if trial is None and method == "bfgs" and not restarted:
-            inverse_hessian, restarted = None, True  # restart from a fresh first inverse Hessian once
-            continue
         if trial is None:
+            if stepper.refused():
+                continue
             # No step lowers J at working precision: a minimum if eq (40) nearly holds.
             converged = stationarity_residual(problem, ev) < STALLED_GTOL
             break
-        restarted = False
-        gamma = min(1.0, 2.0 * step)
-        if method == "bfgs":
-            s = (trial.K - ev.K).reshape(-1)
-            yv = (trial.gradient - ev.gradient).reshape(-1)
-            sy = float(s @ yv)
-            if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
-                rho = 1.0 / sy
-                eye = np.eye(s.size)
-                inverse_hessian = ((eye - rho * np.outer(s, yv)) @ inverse_hessian @ (eye - rho * np.outer(yv, s))
-                                   + rho * np.outer(s, s))
+        stepper.accepted(ev, trial, length)
         improvement = (ev.J - trial.J) / ev.J
         ev = trial
         if improvement < rtol:

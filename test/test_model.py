@@ -27,12 +27,18 @@ def undamped(config):
 @pytest.mark.parametrize("discretization", ["fd", "fe"])
 def test_given_a_constant_voltage_when_the_arm_has_settled_into_rotation_then_hub_speed_is_the_motor_steady_state(
         rig, discretization):
-    """Steady rotation: no beam bending, so tau = 0 and b theta_m' = K_m v / R (eq 24): theta' = r K_m v / (R b)."""
+    """Steady rotation: no beam bending, so the motor's torque balances its own friction. With the rotor at
+    theta_m' = theta' / r (docs/model.md: theta = r theta_m), the current is i = (v - K_b theta_m') / R and
+    K_m i = B_m theta_m', so theta_m' = K_m v / (R B_m + K_m K_b) and theta' = r K_m v / (R B_m + K_m K_b).
+    From the config's raw constants, not from the model's lumped b = B_m + K_b K_m / R."""
     model = arm_model.build(rig, n=8, discretization=discretization)
     ss = model.physical
     volts = 1.0
     m = rig.motor
-    expected = m.gear_ratio * m.torque_constant_n_m_per_a * volts / (m.resistance_ohm * m.viscous_n_m_s_per_rad)
+    r, k_m, k_b, b_m, ohm = (m.gear_ratio, m.torque_constant_n_m_per_a, m.back_emf_v_s_per_rad,
+                             m.friction_n_m_s_per_rad, m.resistance_ohm)
+    expected = r * k_m * volts / (ohm * b_m + k_m * k_b)
+    assert k_m * k_b > 10 * ohm * b_m  # the back-emf dominates the damping: a wrong share of it shows
     ad, bd = simulation.zoh(ss.A, ss.B, 0.01)
     x = np.zeros(ss.A.shape[0])
     for _ in range(6000):  # 60 s: many mechanical time constants
@@ -110,10 +116,15 @@ def test_given_a_malformed_config_when_parsed_then_the_error_names_the_field(edi
 
 
 def test_given_the_paper_constants_when_built_then_the_printed_values_are_used_and_k0_is_the_reflected_inertia():
+    """A config's ``dimensionless:`` block replaces eqs (6)-(8) computed from its physical data (which differ)."""
     paper = preset("paper")
     consts = arm_model.constants(paper)
-    assert (consts.eta, consts.kappa, consts.zeta, consts.mu, consts.c_s) == (0.022, 0.000214, 0.035, 0.4, 1.09)
+    given = paper.dimensionless
+    assert (consts.eta, consts.kappa, consts.zeta, consts.mu, consts.c_s) == (given.eta, given.kappa, given.zeta,
+                                                                              given.mu, given.c_s)
+    computed = arm_model.constants(paper.model_copy(update={"dimensionless": None}))
+    assert computed.c_s != pytest.approx(given.c_s, rel=1e-3) and computed.eta != pytest.approx(given.eta, rel=1e-3)
     m, beam = paper.motor, paper.beam
-    expected_k0 = m.rotor_inertia_kg_m2 / m.gear_ratio**2 * beam.length_m / (beam.bending_rigidity_n_m2 * 1.09**2)
+    expected_k0 = m.rotor_inertia_kg_m2 / m.gear_ratio**2 * beam.length_m / (beam.bending_rigidity_n_m2 * given.c_s**2)
     assert consts.k0 == pytest.approx(expected_k0)
     assert dataclasses.asdict(consts)["k0"] > 900  # the motor dwarfs the arm (eta = 0.022)

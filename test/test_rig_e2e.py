@@ -152,6 +152,37 @@ def test_given_a_lockstep_step_then_it_settles_as_the_ideal_sampled_loop_predict
     assert got["peak_tip_m"] == pytest.approx(offline.peak_tip_m, rel=0.25)
 
 
+@pytest.mark.e2e
+def test_given_a_compensator_and_a_shaper_then_the_lockstep_rig_runs_them_as_the_one_process_loop(design, tmp_path):
+    """The controller node runs an order-1 compensator and a shaped reference exactly as control_law says."""
+    from flexarm_ros import emulated_loop, gain_check
+    from flexarm_ros.control_law import Compensator, Shaper
+
+    _, record = design
+    k_theta, k_w = record["gain_si"]
+    lag = float(np.exp(-1.0 / (RATE_HZ * 0.2)))  # z follows the hub error with a 0.2 s time constant
+    compensator = Compensator.from_packed([[lag, 1.0 - lag, 0.0], [0.5, k_theta, k_w]])
+    shaper = Shaper((0.0, 0.6), (0.5, 0.5))
+    config = preset(CONFIG)
+    model = arm_model.build(config, n=config.design.n_segments, discretization=config.design.discretization,
+                            widths=record["widths"])
+    gain_check.check_compensator(gain_check.SampledLoop(model.physical, RATE_HZ, 0.05), compensator)  # premise
+    path = tmp_path / "compensated.json"
+    design_record.write_json_atomic(path, design_record.with_law(record, compensator, RATE_HZ, shaper))
+    summary = rig.run(CONFIG, step_rad=STEP_RAD, duration_s=4.0, out_dir=tmp_path / "run", install_dir=INSTALL_DIR,
+                      control_rate_hz=RATE_HZ, design_file=path, clock="sim")
+    samples = summary["samples_agreement"]
+    assert samples["steps_missing"] == 0 and samples["same_times"], samples
+    for key, row in samples["samples"].items():
+        assert row["max_abs_difference"] <= 1e-12, (key, row)
+    # and the law did act: the static gain's loop is another trajectory
+    static = emulated_loop.simulate_lockstep(model, config, record["gain_si"], STEP_RAD, 4.0, RATE_HZ)
+    with np.load(summary["files"]["npz"]) as f:
+        voltage = f["ground_truth"][1:, 6]
+    n = min(len(voltage), len(static.voltage))
+    assert np.max(np.abs(voltage[:n] - static.voltage[:n])) > 1e-3
+
+
 @pytest.fixture(scope="module")
 def running_rig(design, tmp_path_factory):
     """The wall-clock rig with the controller started late: 1 s after the designer's gain is latched."""
@@ -161,7 +192,10 @@ def running_rig(design, tmp_path_factory):
                                clock="wall", node_params={"controller": WALL_CLOCK_TIMEOUTS})
     the_rig = rig.Rig(settings, out, start_controller=False)
     with the_rig:
-        time.sleep(1.0)  # the gain was published (and latched) before the controller exists
+        # the designer's gain is latched before the controller exists: the recorder has received it (Rig waits
+        # for it on entering; asked again here, a condition with a deadline, no fixed wait)
+        assert the_rig.wait_for_gain(timeout_s=60) == pytest.approx(design[1]["gain_si"])
+        assert "controller" not in the_rig.children
         the_rig.start("controller")
         the_rig.wait_running(timeout_s=30)
         yield the_rig
@@ -220,9 +254,14 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
     _wait_commands(the_rig,
                    lambda: any(e[4].get("state") == "safe" for e in the_rig.recorder.controller_events_since(t_start)),
                    RECOVERY_S, "the controller to report 'safe'")
-    time.sleep(0.3)  # the outage goes on: only 0 V may come now
+    # the outage goes on: wait (a deadline, not a fixed time) until 0.35 s of commands after the first 0 V are
+    # recorded (the watchdog's 0 V while encoder samples are missing, one 0 V per sample while the tip is);
+    # only 0 V may be among them
+    first_zero = _wait_commands(the_rig, lambda: _first_zero_since(the_rig, t_start), RECOVERY_S, "a 0 V command")
+    _wait_commands(the_rig, lambda: len(_commands_since(the_rig, first_zero + 350_000_000)), RECOVERY_S,
+                   "0.35 s of commands into the outage")
     data = the_rig.recorder.snapshot()
-    first_zero = _first_zero_after(data["volt"], t_start)
+    assert _first_zero_after(data["volt"], t_start) == first_zero
     sensor = data[sensor_rows]
     last_sample_ns = sensor[sensor[:, 0] <= first_zero, 0].max()  # stamps: what the controller judges age by
     assert not np.any(sensor[:, 1] > first_zero + 50_000_000), f"{sensor_rows} samples still arriving in the outage"
@@ -247,6 +286,13 @@ def _outage(the_rig, start, stop, timeout_s, sensor_rows):
                    "'running' after the outage")
     the_rig.recorder.stop_recording()
     return events
+
+
+def _first_zero_since(the_rig, t_ns):
+    """The receipt time of the first 0 V command since ``t_ns``, or None (for waiting on it)."""
+    volt = _commands_since(the_rig, t_ns)
+    zeros = volt[volt[:, 1] == 0.0]
+    return int(zeros[0, 0]) if zeros.size else None
 
 
 def _first_zero_after(volt, t_ns) -> int:
