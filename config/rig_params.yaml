@@ -13,6 +13,8 @@
     seed: 0
     design_file: flexarm_design.json    # relative to the working directory
     load_design: ""                     # '' = compute
+    check_rate_hz: 200.0                # a gain is published only if it stabilises the loop sampled at this rate
+    min_decay_rate_per_s: 0.05          # ... with every mode decaying at least this fast
 
 /**/controller:
   ros__parameters:

@@ -16,6 +16,7 @@ import numpy as np
 from . import arm_model, codesign, design, design_record
 from .discretization import ModelError
 from .parameters import ConfigError, resolve_config
+from .rig.errors import RigError
 
 
 class UsageError(Exception):
@@ -203,6 +204,10 @@ def main(argv=None) -> int:
         return 2
     except (ConfigError, ModelError, design.DesignError, design_record.DesignFileError, ValueError) as err:
         print(f"flexarm: error: {err}", file=sys.stderr)
+        return 1
+    except RigError as err:  # a node's log tail may follow the message: one line, its parts joined
+        print("flexarm: rig error: " + " | ".join(line.strip() for line in str(err).splitlines() if line.strip()),
+              file=sys.stderr)
         return 1
 
 

@@ -350,9 +350,7 @@ def test_given_a_bad_option_or_preset_when_run_then_the_exit_code_and_one_line_n
 @pytest.mark.parametrize(
     "text, words",
     [
-        pytest.param("beam: [1, 2\n", "not valid YAML", marks=pytest.mark.xfail(
-            strict=True, reason="bug (parameters.load_config): the YAML parser's message spans 8 lines, "
-                                "so this error is not one line")),
+        ("beam: [1, 2\n", "not valid YAML"),
         ("- just\n- a list\n", "top level must be a mapping"),
         (None, "beam.colour"),  # an unknown field in a section: named, not ignored
         (None, "design.n_segments"),

@@ -143,8 +143,6 @@ def test_given_no_design_file_when_rig_runs_then_it_designs_the_config_first_int
     assert captured_settings[0][0].design_file == str(tmp_path / "out" / "design.json")
 
 
-@pytest.mark.xfail(strict=True, reason="bug (cli.main): RigError (a node that exits, e.g. `flexarm rig --rate 0`: "
-                                       "the plant refuses physics_rate_hz 0) is not caught: a traceback, not one line")
 def test_given_a_rig_that_fails_when_run_then_exit_1_with_one_line(monkeypatch):
     def failing_run(*args, **kwargs):
         raise rig.RigError("plant exited with 1; end of plant.log:\n[FATAL] ... physics_rate_hz out of range")

@@ -162,10 +162,6 @@ def test_given_an_invalid_design_file_to_load_then_the_designer_publishes_nothin
     assert status.message.startswith("no gain published") and "gain_si must be" in status.message
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: the designer checks a loaded (or designed) gain for finiteness "
-                   "only (designer.redesign) and latches K = [-1, 0]; the controller refuses it (test_controller_node:"
-                   " test_given_a_good_gain_when_a_bad_one_arrives...), so the motor stays safe, but the designer's "
-                   "latched good gain is replaced by one no controller takes")
 def test_given_a_design_record_whose_gain_destabilises_the_arm_when_loaded_then_the_designer_refuses_it(
         rig, tmp_path):
     """A record with K = [-1, 0] V/rad (positive feedback on the hub angle: the sampled loop diverges)."""

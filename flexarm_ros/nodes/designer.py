@@ -16,12 +16,13 @@ import math
 from functools import partial
 from pathlib import Path
 
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .. import codesign, design_record, gain_check
+from .. import arm_model, codesign, design_record, gain_check
 from ..arm_model import DISCRETIZATIONS, parse_outputs
 from . import common
 
@@ -49,6 +50,10 @@ class Designer(Node):
                        "working directory")
         common.declare(self, "load_design", "", "a design record to load and publish instead of computing "
                        "('' = compute)")
+        common.declare(self, "check_rate_hz", 200.0, "a gain is published only if it stabilises the design's "
+                       "beam sampled at this rate, Hz (as the controller checks it)", range=(1.0, 100000.0))
+        common.declare(self, "min_decay_rate_per_s", 0.05, "... with every mode of that sampled loop decaying at "
+                       "least this fast, 1/s", range=(0.0, 1000.0))
         self.add_on_set_parameters_callback(self._check_parameters)
 
         self._pub = self.create_publisher(Float64MultiArray, "controller/gain", common.LATCHED_QOS)
@@ -81,6 +86,7 @@ class Designer(Node):
             "design_file", "load_design")}
         if p["load_design"]:
             record = design_record.load(p["load_design"])
+            self._check_stabilising(record)
             return record["gain_si"], record, f"loaded {p['load_design']}"
         if p["shape"] not in codesign.OPTIMIZERS:
             raise ValueError(f"shape must be one of {list(codesign.OPTIMIZERS)}, got {p['shape']!r}")
@@ -89,6 +95,7 @@ class Designer(Node):
             q_scale=p["q_scale"])
         result = codesign.codesign(config, shape=p["shape"], seed=p["seed"])
         record = design_record.record(config, result, config_source=p["config_file"] or common.RIG_PRESET)
+        self._check_stabilising(record)  # before writing: a refused design touches no file
         path = design_record.write_keeping_previous(p["design_file"], record)
         return record["gain_si"], record, (f"designed ({p['shape']}, n={p['n_segments']}, feedback "
                                            f"{p['feedback']}, J={record['J']:.6g} in {record['seconds']:.2f} s), "
@@ -114,6 +121,18 @@ class Designer(Node):
         message = f"{done}; published {law} K_theta={gain[0]:.6g} V/rad, K_w={gain[1]:.6g} V/m"
         self.get_logger().info(message)
         return True, message
+
+    def _check_stabilising(self, record: dict):
+        """GainError unless the law stabilises the record's beam sampled as the controller samples it: a design
+        that no controller would take must not replace the latched good one."""
+        widths = np.asarray(record["widths"], dtype=float)
+        discretization = (record.get("design") or {}).get("discretization") or self.get_parameter(
+            "discretization").value
+        config = common.load_config(self.get_parameter("config_file").value)
+        model = arm_model.build(config, n=widths.size, discretization=discretization, widths=widths)
+        loop = gain_check.SampledLoop(model.physical, self.get_parameter("check_rate_hz").value,
+                                      self.get_parameter("min_decay_rate_per_s").value)
+        gain_check.check_compensator(loop, design_record.law_of(record)[0])
 
     def _on_redesign(self, request, response):
         response.success, response.message = self.redesign()
