@@ -17,30 +17,26 @@ put in the design plant as a first-order Pade lag on w (``output_delay_s``,
 e^{-s tau} ~ (1 - s tau/2) / (1 + s tau/2)), so the compensator is designed for the
 deflection it will actually see.
 
-The compensator runs at the control rate (``DiscreteCompensator``: the exact ZOH of its
-equations, e held over the step), with anti-windup by back-calculation at the
-voltage limit. ``MultiRateLoop`` judges it where it will run: the ZOH plant at the
-control rate, the encoder every step, the camera's frames at their rate and latency
-(held between frames), as a periodic linear system over the camera's hyperperiod; its
-monodromy's spectral radius says whether, and how fast, the loop decays.
+The compensator runs at the control rate as the controller node runs any law:
+``to_discrete`` gives the exact ZOH of its equations (e held over the step) as a
+``control_law.Compensator``, which ``control_law.ControlLaw`` runs (conditional-integration
+anti-windup at the voltage limit), and ``move_evaluation.simulate_move`` evaluates.
+``gain_check.MultiRateLoop`` judges it where it will run: the ZOH plant at the control
+rate, the encoder every step, the camera's frames at their rate and latency (held between
+frames), as a periodic linear system over the camera's hyperperiod
+(``gain_check.check_compensator``).
 
 SI throughout: the model's physical state space (rad, m, rad/s, m/s; V).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from fractions import Fraction
 
 import numpy as np
 
-from . import design
+from . import control_law, design
 from .arm_model import ArmModel
-from .emulation import CameraSchedule
-from .gain_check import GainError
-from .move_evaluation import output_error
-from .shaping import Reference
 from .simulation import zoh
 
 MAX_ORDER = 4
@@ -206,136 +202,14 @@ def design_compensator(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int
     return Compensator.from_augmented_gain(result.K, order, J=result.J, result=result)
 
 
-class DiscreteCompensator:
-    """The compensator at ``rate_hz``: x_c[k+1] = Phi x_c + Gamma e + Lambda (v_sat - v), v = u_ff + H x_c + D e.
+def to_discrete(compensator: Compensator, rate_hz: float) -> control_law.Compensator:
+    """The law the controller node runs for a continuous design: its exact ZOH at ``rate_hz``, as ``control_law``'s.
 
-    Phi, Gamma: the exact ZOH of x_c' = F x_c + G e with e held over the step. Anti-windup
-    (back-calculation): when the voltage saturates, Lambda = H^T / (H H^T) (1 - exp(-dt / tau))
-    pulls H x_c toward the voltage actually applied with time constant ``tracking_s``.
-    The camera's deflection is held between frames (the newest one is used), compared with the
-    reference of its capture step (``move_evaluation.output_error``).
-    The interface of ``move_evaluation``'s controllers: ``command`` then ``applied`` every step.
+    x_c' = F x_c + G e, u = H x_c + D e with e held over the step gives x_c[k+1] = Phi x_c[k] + Gamma e[k]
+    (``simulation.zoh``); in ``control_law``'s convention u = -(C x + D e): A = Phi, B = Gamma, C = -H,
+    D = -D. Order 0 is the static gain K = -D.
     """
-
-    def __init__(self, model: ArmModel, compensator: Compensator, rate_hz: float, max_voltage_v: float,
-                 tracking_s: float = 0.05, anti_windup: bool = True, camera_latency_steps: int = 0,
-                 name: str | None = None):
-        self.c = compensator
-        self.latency = camera_latency_steps
-        k = compensator.order
-        dt = 1.0 / rate_hz
-        if k:
-            self.Phi, self.Gamma = zoh(compensator.F, compensator.G, dt)
-            hh = (compensator.H @ compensator.H.T).item()
-            self.Lambda = (compensator.H.T[:, 0] / hh * (1 - math.exp(-dt / tracking_s))
-                           if anti_windup and hh > 0 else np.zeros(k))
-        else:
-            self.Phi, self.Gamma, self.Lambda = np.zeros((0, 0)), np.zeros((0, 2)), np.zeros(0)
-        self.vmax = max_voltage_v
-        self.name = name or f"fixed-order k={k}"
-        self.reset()
-
-    def reset(self) -> None:
-        self.x = np.zeros(self.c.order)
-        self._e_w = 0.0
-
-    def command(self, k: int, encoder_rad: float, tip_m: float | None, reference: Reference) -> float:
-        e, u_ff, self._e_w = output_error(k, encoder_rad, tip_m, reference, self._e_w, self.latency)
-        v = float(u_ff + self.c.H[0] @ self.x + self.c.D[0] @ e)
-        self._pending = (e, v)
-        return min(max(v, -self.vmax), self.vmax)
-
-    def applied(self, voltage_v: float) -> None:
-        """The voltage that went out this step (saturated, or 0 V from the safety rules): advance the states."""
-        e, v = self._pending
-        self.x = self.Phi @ self.x + self.Gamma @ e + self.Lambda * (voltage_v - v)
-
-
-class MultiRateLoop:
-    """The compensated loop as it is sampled: periodic over the camera's hyperperiod (module docstring).
-
-    State z = [x; x_c; w_held; w_pending]: the plant, the compensator, the deflection in use
-    and the one captured, not yet delivered. Per control step i: a capture stores C_w x in
-    w_pending, a delivery moves it to w_held (the camera's schedule from
-    ``emulation.CameraSchedule``, latency rounded up to whole steps), then e = [theta, w_held],
-    v = H x_c + D e, x_c <- Phi x_c + Gamma e, x <- Ad x + Bd v. The encoder's quantisation
-    and the saturation are left out (the loop is linear). ``spectral_radius`` is that of the
-    product of the steps' matrices over the hyperperiod; the decay rate per second follows.
-    """
-
-    def __init__(self, model: ArmModel, rate_hz: float, camera_rate_hz: float, latency_s: float,
-                 max_period_steps: int = 1000):
-        ss = model.physical
-        self.Ad, self.Bd = zoh(ss.A, ss.B, 1.0 / rate_hz)
-        self.C = ss.C
-        self.rate_hz = rate_hz
-        ratio = Fraction(rate_hz / camera_rate_hz).limit_denominator(max_period_steps)
-        self.period_steps = ratio.numerator  # steps after which the capture pattern repeats
-        if self.period_steps > max_period_steps:
-            raise ValueError(f"camera and control rates have no common period within {max_period_steps} steps")
-        dt_ns = int(round(1e9 / rate_hz))
-        delay = int(math.ceil(latency_s * rate_hz - 1e-9))
-        schedule = CameraSchedule(camera_rate_hz, 0)
-        captures = [schedule.capture_due(i * dt_ns) for i in range(self.period_steps + delay)]
-        self.captures = captures[:self.period_steps]
-        # a delivery at step i carries the capture of step i - delay (wrapping around the period)
-        self.deliveries = [captures[(i - delay) % self.period_steps] for i in range(self.period_steps)]
-        self.latency_steps = delay
-
-    def step_matrices(self, discrete: DiscreteCompensator) -> list[np.ndarray]:
-        n, k = self.Ad.shape[0], discrete.c.order
-        size = n + k + 2
-        iw, ip = n + k, n + k + 1
-        mats = []
-        for capture, delivery in zip(self.captures, self.deliveries):
-            m = np.eye(size)
-            if capture:
-                cap = np.eye(size)
-                cap[ip] = 0.0
-                cap[ip, :n] = self.C[1]
-                m = cap @ m
-            if delivery:
-                dl = np.eye(size)
-                dl[iw] = 0.0
-                dl[iw, ip] = 1.0
-                m = dl @ m
-            e = np.zeros((2, size))  # e = [theta, w_held]
-            e[0, :n] = self.C[0]
-            e[1, iw] = 1.0
-            v = discrete.c.D @ e
-            v[0, n:n + k] += discrete.c.H[0]
-            adv = np.eye(size)
-            adv[:n] = 0.0
-            adv[:n, :n] = self.Ad
-            adv[:n] += self.Bd @ v
-            adv[n:n + k] = 0.0
-            adv[n:n + k, n:n + k] = discrete.Phi
-            adv[n:n + k] += discrete.Gamma @ e
-            mats.append(adv @ m)
-        return mats
-
-    def monodromy(self, discrete: DiscreteCompensator) -> np.ndarray:
-        out = None
-        for m in self.step_matrices(discrete):
-            out = m if out is None else m @ out
-        return out
-
-    def spectral_radius(self, discrete: DiscreteCompensator) -> float:
-        """Of the monodromy matrix (one hyperperiod)."""
-        return float(np.max(np.abs(np.linalg.eigvals(self.monodromy(discrete)))))
-
-    def decay_rate_per_s(self, discrete: DiscreteCompensator) -> float:
-        """-ln(radius) / hyperperiod: the slowest mode's decay rate [1/s] (negative: it grows)."""
-        radius = self.spectral_radius(discrete)
-        return -math.log(max(radius, 1e-300)) * self.rate_hz / self.period_steps
-
-
-def check_stabilising(loop: MultiRateLoop, discrete: DiscreteCompensator, min_decay_rate_per_s: float = 0.05
-                      ) -> float:
-    """The loop's decay rate [1/s] if at least ``min_decay_rate_per_s``, else GainError saying by how much not."""
-    rate = loop.decay_rate_per_s(discrete)
-    if not rate >= min_decay_rate_per_s:
-        raise GainError(f"compensator of order {discrete.c.order} does not stabilise the loop sampled at "
-                        f"{loop.rate_hz:g} Hz with the camera's schedule with margin: slowest decay {rate:.4g} /s "
-                        f"< {min_decay_rate_per_s:g} /s")
-    return rate
+    if compensator.order == 0:
+        return control_law.Compensator.static(-compensator.D)
+    phi, gamma = zoh(compensator.F, compensator.G, 1.0 / rate_hz)
+    return control_law.Compensator.from_packed(np.block([[phi, gamma], [-compensator.H, -compensator.D]]))

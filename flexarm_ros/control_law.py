@@ -14,7 +14,12 @@ integration: anti-windup). After the safe state the law restarts from
 the measurements: state 0 and a shaped move from the measured hub angle to the setpoint, so the
 voltage starts from what the error is, not from an integrator that ran on stale samples.
 
-No ROS here: the controller node and the one-process replica (``emulated_loop``) run this code.
+The reference's shaper is ``shaping.Shaper`` (its design lives there). An optional feedforward
+voltage u_ff (u = u_ff - (C x + D y), saturated as a whole; the anti-windup judges the whole) lets the
+offline evaluation (``move_evaluation``) run this law along a planned move; the node passes none (0).
+
+No ROS here: the controller node, the one-process replica (``emulated_loop``) and the offline
+evaluation run this code.
 """
 
 from __future__ import annotations
@@ -24,10 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .arm_model import OUTPUTS
+from .shaping import Shaper
 
 
 class LawError(ValueError):
-    """A compensator or shaper that must not run; the message names what is wrong."""
+    """A compensator that must not run; the message names what is wrong (a shaper's: ``shaping.ShaperError``)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,11 @@ class Compensator:
     @property
     def order(self) -> int:
         return self.a.shape[0]
+
+    @property
+    def reads_tip(self) -> bool:
+        """Whether u depends on the tip deflection w (then the safety rules watch its age)."""
+        return bool(self.d[0, 1] != 0.0 or np.any(self.b[:, 1] != 0.0))
 
     @classmethod
     def static(cls, gain_si) -> Compensator:
@@ -79,33 +90,6 @@ class Compensator:
         return np.block([[self.a, self.b], [self.c, self.d]])
 
 
-@dataclass(frozen=True)
-class Shaper:
-    """An input shaper: the reference moves by ``amplitudes[i]`` of the step at ``times_s[i]`` after it."""
-
-    times_s: tuple[float, ...] = (0.0,)
-    amplitudes: tuple[float, ...] = (1.0,)
-
-    def __post_init__(self):
-        t, a = np.asarray(self.times_s, dtype=float), np.asarray(self.amplitudes, dtype=float)
-        if t.ndim != 1 or t.size == 0 or t.shape != a.shape:
-            raise LawError(f"a shaper needs as many impulse times as amplitudes (>= 1), got {t.size} and {a.size}")
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(a))):
-            raise LawError("shaper times and amplitudes must be finite")
-        if t[0] != 0.0 or np.any(np.diff(t) <= 0):
-            raise LawError(f"shaper times must start at 0 s and increase, got {t.tolist()}")
-        if abs(a.sum() - 1.0) > 1e-9:
-            raise LawError(f"shaper amplitudes must sum to 1 (no steady-state error), got {a.sum():.12g}")
-
-    @property
-    def duration_s(self) -> float:
-        return float(self.times_s[-1])
-
-    def fraction(self, elapsed_s: float) -> float:
-        """How much of the step the reference has made ``elapsed_s`` after it (0 before it, 1 at the end)."""
-        return float(sum(a for t, a in zip(self.times_s, self.amplitudes) if elapsed_s >= t))
-
-
 class ControlLaw:
     """The compensator's state and the shaped reference, advanced by the controller's samples.
 
@@ -127,6 +111,7 @@ class ControlLaw:
         self._x = np.zeros(self.compensator.order)
         self._error = None  # the error in force since the last sample: what the state integrates
         self._saturated = False
+        self._feedforward = 0.0
         self._move = (theta_rad, now_ns)
 
     def set_setpoint(self, setpoint_rad: float, now_ns: int):
@@ -140,23 +125,23 @@ class ControlLaw:
             return start
         return start + self.shaper.fraction((now_ns - since_ns) * 1e-9) * (self.setpoint_rad - start)
 
-    def on_sample(self, theta_rad: float, w_m: float, now_ns: int) -> float:
+    def on_sample(self, theta_rad: float, w_m: float, now_ns: int, feedforward_v: float = 0.0) -> float:
         """An encoder sample: advance the state over the interval that ended, then the voltage (saturated)."""
         comp = self.compensator
         if comp.order and self._error is not None:
             advanced = comp.a @ self._x + comp.b @ self._error
             if not (self._saturated and self._pushes_further(advanced)):
                 self._x = advanced
-        return self.output(theta_rad, w_m, now_ns)
+        return self.output(theta_rad, w_m, now_ns, feedforward_v)
 
     def _pushes_further(self, advanced: np.ndarray) -> bool:
         """Whether the advanced state would drive the (saturated) voltage further beyond the limit."""
         comp, e = self.compensator, self._error
-        before = -float(comp.c[0] @ self._x + comp.d[0] @ e)
-        after = -float(comp.c[0] @ advanced + comp.d[0] @ e)
+        before = self._feedforward - float(comp.c[0] @ self._x + comp.d[0] @ e)
+        after = self._feedforward - float(comp.c[0] @ advanced + comp.d[0] @ e)
         return abs(after) > abs(before) and after * before > 0
 
-    def output(self, theta_rad: float, w_m: float, now_ns: int) -> float:
+    def output(self, theta_rad: float, w_m: float, now_ns: int, feedforward_v: float = 0.0) -> float:
         """The voltage for the newest readings (saturated); the state does not move (a deflection between samples)."""
         comp = self.compensator
         error = (theta_rad - self.reference_rad(now_ns), w_m)
@@ -165,6 +150,9 @@ class ControlLaw:
         if comp.order:
             v -= float(comp.c[0] @ self._x)
             self._error = np.array(error)
+        if feedforward_v:
+            v += feedforward_v
+        self._feedforward = feedforward_v
         vmax = self.max_voltage_v
         self._saturated = not -vmax < v < vmax
         return vmax if v > vmax else (-vmax if v < -vmax else v)

@@ -8,6 +8,11 @@ the newest reading and deflection, under ``safety.SafetyMonitor``, restarting th
 when it leaves the safe state; the plant holds that voltage over the next step.
 The emulated rig must reproduce this trajectory: a difference means a message was
 lost, taken late or handled out of order.
+
+``run_loop`` is the loop itself (arm, encoder, camera schedule, tracker; the voltage held over
+each step) with the controller's side left to a callback; ``ControllerNode`` is that side as
+the node has it. ``simulate_lockstep`` and the offline evaluation (``move_evaluation.simulate_move``)
+both run ``run_loop``; the evaluation runs ``ControllerNode`` too for a ``ControlLaw``.
 """
 
 from __future__ import annotations
@@ -18,10 +23,11 @@ import numpy as np
 
 from . import vision
 from .arm_model import ArmModel
-from .control_law import Compensator, ControlLaw, Shaper
+from .control_law import Compensator, ControlLaw
 from .emulation import STEP_GRID_NS, CameraSchedule, EmulatedArm
 from .parameters import ArmConfig
 from .safety import SafetyLimits, SafetyMonitor
+from .shaping import Shaper
 
 
 @dataclass(frozen=True)
@@ -34,6 +40,100 @@ class LoopRecord:
     encoder: np.ndarray  # rad, the reading
     tip_measured: np.ndarray  # m, the controller's newest deflection (NaN before the first)
     voltage: np.ndarray  # V
+
+
+def run_loop(arm: EmulatedArm, config: ArmConfig, rate_hz: float, steps: int, command) -> np.ndarray:
+    """The loop's steps at the control (= encoder) rate; the controller's side is ``command``.
+
+    Per step at t_ns: the arm's outputs and the encoder's reading; a frame captured when due, delivered
+    ``latency_s`` later and tracked (``vision.track_marker``); then ``command(t_ns, reading, detections)``,
+    detections the (capture_ns, deflection_m) of the frames delivered now in which the marker was found,
+    returns the voltage held over the step.
+
+    Returns
+    -------
+    numpy.ndarray
+        (steps, 6) rows (t_ns, theta, tip, encoder, newest measured deflection or NaN, voltage).
+    """
+    schedule = CameraSchedule(config.camera.rate_hz, 0)
+    ticks = max(1, int(round(1e9 / rate_hz)) // STEP_GRID_NS)
+    camera = arm.camera
+    previous_u = None
+    w_measured = np.nan
+    rows = np.full((steps, 6), np.nan)
+    for k in range(steps):
+        t_ns = k * ticks * STEP_GRID_NS
+        theta, w = arm.outputs()
+        reading = arm.encoder_reading(theta)
+        if schedule.capture_due(t_ns):
+            schedule.deliver_later(t_ns, config.camera.latency_s, (t_ns, arm.frame(w)))
+        detections = []
+        for capture_ns, frame in schedule.delivered(t_ns):
+            found = vision.track_marker(frame, camera, previous_u)
+            previous_u = None if found is None else found.u_px
+            if found is not None:
+                detections.append((capture_ns, found.deflection_m))
+                w_measured = found.deflection_m
+        v = command(t_ns, reading, detections)
+        rows[k] = (t_ns, theta, w, reading, w_measured, v)
+        arm.advance(ticks, v)
+    return rows
+
+
+class ControllerNode:
+    """The controller node's side of the loop (its ``_command``): the law under the safety rules.
+
+    An encoder sample steps the law (``on_sample``), each fresh deflection re-commands at once
+    (``output``, the state does not move); ``SafetyMonitor`` decides each command, 0 V in the safe
+    state; leaving it restarts the law from the measurements. ``offsets`` (optional, the offline
+    evaluation's planned reference) gives ``hub(now_ns) -> (theta_ref, u_ff)`` and
+    ``tip(capture_ns) -> w_ref``: the law then sees theta - theta_ref and w - w_ref, u_ff as its
+    feedforward (the node has none: the law's own setpoint and shaper).
+
+    Parameters
+    ----------
+    law : ControlLaw
+        Or any object with its ``on_sample``, ``output`` and ``restart``.
+    limits : SafetyLimits, optional
+    max_voltage_v : float
+        The voltage held is clipped to this.
+    uses_tip : bool, optional
+        Whether the tip's age is a safety rule (default: whether the law's compensator reads w).
+    """
+
+    def __init__(self, law: ControlLaw, limits: SafetyLimits | None = None, max_voltage_v: float = np.inf,
+                 uses_tip: bool | None = None, offsets=None):
+        self.law, self.vmax, self.offsets = law, max_voltage_v, offsets
+        self.monitor = SafetyMonitor(limits or SafetyLimits())
+        self.monitor.active, self.monitor.has_gain = True, True
+        self.monitor.uses_tip = law.compensator.reads_tip if uses_tip is None else uses_tip
+        self.safe = True  # whether the last command was the safe state's 0 V
+        self.w_m = 0.0
+
+    def _command(self, reading: float, now_ns: int, from_encoder: bool) -> float:
+        law, theta, w, u_ff = self.law, reading, self.w_m, 0.0
+        if self.offsets is not None:
+            theta_ref, u_ff = self.offsets.hub(now_ns)
+            theta -= theta_ref
+        v = (law.on_sample if from_encoder else law.output)(theta, w, now_ns, u_ff)
+        if self.monitor.decide(now_ns, v).safe:
+            self.safe = True
+            return 0.0
+        if self.safe:
+            law.restart(theta, now_ns)
+            v = law.output(theta, w, now_ns, u_ff)
+            self.safe = False
+        return v
+
+    def __call__(self, t_ns: int, reading: float, detections) -> float:
+        """One step of ``run_loop``: the encoder sample, then each fresh deflection; the voltage held."""
+        self.monitor.encoder(reading, t_ns)
+        v = self._command(reading, t_ns, True)
+        for capture_ns, w_m in detections:
+            self.w_m = w_m if self.offsets is None else w_m - self.offsets.tip(capture_ns)
+            self.monitor.tip(capture_ns)
+            v = self._command(reading, t_ns, False)  # the controller re-commands on a fresh deflection
+        return min(max(v, -self.vmax), self.vmax)
 
 
 def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad: float, duration_s: float,
@@ -67,44 +167,6 @@ def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad:
     law = ControlLaw(compensator, shaper, vmax)
     law.setpoint_rad = setpoint_rad
     arm = EmulatedArm(model, config, np.random.default_rng(seed))
-    schedule = CameraSchedule(config.camera.rate_hz, 0)
-    ticks = max(1, int(round(1e9 / rate_hz)) // STEP_GRID_NS)
-    monitor = SafetyMonitor(limits or SafetyLimits())
-    monitor.active, monitor.has_gain = True, True
-    monitor.uses_tip = bool(compensator.d[0, 1] != 0.0 or np.any(compensator.b[:, 1] != 0.0))
-    safe = [True]  # whether the last command was the safe state's 0 V
-    camera = arm.camera
-    previous_u = None
-    w_measured = 0.0
-    steps = int(round(duration_s * rate_hz)) + 1
-    rows = np.full((steps, 6), np.nan)
-
-    def command(theta: float, now_ns: int, from_encoder: bool) -> float:  # as the controller node's _command
-        v = (law.on_sample if from_encoder else law.output)(theta, w_measured, now_ns)
-        if monitor.decide(now_ns, v).safe:
-            safe[0] = True
-            return 0.0
-        if safe[0]:
-            law.restart(theta, now_ns)
-            v = law.output(theta, w_measured, now_ns)
-            safe[0] = False
-        return v
-
-    for k in range(steps):
-        t_ns = k * ticks * STEP_GRID_NS
-        theta, w = arm.outputs()
-        reading = arm.encoder_reading(theta)
-        monitor.encoder(reading, t_ns)
-        v = command(reading, t_ns, True)
-        if schedule.capture_due(t_ns):
-            schedule.deliver_later(t_ns, config.camera.latency_s, (t_ns, arm.frame(w)))
-        for capture_ns, frame in schedule.delivered(t_ns):
-            found = vision.track_marker(frame, camera, previous_u)
-            previous_u = None if found is None else found.u_px
-            if found is not None:
-                w_measured = found.deflection_m
-                monitor.tip(capture_ns)
-                v = command(reading, t_ns, False)  # the controller re-commands on a fresh deflection
-        rows[k] = (t_ns * 1e-9, theta, w, reading, w_measured if monitor.tip_ns is not None else np.nan, v)
-        arm.advance(ticks, min(max(v, -vmax), vmax))
+    rows = run_loop(arm, config, rate_hz, int(round(duration_s * rate_hz)) + 1, ControllerNode(law, limits, vmax))
+    rows[:, 0] *= 1e-9
     return LoopRecord(*(rows[:, i].copy() for i in range(6)))

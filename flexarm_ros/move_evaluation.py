@@ -1,20 +1,27 @@
 """Offline evaluation of a hub move on the emulated, sampled, saturated loop, for any discrete controller.
 
-The loop is ``emulated_loop.simulate_lockstep``'s (the same ``EmulatedArm``,
-``CameraSchedule``, ``vision.track_marker`` and ``SafetyMonitor``, at the
-control rate), with the command v = sat(-K (y - y_ref)) replaced by a
-controller object, so a dynamic compensator or an observer can be judged on
-what the rig's controller node would see: the encoder's quantised reading every
-step, the camera's tracked deflection when a frame is delivered (``latency_s``
-after its capture), the voltage held over the step and clipped to the motor's
-limit. The move starts after ``warmup_s`` at 0 rad (the safety monitor's
-resume hold passes first); times are measured from the move's start.
+The loop is ``emulated_loop.run_loop``, the one ``simulate_lockstep`` runs (the same
+``EmulatedArm``, ``CameraSchedule``, ``vision.track_marker``; ``SafetyMonitor`` at the
+control rate), so a controller is judged on what the rig's controller node would see: the
+encoder's quantised reading every step, the camera's tracked deflection when a frame is
+delivered (``latency_s`` after its capture), the voltage held over the step and clipped to the
+motor's limit. The move starts after ``warmup_s`` at 0 rad (the safety monitor's resume hold
+passes first); times are measured from the move's start.
 
-A controller has ``reset()`` and ``command(k, encoder_rad, tip_m, reference)``
--> V (k < 0 during the warm-up, ``tip_m`` None when no frame arrived this step),
-and, if it has states, ``applied(v)``, told the voltage that went out (clipped,
-or 0 V while the safety rules hold); one with ``uses_true_state`` gets the true
-state in ``.state`` before each call.
+Two kinds of controller:
+
+* a ``control_law.ControlLaw`` (static gains and fixed-order compensators, ``compensator.to_discrete``):
+  what the node runs, run as the node runs it (``emulated_loop.ControllerNode``: each encoder sample
+  steps the law, a fresh deflection re-commands through D, the law restarts on leaving the safe
+  state). The law follows the ``Reference``: it is given theta - theta_ref[k], w - w_ref at the
+  frame's capture step (a planned move's w_ref changes fast: compared with the current one, the
+  camera's latency alone would be an error) and u_ff[k] as its feedforward; its own setpoint is 0
+  and its shaper must be the identity (the reference is the shaped one).
+* any other (``observer``'s): ``reset()`` and ``command(k, encoder_rad, tip_m, reference)`` -> V
+  once per step after the frames (k < 0 during the warm-up, ``tip_m`` None when no frame was
+  tracked this step), and, if it has states, ``applied(v)``, told the voltage that went out
+  (clipped, or 0 V while the safety rules hold); one with ``uses_true_state`` gets the true state
+  in ``.state`` before each call.
 
 ``move_metrics`` adds to ``simulation.step_metrics`` the settling time the issue
 asks for: hub within 2 % of the step AND tip within 2 mm, for good.
@@ -26,59 +33,41 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from . import vision
 from .arm_model import ArmModel
-from .emulated_loop import LoopRecord
-from .emulation import STEP_GRID_NS, CameraSchedule, EmulatedArm
+from .control_law import ControlLaw
+from .emulated_loop import ControllerNode, LoopRecord, run_loop
+from .emulation import STEP_GRID_NS, EmulatedArm
 from .parameters import ArmConfig
 from .safety import SafetyLimits, SafetyMonitor
 from .shaping import Reference
 from .simulation import step_metrics
 
 
-def output_error(k: int, encoder_rad: float, tip_m: float | None, reference: Reference, held_tip_error: float,
-                 camera_latency_steps: int) -> tuple[np.ndarray, float, float]:
-    """(e, u_ff, tip error to hold) at step k: e = [theta - theta_ref[k], w - w_ref[capture step]].
-
-    A frame arriving at step k was captured ``camera_latency_steps`` earlier, so its deflection
-    is compared with the reference of that step (a planned move's w_ref changes fast: compared
-    with the current one, the camera's latency alone would be an error); the error is held
-    until the next frame. Before the move (k < 0) the references are 0.
-    """
-    def at(series, i):
-        return float(series[min(i, reference.steps - 1)]) if i >= 0 else 0.0
-
-    if tip_m is not None:
-        held_tip_error = tip_m - at(reference.tip_m, k - camera_latency_steps)
-    return (np.array([encoder_rad - at(reference.theta_rad, k), held_tip_error]), at(reference.voltage_v, k),
-            held_tip_error)
-
-
-class StaticController:
-    """Today's controller: v = u_ff - K (y - y_ref), y = [encoder, newest tip deflection], saturated.
-
-    With a planned move the tip's reference is that of the frame's capture (``output_error``).
-    """
-
-    def __init__(self, gain_si, max_voltage_v: float, camera_latency_steps: int = 0, name: str = "static"):
-        self.K = np.asarray(gain_si, dtype=float).reshape(2)
-        self.vmax = max_voltage_v
-        self.latency = camera_latency_steps
-        self.name = name
-        self._e_w = 0.0
-
-    def reset(self) -> None:
-        self._e_w = 0.0
-
-    def command(self, k: int, encoder_rad: float, tip_m: float | None, reference: Reference) -> float:
-        e, u_ff, self._e_w = output_error(k, encoder_rad, tip_m, reference, self._e_w, self.latency)
-        v = u_ff - float(self.K @ e)
-        return min(max(v, -self.vmax), self.vmax)
-
-
 def latency_steps(config: ArmConfig, rate_hz: float) -> int:
     """The camera's latency in whole control steps (a frame is delivered on the first step at or after it)."""
     return int(np.ceil(config.camera.latency_s * rate_hz - 1e-9))
+
+
+class ReferenceOffsets:
+    """What a law following ``reference`` subtracts and adds (``emulated_loop.ControllerNode``'s ``offsets``).
+
+    Step k = (t_ns - start_ns) / step_ns of the reference (the references are 0 before it, k < 0).
+    """
+
+    def __init__(self, reference: Reference, start_ns: int, step_ns: int):
+        self.reference, self.start_ns, self.step_ns = reference, start_ns, step_ns
+
+    def _at(self, series: np.ndarray, t_ns: int) -> float:
+        k = (t_ns - self.start_ns) // self.step_ns
+        return float(series[min(k, self.reference.steps - 1)]) if k >= 0 else 0.0
+
+    def hub(self, t_ns: int) -> tuple[float, float]:
+        """(theta_ref, u_ff) at t_ns."""
+        return self._at(self.reference.theta_rad, t_ns), self._at(self.reference.voltage_v, t_ns)
+
+    def tip(self, capture_ns: int) -> float:
+        """w_ref of the step a frame was captured at."""
+        return self._at(self.reference.tip_m, capture_ns)
 
 
 def simulate_move(model: ArmModel, config: ArmConfig, controller, reference: Reference, seed: int = 0,
@@ -92,8 +81,8 @@ def simulate_move(model: ArmModel, config: ArmConfig, controller, reference: Ref
         The arm the controller was designed for (the plant too unless ``plant``).
     config : ArmConfig
         Motor limit, encoder and camera.
-    controller
-        See the module docstring.
+    controller : ControlLaw or a controller object
+        See the module docstring. A law is restarted here (state 0, setpoint 0).
     reference : Reference
         Sampled at the control rate, ``reference.rate_hz``.
     seed : int
@@ -113,44 +102,47 @@ def simulate_move(model: ArmModel, config: ArmConfig, controller, reference: Ref
     rate_hz = reference.rate_hz
     vmax = config.motor.max_voltage_v
     arm = EmulatedArm(plant or model, config, np.random.default_rng(seed))
-    schedule = CameraSchedule(config.camera.rate_hz, 0)
-    ticks = max(1, int(round(1e9 / rate_hz)) // STEP_GRID_NS)
+    step_ns = max(1, int(round(1e9 / rate_hz)) // STEP_GRID_NS) * STEP_GRID_NS
+    warm = int(round(warmup_s * rate_hz))
+    if isinstance(controller, ControlLaw):
+        if controller.shaper.times_s.size > 1:
+            raise ValueError("simulate_move: the law's shaper must be the identity (the reference is the shaped one)")
+        controller.setpoint_rad = 0.0
+        controller.restart(0.0, 0)
+        side = ControllerNode(controller, limits, vmax, offsets=ReferenceOffsets(reference, warm * step_ns, step_ns))
+    else:
+        side = _one_shot(controller, reference, arm, limits, vmax, warm, step_ns)
+    rows = run_loop(arm, config, rate_hz, warm + reference.steps, side)[warm:]
+    rows[:, 0] = np.arange(reference.steps) / rate_hz
+    return LoopRecord(*(rows[:, j].copy() for j in range(6)))
+
+
+def _one_shot(controller, reference: Reference, arm: EmulatedArm, limits: SafetyLimits | None, vmax: float,
+              warm: int, step_ns: int):
+    """``run_loop``'s controller side for a controller called once per step (module docstring)."""
     monitor = SafetyMonitor(limits or SafetyLimits())
     monitor.active, monitor.has_gain, monitor.uses_tip = True, True, True
-    camera = arm.camera
-    previous_u = None
-    warm = int(round(warmup_s * rate_hz))
-    rows = np.full((warm + reference.steps, 6), np.nan)
-    w_measured = np.nan
     controller.reset()
     true_state = getattr(controller, "uses_true_state", False)
-    for i in range(rows.shape[0]):
-        k = i - warm
-        t_ns = i * ticks * STEP_GRID_NS
-        theta, w = arm.outputs()
-        reading = arm.encoder_reading(theta)
+    applied = getattr(controller, "applied", None)
+
+    def command(t_ns: int, reading: float, detections) -> float:
         monitor.encoder(reading, t_ns)
-        if schedule.capture_due(t_ns):
-            schedule.deliver_later(t_ns, config.camera.latency_s, (t_ns, arm.frame(w)))
         fresh = None
-        for capture_ns, frame in schedule.delivered(t_ns):
-            found = vision.track_marker(frame, camera, previous_u)
-            previous_u = None if found is None else found.u_px
-            if found is not None:
-                fresh = w_measured = found.deflection_m
-                monitor.tip(capture_ns)
+        for capture_ns, w_m in detections:
+            fresh = w_m
+            monitor.tip(capture_ns)
         if true_state:
             controller.state = arm.x.copy()
-        v = controller.command(k, reading, fresh, reference)
+        v = controller.command(t_ns // step_ns - warm, reading, fresh, reference)
         if monitor.decide(t_ns, v).safe:
             v = 0.0
         v = min(max(v, -vmax), vmax)
-        if hasattr(controller, "applied"):
-            controller.applied(v)
-        rows[i] = (k / rate_hz, theta, w, reading, w_measured, v)
-        arm.advance(ticks, v)
-    rows = rows[warm:]
-    return LoopRecord(*(rows[:, j].copy() for j in range(6)))
+        if applied is not None:
+            applied(v)
+        return v
+
+    return command
 
 
 @dataclass(frozen=True)
@@ -185,7 +177,7 @@ def settled_since(t, theta, tip, target_rad: float, hub_band: float = 0.02, tip_
 def move_metrics(record: LoopRecord, target_rad: float, hub_band: float = 0.02, tip_band_m: float = 0.002
                  ) -> MoveMetrics:
     """``MoveMetrics`` of a record from the move's start (true hub angle and tip deflection)."""
-    base = step_metrics(record.t, record.theta, record.tip, record.voltage, target_rad)
+    base = step_metrics(record, target_rad)
     settle = settled_since(record.t, record.theta, record.tip, target_rad, hub_band, tip_band_m)
     return MoveMetrics(
         settling_time_s=settle - float(record.t[0]),

@@ -42,31 +42,50 @@ class Mode:
     damping_ratio: float
 
 
-@dataclass(frozen=True)
-class Shaper:
-    """Impulses ``amplitudes`` (summing to 1) at ``times_s`` (ascending, the first at 0)."""
+class ShaperError(ValueError):
+    """A shaper that must not run (it would leave a steady-state error or run backwards); the message says why."""
 
-    amplitudes: np.ndarray
-    times_s: np.ndarray
+
+@dataclass(frozen=True, eq=False)
+class Shaper:
+    """An input shaper: the reference moves by ``amplitudes[i]`` of the step at ``times_s[i]`` after it.
+
+    ``times_s`` start at 0 and increase, ``amplitudes`` sum to 1 (no steady-state error), both finite
+    and of one length (>= 1); ShaperError otherwise. Stored as float arrays. The default is no shaping.
+    The controller node runs it (``control_law.ControlLaw``, ``fraction``); the design is here.
+    """
+
+    times_s: np.ndarray = (0.0,)
+    amplitudes: np.ndarray = (1.0,)
 
     def __post_init__(self):
-        a, t = np.asarray(self.amplitudes, dtype=float), np.asarray(self.times_s, dtype=float)
-        if a.shape != t.shape or a.ndim != 1 or not a.size:
-            raise ValueError("amplitudes and times_s must be 1-D arrays of one length")
-        if not abs(a.sum() - 1.0) < 1e-9 or np.any(t < 0):
-            raise ValueError(f"amplitudes must sum to 1 (got {a.sum()!r}) and times be >= 0")
-        order = np.argsort(t, kind="stable")
-        object.__setattr__(self, "amplitudes", a[order])
-        object.__setattr__(self, "times_s", t[order])
+        t, a = np.array(self.times_s, dtype=float), np.array(self.amplitudes, dtype=float)
+        if t.ndim != 1 or t.size == 0 or t.shape != a.shape:
+            raise ShaperError(f"a shaper needs as many impulse times as amplitudes (>= 1), got {t.size} and {a.size}")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(a))):
+            raise ShaperError("shaper times and amplitudes must be finite")
+        if t[0] != 0.0 or np.any(np.diff(t) <= 0):
+            raise ShaperError(f"shaper times must start at 0 s and increase, got {t.tolist()}")
+        if abs(a.sum() - 1.0) > 1e-9:
+            raise ShaperError(f"shaper amplitudes must sum to 1 (no steady-state error), got {a.sum():.12g}")
+        t.flags.writeable = a.flags.writeable = False
+        object.__setattr__(self, "times_s", t)
+        object.__setattr__(self, "amplitudes", a)
 
     @property
     def duration_s(self) -> float:
         return float(self.times_s[-1])
 
+    def fraction(self, elapsed_s: float) -> float:
+        """How much of the step the reference has made ``elapsed_s`` after it (0 before it, 1 at the end)."""
+        return float(sum(a for t, a in zip(self.times_s, self.amplitudes) if elapsed_s >= t))
+
     def convolve(self, other: "Shaper") -> "Shaper":
-        """The shaper that applies both (its residual vibration is the product of theirs)."""
-        return Shaper(np.outer(self.amplitudes, other.amplitudes).ravel(),
-                      np.add.outer(self.times_s, other.times_s).ravel())
+        """The shaper that applies both (its residual vibration is the product of theirs); coinciding impulses merge."""
+        times = np.add.outer(self.times_s, other.times_s).ravel()
+        amplitudes = np.outer(self.amplitudes, other.amplitudes).ravel()
+        merged, index = np.unique(times, return_inverse=True)
+        return Shaper(merged, np.bincount(index.ravel(), weights=amplitudes, minlength=merged.size))
 
     def residual_vibration(self, frequency_hz: float, damping_ratio: float) -> float:
         """V: the shaped step's residual vibration of this mode over the unshaped step's (module docstring)."""
@@ -105,13 +124,13 @@ def _damped(mode: Mode):
 def zv(mode: Mode) -> Shaper:
     """Zero-vibration shaper: two impulses half a damped period apart."""
     _, half, k = _damped(mode)
-    return Shaper(np.array([1.0, k]) / (1 + k), np.array([0.0, half]))
+    return Shaper(np.array([0.0, half]), np.array([1.0, k]) / (1 + k))
 
 
 def zvd(mode: Mode) -> Shaper:
     """Zero-vibration-and-derivative shaper: three impulses, one damped period long (robust to frequency error)."""
     _, half, k = _damped(mode)
-    return Shaper(np.array([1.0, 2 * k, k * k]) / (1 + k) ** 2, np.array([0.0, half, 2 * half]))
+    return Shaper(np.array([0.0, half, 2 * half]), np.array([1.0, 2 * k, k * k]) / (1 + k) ** 2)
 
 
 def ei(mode: Mode, tolerance: float = 0.05) -> Shaper:
@@ -130,7 +149,7 @@ def ei(mode: Mode, tolerance: float = 0.05) -> Shaper:
     t2 = (0.49990 + 0.46159 * v * z + 4.26169 * v * z ** 2 + 1.75601 * v * z ** 3 + 8.57843 * v ** 2 * z
           - 108.644 * v ** 2 * z ** 2 + 336.989 * v ** 2 * z ** 3)
     period = 2 * half
-    return Shaper(np.array([a1, 1.0 - a1 - a3, a3]), np.array([0.0, t2 * period, period]))
+    return Shaper(np.array([0.0, t2 * period, period]), np.array([a1, 1.0 - a1 - a3, a3]))
 
 
 SHAPERS = {"zv": zv, "zvd": zvd, "ei": ei}
@@ -140,7 +159,7 @@ def shaper_for_modes(modes, kind: str = "zvd") -> Shaper:
     """One shaper of ``kind`` per mode, convolved (the identity shaper for no modes)."""
     if kind not in SHAPERS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
-    out = Shaper(np.array([1.0]), np.array([0.0]))
+    out = Shaper()
     for mode in modes:
         out = out.convolve(SHAPERS[kind](mode))
     return out

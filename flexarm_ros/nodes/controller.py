@@ -39,7 +39,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .. import gain_check, safety
-from ..control_law import Compensator, ControlLaw, LawError, Shaper
+from ..control_law import Compensator, ControlLaw
+from ..shaping import Shaper, ShaperError
 from ..safety import NOT_ACTIVE, SafetyLimits, SafetyMonitor
 from . import common
 
@@ -168,7 +169,7 @@ class Controller(LifecycleNode):
         try:
             self._shaper = Shaper(tuple(self.get_parameter("shaper_times_s").value),
                                   tuple(self.get_parameter("shaper_amplitudes").value))
-        except LawError as err:
+        except ShaperError as err:
             self.get_logger().error(f"configure failed: shaper_times_s/shaper_amplitudes: {err}")
             return TransitionCallbackReturn.FAILURE
         self._reset_state()
@@ -310,7 +311,7 @@ class Controller(LifecycleNode):
         self._law.setpoint_rad = self._setpoint
         self._law.restart(self._theta, self._now_ns())
         self._safety.has_gain = True
-        self._safety.uses_tip = bool(compensator.d[0, 1] != 0.0 or np.any(compensator.b[:, 1] != 0.0))
+        self._safety.uses_tip = compensator.reads_tip
         self.get_logger().info(f"gain accepted from {source}: {_describe(compensator)}")
         self._diagnostics.publish()
         return True
