@@ -6,10 +6,10 @@ control at 200 Hz with ZOH and the motor's +-12 V, the encoder's quantised readi
 step, the camera's tracked deflection at 30 Hz delivered 10 ms after capture (the rig
 config's figures), the safety monitor, the same noise seed. Structures:
 
-* static: today's design (``codesign.ShapeObjective`` on the rig, u = -K y);
+* static: today's design (``codesign.ShapeObjective`` on the rig, u = -K y, the node's ``ControlLaw``);
 * fixed-order k = 2, 4: ``compensator.design_compensator`` (augmented-plant SOF-LQR, Bryson
   weights, Pade model of the camera's delay, prescribed decay 0.4 /s for k=2, 0.6 /s for k=4),
-  run as ``DiscreteCompensator``;
+  run as the node runs them (``compensator.to_discrete``, ``control_law.ControlLaw``);
 * observer-based: ``observer.discrete_lqr`` (Bryson weights, prescribed decay, designed on the
   rigid rotation and the first three modes: with two, spill-over onto the third destabilises
   an arm 10 % softer) with ``observer.MultiRateKalman``;
@@ -60,7 +60,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package o
 
 import numpy as np  # noqa: E402
 
-from flexarm_ros import arm_model, codesign, compensator, observer, parameters, shaping, weights  # noqa: E402
+from flexarm_ros import arm_model, codesign, compensator, control_law, gain_check, observer, parameters  # noqa: E402
+from flexarm_ros import shaping, weights  # noqa: E402
 from flexarm_ros import move_evaluation as me  # noqa: E402
 from flexarm_ros.simulation import zoh  # noqa: E402
 
@@ -85,19 +86,19 @@ def structures(config, model):
     vmax = config.motor.max_voltage_v
     latency = me.latency_steps(config, RATE_HZ)
     ad, bd = zoh(model.physical.A, model.physical.B, 1.0 / RATE_HZ)
-    single_rate = compensator.MultiRateLoop(model, RATE_HZ, RATE_HZ, 0.0)
-    multi_rate = compensator.MultiRateLoop(model, RATE_HZ, config.camera.rate_hz, config.camera.latency_s)
+    single_rate = gain_check.SampledLoop(model.physical, RATE_HZ, 0.0)
+    multi_rate = gain_check.MultiRateLoop(model.physical, RATE_HZ, 0.0, config.camera.rate_hz,
+                                          config.camera.latency_s)
     out = []
     t = time.perf_counter()
     static = codesign.ShapeObjective(config).solve(np.ones(config.design.n_segments))
     k_static = model.gain_to_si(static.result.K.ravel())
     seconds = time.perf_counter() - t
-    static_c = compensator.Compensator(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), -k_static[None, :])
-    static_d = compensator.DiscreteCompensator(model, static_c, RATE_HZ, vmax)
-    out.append(("static (current design)", me.StaticController(k_static, vmax, latency),
-                single_rate.monodromy(static_d), seconds,
+    static_law = control_law.Compensator.static(k_static)
+    out.append(("static (current design)", control_law.ControlLaw(static_law, max_voltage_v=vmax),
+                single_rate.closed_loop(static_law), seconds,
                 f"K = [{k_static[0]:.3g} V/rad, {k_static[1]:.3g} V/m]; "
-                f"decay {multi_rate.decay_rate_per_s(static_d):.3f}/s"))
+                f"decay {multi_rate.decay_rate_per_s(static_law):.3f}/s"))
     q, r = weights.bryson_weights(model, COMPENSATOR_LIMITS)
     for order in (2, 4):
         t = time.perf_counter()
@@ -107,10 +108,11 @@ def structures(config, model):
                                                   output_delay_s=CAMERA_DELAY_S, decay_rate_per_s=decay, start=comp,
                                                   max_iterations=COMPENSATOR_ITERATIONS)
         seconds = time.perf_counter() - t
-        disc = compensator.DiscreteCompensator(model, comp, RATE_HZ, vmax, camera_latency_steps=latency)
-        out.append((f"fixed-order k={order}", disc, single_rate.monodromy(disc), seconds,
+        law = compensator.to_discrete(comp, RATE_HZ)
+        out.append((f"fixed-order k={order}", control_law.ControlLaw(law, max_voltage_v=vmax),
+                    single_rate.closed_loop(law), seconds,
                     f"J {comp.J:.4g} (on A + {decay:g} I), {comp.result.iterations} iterations; "
-                    f"decay {multi_rate.decay_rate_per_s(disc):.3f}/s"))
+                    f"decay {multi_rate.decay_rate_per_s(law):.3f}/s"))
     q, r = weights.bryson_weights(model, LQR_LIMITS)
     t = time.perf_counter()
     k = observer.discrete_lqr(model, q, r, RATE_HZ, LQR_DECAY_PER_S, LQR_MODES)
@@ -127,13 +129,31 @@ def structures(config, model):
 
 
 class Timed:
-    """A controller whose command + applied time is accumulated (what the node would spend per sample)."""
+    """A controller whose time per control step is accumulated (what the node would spend per sample).
+
+    A ``ControlLaw`` (the node's: ``on_sample`` per sample, ``output`` per fresh deflection, ``restart``) or a
+    controller called once per step (``command``, ``applied``); ``simulate_move`` tells them apart by type.
+    """
+
+    _TIMED = ("on_sample", "output", "restart", "command", "applied")
 
     def __init__(self, inner):
         self.inner = inner
         self.seconds = 0.0
         self.calls = 0
         self.uses_true_state = getattr(inner, "uses_true_state", False)
+        for name in self._TIMED:
+            if hasattr(inner, name):
+                setattr(self, name, self._timed(getattr(inner, name), name in ("on_sample", "command")))
+
+    def _timed(self, method, per_step: bool):
+        def call(*args, **kwargs):
+            t = time.perf_counter()
+            out = method(*args, **kwargs)
+            self.seconds += time.perf_counter() - t
+            self.calls += per_step
+            return out
+        return call
 
     @property
     def state(self):
@@ -143,22 +163,11 @@ class Timed:
     def state(self, value):
         self.inner.state = value
 
+    def __getattr__(self, name):  # the rest of the law (set_setpoint, shaper, compensator) as it is
+        return getattr(self.inner, name)
+
     def reset(self):
         self.inner.reset()
-        self.seconds, self.calls = 0.0, 0
-
-    def command(self, *args):
-        t = time.perf_counter()
-        v = self.inner.command(*args)
-        self.seconds += time.perf_counter() - t
-        self.calls += 1
-        return v
-
-    def applied(self, v):
-        if hasattr(self.inner, "applied"):
-            t = time.perf_counter()
-            self.inner.applied(v)
-            self.seconds += time.perf_counter() - t
 
 
 def perturbed(config, stiffness_error: float, tip_mass_error: float):
@@ -200,6 +209,7 @@ def main() -> int:
         notes.append(f"* {name}: design {seconds:.2f} s; {note}; shaped modes "
                      + (", ".join(f"{m.frequency_hz:.2f} Hz/{m.damping_ratio:.3f}" for m in modes) or "none"))
         for ref, real in runs:
+            controller.seconds, controller.calls = 0.0, 0
             t = time.perf_counter()
             record = me.simulate_move(model, config, controller, ref, seed=args.seed, plant=real)
             run_s = time.perf_counter() - t

@@ -104,10 +104,10 @@ def simulate_move(model: ArmModel, config: ArmConfig, controller, reference: Ref
     arm = EmulatedArm(plant or model, config, np.random.default_rng(seed))
     step_ns = max(1, int(round(1e9 / rate_hz)) // STEP_GRID_NS) * STEP_GRID_NS
     warm = int(round(warmup_s * rate_hz))
-    if isinstance(controller, ControlLaw):
+    if isinstance(controller, ControlLaw) or hasattr(controller, "on_sample"):  # a law, or a wrapper of one
         if controller.shaper.times_s.size > 1:
             raise ValueError("simulate_move: the law's shaper must be the identity (the reference is the shaped one)")
-        controller.setpoint_rad = 0.0
+        controller.set_setpoint(0.0, 0)
         controller.restart(0.0, 0)
         side = ControllerNode(controller, limits, vmax, offsets=ReferenceOffsets(reference, warm * step_ns, step_ns))
     else:

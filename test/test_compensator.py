@@ -1,7 +1,9 @@
 """Fixed-order dynamic output feedback by SOF-LQR on the augmented plant (``flexarm_ros.compensator``), no ROS.
 
 Expectations computed independently: the augmented closed loop against the
-compensator's interconnection written out by hand; the multi-rate loop against
+compensator's interconnection written out by hand; ``to_discrete`` against scipy's
+ZOH of the compensator, run by the node's ``ControlLaw``; the multi-rate loop
+(``gain_check.MultiRateLoop``) against
 gain_check.SampledLoop (camera at the control rate, no latency) and against a
 plain step-by-step simulation of the camera's schedule; and the design against
 the rule the controller applies, on the loop sampled at the control rate with
@@ -12,8 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.signal as sig
 
 from flexarm_ros import arm_model, codesign, compensator as cp, gain_check, parameters, weights
+from flexarm_ros.control_law import Compensator, ControlLaw
 from flexarm_ros.emulation import CameraSchedule
 
 RATE_HZ = 200.0
@@ -42,17 +46,42 @@ def test_augmented_closed_loop_is_the_compensator_interconnection(rig):
     assert all(np.array_equal(getattr(again, f), getattr(comp, f)) for f in "FGHD")
 
 
+def test_to_discrete_is_the_zoh_of_the_compensator_in_the_laws_sign_convention(rig):
+    # Given a second-order compensator with arbitrary entries, discretised at 200 Hz by scipy independently
+    rng = np.random.default_rng(2)
+    comp = cp.Compensator(F=rng.normal(size=(2, 2)), G=rng.normal(size=(2, 2)), H=rng.normal(size=(1, 2)),
+                          D=rng.normal(size=(1, 2)))
+    phi, gamma, _, _, _ = sig.cont2discrete((comp.F, comp.G, comp.H, comp.D), 1.0 / RATE_HZ, method="zoh")
+    law = cp.to_discrete(comp, RATE_HZ)
+    # Then A, B are the ZOH and u = -(C x + D e) is u = H x + D e
+    assert np.allclose(law.a, phi, rtol=1e-12, atol=1e-14) and np.allclose(law.b, gamma, rtol=1e-12, atol=1e-14)
+    assert np.array_equal(law.c, -comp.H) and np.array_equal(law.d, -comp.D)
+    # and ControlLaw running it on a held error sequence is scipy's recursion of the continuous equations
+    errors = rng.normal(size=(6, 2))
+    running = ControlLaw(law)
+    x, expect = np.zeros(2), []
+    for e in errors:
+        expect.append(float(comp.H[0] @ x + comp.D[0] @ e))
+        x = phi @ x + gamma @ e
+    got = [running.on_sample(e[0], e[1], 0) for e in errors]
+    assert got == pytest.approx(expect, rel=1e-12, abs=1e-12)
+    # order 0 is the static gain K = -D
+    assert np.array_equal(cp.to_discrete(cp.Compensator(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
+                                                        comp.D), RATE_HZ).d, -comp.D)
+
+
 def test_multirate_loop_reduces_to_the_sampled_loop_and_follows_the_schedule(rig):
     config, model, k_static = rig
-    static = cp.DiscreteCompensator(model, cp.Compensator(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)),
-                                                          -k_static[None, :]), RATE_HZ, 12.0)
+    static = Compensator.static(k_static)
+    ss = model.physical
     # Given the camera at the control rate with no latency, Then the loop is gain_check's SampledLoop
-    same_rate = cp.MultiRateLoop(model, RATE_HZ, RATE_HZ, 0.0)
+    same_rate = gain_check.MultiRateLoop(ss, RATE_HZ, 0.05, RATE_HZ, 0.0)
     assert same_rate.period_steps == 1
-    expect = gain_check.SampledLoop(model.physical, RATE_HZ, 0.05).spectral_radius(k_static)
-    assert same_rate.spectral_radius(static) == pytest.approx(expect, abs=1e-12)
+    expect = gain_check.SampledLoop(ss, RATE_HZ, 0.05).spectral_radius(k_static)
+    assert same_rate.spectral_radius(k_static) == pytest.approx(expect, abs=1e-12)
+    assert same_rate.compensator_radius(static) == pytest.approx(expect, abs=1e-12)
     # Given the rig's camera (30 Hz, 10 ms), When one hyperperiod is simulated step by step from a random state
-    loop = cp.MultiRateLoop(model, RATE_HZ, config.camera.rate_hz, config.camera.latency_s)
+    loop = gain_check.MultiRateLoop(ss, RATE_HZ, 0.05, config.camera.rate_hz, config.camera.latency_s)
     assert loop.period_steps == 20 and sum(loop.captures) == 3
     rng = np.random.default_rng(0)
     n = model.physical.A.shape[0]
@@ -70,7 +99,7 @@ def test_multirate_loop_reduces_to_the_sampled_loop_and_follows_the_schedule(rig
         v = -(k_static[0] * float(model.physical.C[0] @ x) + k_static[1] * w_held)
         x = loop.Ad @ x + loop.Bd[:, 0] * v
     # Then the monodromy matrix maps the start to the same plant state
-    z = loop.monodromy(static) @ z0
+    z = loop.closed_loop(static) @ z0
     assert z[:n] == pytest.approx(x, rel=1e-9, abs=1e-12)
 
 
@@ -84,7 +113,14 @@ def test_second_order_design_stabilises_the_sampled_loop_with_the_camera_delay(r
     # Then its cost is no worse than the best static gain's (which it contains)
     assert k2.J <= k0.J * (1 + 1e-6)
     # and, discretised at 200 Hz, it stabilises the loop sampled at 200 Hz with the camera's 30 Hz frames
-    # arriving 10 ms late, with the controller's margin (every mode decaying at >= 0.05 /s)
-    disc = cp.DiscreteCompensator(model, k2, RATE_HZ, 12.0)
-    loop = cp.MultiRateLoop(model, RATE_HZ, config.camera.rate_hz, config.camera.latency_s)
-    assert cp.check_stabilising(loop, disc, min_decay_rate_per_s=0.05) >= 0.05
+    # arriving 10 ms late, with the controller's margin (every mode decaying at >= 0.05 /s): the check the
+    # controller applies, on the loop as the camera samples it
+    law = cp.to_discrete(k2, RATE_HZ)
+    loop = gain_check.MultiRateLoop(model.physical, RATE_HZ, 0.05, config.camera.rate_hz, config.camera.latency_s)
+    assert gain_check.check_compensator(loop, law) is law
+    assert loop.decay_rate_per_s(law) >= 0.05
+    # a loop that asks for more decay than the design gives refuses it, naming the camera's schedule
+    strict = gain_check.MultiRateLoop(model.physical, RATE_HZ, 2 * loop.decay_rate_per_s(law) + 1.0,
+                                      config.camera.rate_hz, config.camera.latency_s)
+    with pytest.raises(gain_check.GainError, match="order-2 compensator .* 30 Hz frames 10 ms late"):
+        gain_check.check_compensator(strict, law)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from flexarm_ros.control_law import Compensator, ControlLaw, LawError, Shaper
+from flexarm_ros.control_law import Compensator, ControlLaw, LawError
+from flexarm_ros.shaping import Shaper, ShaperError
 
 NS = 1_000_000_000
 DT_NS = 5_000_000  # 200 Hz
@@ -92,7 +93,7 @@ def test_given_a_malformed_compensator_then_it_is_refused_naming_what_is_wrong(p
     ((0.0, np.nan), (0.5, 0.5), "finite"),
 ])
 def test_given_a_shaper_that_would_leave_an_error_or_run_backwards_then_it_is_refused(times, amplitudes, problem):
-    with pytest.raises(LawError, match=problem):
+    with pytest.raises(ShaperError, match=problem):
         Shaper(times, amplitudes)
 
 
@@ -100,3 +101,14 @@ def test_given_a_packed_compensator_then_packing_it_again_gives_the_same_matrix(
     m = np.arange(12.0).reshape(3, 4)
     assert np.array_equal(Compensator.from_packed(m).packed(), m)
     assert Compensator.static([3.0, -1.0]).order == 0
+
+
+def test_given_a_feedforward_then_it_adds_to_the_law_and_the_whole_saturates_and_holds_the_state():
+    # static: u = u_ff - K e to the last bit
+    law = ControlLaw(Compensator.static([2.0, -4.0]), max_voltage_v=12.0)
+    assert law.on_sample(0.1, 0.01, 0, feedforward_v=3.0) == 3.0 - (2.0 * 0.1 + -4.0 * 0.01)
+    # an integrator under a feedforward: the sum is what saturates; held there, its state does not wind up
+    law = ControlLaw(Compensator.from_packed([[1.0, 1.0, 0.0], [1.0, 0.0, 0.0]]), max_voltage_v=1.5)
+    volts = [law.on_sample(-1.0, 0.0, k * DT_NS, feedforward_v=1.0) for k in range(5)]
+    assert volts == [1.0, 1.5, 1.5, 1.5, 1.5]  # u_ff 1 + 1 (state -1) reaches the limit; the state stays at -1
+    assert law.on_sample(-1.0, 0.0, 5 * DT_NS, feedforward_v=0.0) == 1.0  # without the feedforward: 0 - (-1)

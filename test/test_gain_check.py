@@ -245,3 +245,19 @@ def test_given_an_order_zero_compensator_then_it_is_judged_exactly_as_the_static
     loop = SampledLoop(rig, RATE_HZ, MIN_DECAY)
     with pytest.raises(GainError, match="gain \\[1.0, -1000000.0\\] does not stabilise"):
         check_compensator(loop, Compensator.static([1.0, -1e6]))
+
+
+def test_given_the_camera_at_the_control_rate_then_the_multi_rate_loop_judges_as_the_sampled_loop(rig):
+    from flexarm_ros.control_law import Compensator
+    from flexarm_ros.gain_check import MultiRateLoop, check_compensator
+
+    # one check for either loop: the same radius, the same verdict, the same gain error for a static gain
+    sampled, multi = SampledLoop(rig, RATE_HZ, MIN_DECAY), MultiRateLoop(rig, RATE_HZ, MIN_DECAY, RATE_HZ, 0.0)
+    comp = Compensator.from_packed([[0.0, 1.0, 0.0], [1.0, 1.0, -4.0]])
+    assert multi.compensator_radius(comp) == pytest.approx(sampled.compensator_radius(comp), abs=1e-12)
+    assert multi.bound == sampled.bound
+    assert check_compensator(multi, comp) is comp
+    with pytest.raises(GainError, match="order-1 compensator .* 200 Hz frames 0 ms late"):
+        check_compensator(multi, Compensator.from_packed([[1.01, 0.0, 0.0], [0.0, 2.0, -4.0]]))
+    with pytest.raises(GainError, match="gain \\[1.0, -1000000.0\\] does not stabilise"):
+        check_stabilising(multi, [1.0, -1e6])

@@ -100,3 +100,19 @@ def test_planned_move_ends_at_rest_within_its_bounds():
     assert shaping.minimum_peak_voltage(model, 0.5, 1.6, rate) <= 10.0
     with pytest.raises(shaping.InfeasibleMove):
         shaping.feedforward_reference(model, 0.5, 0.5, rate, 1.0, max_voltage_v=10.0)
+
+
+def test_shaper_is_times_then_amplitudes_and_convolution_merges_coinciding_impulses():
+    # Given two ZV-like shapers with impulses at 0 and 0.5 s, When convolved
+    a = shaping.Shaper((0.0, 0.5), (0.5, 0.5))
+    both = a.convolve(a)
+    # Then the impulse at 0.5 s appears once with both contributions (times must increase), amplitudes summing to 1
+    assert both.times_s.tolist() == [0.0, 0.5, 1.0]
+    assert both.amplitudes.tolist() == pytest.approx([0.25, 0.5, 0.25])
+    # and the fraction of the step made so far is the staircase of the impulses
+    assert [both.fraction(t) for t in (-0.1, 0.0, 0.7, 1.0)] == pytest.approx([0.0, 0.25, 0.75, 1.0])
+    # a designed shaper's arrays cannot be edited behind its validation
+    with pytest.raises(ValueError):
+        both.times_s[1] = 0.0
+    with pytest.raises(shaping.ShaperError, match="increase"):
+        shaping.Shaper((0.0, 0.5, 0.5), (0.25, 0.5, 0.25))
