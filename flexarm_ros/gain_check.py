@@ -200,14 +200,16 @@ def check_compensator(loop: SampledLoop, compensator: Compensator) -> Compensato
     if compensator.order == 0:
         check_stabilising(loop, compensator.d)
         return compensator
-    radius = loop.compensator_radius(compensator)
-    if not radius < loop.bound:
-        raise GainError(
-            f"order-{compensator.order} compensator does not stabilise {loop.describe()} "
-            f"with margin: spectral radius of the closed loop = {radius:.8g} >= {loop.bound:.8g} = "
-            f"{loop.bound_formula()}"
-        )
+    _require_decay(loop, loop.compensator_radius(compensator), f"order-{compensator.order} compensator",
+                   "the closed loop")
     return compensator
+
+
+def _require_decay(loop: SampledLoop, radius: float, what: str, matrix: str) -> None:
+    """GainError naming ``what``, the radius of ``matrix`` and the loop's bound unless radius < bound."""
+    if not radius < loop.bound:
+        raise GainError(f"{what} does not stabilise {loop.describe()} with margin: spectral radius of {matrix} = "
+                        f"{radius:.8g} >= {loop.bound:.8g} = {loop.bound_formula()}")
 
 
 def check_stabilising(loop: SampledLoop, gain_si) -> np.ndarray:
@@ -226,11 +228,6 @@ def check_stabilising(loop: SampledLoop, gain_si) -> np.ndarray:
         The gain, checked.
     """
     gain = check_finite_gain(gain_si)
-    radius = loop.spectral_radius(gain)
-    if not radius < loop.bound:
-        raise GainError(
-            f"gain {gain.tolist()} does not stabilise {loop.describe()} with margin: "
-            f"spectral radius of {'Ad - Bd K C' if loop.period_steps == 1 else 'the closed loop'} = {radius:.8g} "
-            f">= {loop.bound:.8g} = {loop.bound_formula()}"
-        )
+    _require_decay(loop, loop.spectral_radius(gain), f"gain {gain.tolist()}",
+                   "Ad - Bd K C" if loop.period_steps == 1 else "the closed loop")
     return gain
