@@ -45,6 +45,8 @@ class SampledLoop:
     sampled one diverge, and a tiny one leaves it decaying over days.
     """
 
+    period_steps = 1  # the loop's period in control steps: the bound and the decay rate are per period
+
     def __init__(self, ss: StateSpace, rate_hz: float, min_decay_rate_per_s: float):
         if not (rate_hz > 0 and min_decay_rate_per_s >= 0):
             raise ValueError(f"need rate_hz > 0 and min_decay_rate_per_s >= 0, got {rate_hz}, {min_decay_rate_per_s}")
@@ -53,8 +55,6 @@ class SampledLoop:
         self.rate_hz = rate_hz
         self.min_decay_rate_per_s = min_decay_rate_per_s
         self.bound = math.exp(-min_decay_rate_per_s / rate_hz)
-
-    period_steps = 1  # the loop's period in control steps
 
     def describe(self) -> str:
         return f"the rig model sampled at {self.rate_hz:g} Hz"
