@@ -23,8 +23,8 @@ stiffness and tip mass differ from the model's (--stiffness-error, --tip-mass-er
 emulated arm, which is the model, the planned move leaves the feedback nothing to do but noise.
 "controller [us/step]" is the controller's own time per control step (command + state update).
 The fixed-order designs' plain step saturates the motor: there the law's anti-windup decides the result
-(ControlLaw: conditional integration; before the unification this bench ran back-calculation, which settled
-the k=2 step in 6.4 s with 9.8 % overshoot where conditional integration leaves 57 % and 138 mm of residual tip).
+(ControlLaw: back-calculation; conditional integration, which froze the state while saturated, left 57 % of
+overshoot and 138 mm of residual tip on the k=2 step where back-calculation settles it in 6.4 s).
 
 Settling: hub within 2 % of the step AND tip within 2 mm, for good (``move_metrics``). Prints a
 markdown table and the machine load (os.getloadavg) before and after. Not a test: it measures.

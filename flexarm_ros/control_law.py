@@ -9,13 +9,14 @@ Order 0 is the static gain, D = [K_theta, K_w]. The packed matrix [[A, B], [C, D
 is what ``controller/gain`` carries (docs/interface.md). The state advances once per encoder sample
 with the error in force over the interval (the newest deflection included); a deflection that
 arrives between samples changes u through D at once, not the state. While the voltage is saturated
-the state does not move in the direction that drives it further beyond the limit (conditional
-integration: anti-windup). After the safe state the law restarts from
+each sample also pulls C x toward the voltage applied, by a fraction ``tracking`` of the excess
+(back-calculation: anti-windup; conditional integration, which froze the state, left the fixed-order
+designs' saturated step unsettled, bench/bench_fast_move.py). After the safe state the law restarts from
 the measurements: state 0 and a shaped move from the measured hub angle to the setpoint, so the
 voltage starts from what the error is, not from an integrator that ran on stale samples.
 
 The reference's shaper is ``shaping.Shaper`` (its design lives there). An optional feedforward
-voltage u_ff (u = u_ff - (C x + D y), saturated as a whole; the anti-windup judges the whole) lets the
+voltage u_ff (u = u_ff - (C x + D y), saturated as a whole; the anti-windup pulls toward the whole) lets the
 offline evaluation (``move_evaluation``) run this law along a planned move; the node passes none (0).
 
 No ROS here: the controller node, the one-process replica (``emulated_loop``) and the offline
@@ -90,6 +91,9 @@ class Compensator:
         return np.block([[self.a, self.b], [self.c, self.d]])
 
 
+TRACKING_PER_SAMPLE = 0.1  # 1 - exp(-5 ms / 47 ms): the back-calculation's pull per sample
+
+
 class ControlLaw:
     """The compensator's state and the shaped reference, advanced by the controller's samples.
 
@@ -98,11 +102,20 @@ class ControlLaw:
     compensator : Compensator
     shaper : Shaper
     max_voltage_v : float
-        Saturation of the returned voltage; beyond it the state does not wind up (anti-windup).
+        Saturation of the returned voltage.
+    tracking : float
+        Anti-windup by back-calculation: per sample, the state is also moved by pull (v_sat - v), which
+        takes the fraction ``tracking`` of the excess v - v_sat off C x (``TRACKING_PER_SAMPLE``: a
+        time constant of about 50 ms at 200 Hz).
     """
 
-    def __init__(self, compensator: Compensator, shaper: Shaper = Shaper(), max_voltage_v: float = np.inf):
+    def __init__(self, compensator: Compensator, shaper: Shaper = Shaper(), max_voltage_v: float = np.inf,
+                 tracking: float = TRACKING_PER_SAMPLE):
         self.compensator, self.shaper, self.max_voltage_v = compensator, shaper, max_voltage_v
+        c = compensator.c[0]
+        cc = float(c @ c)
+        # back-calculation: x += pull (v_sat - v) moves C x by -tracking (v_sat - v), u toward v_sat
+        self._pull = -c / cc * tracking if cc > 0 else np.zeros(compensator.order)
         self.setpoint_rad = 0.0
         self.restart(0.0, 0)
 
@@ -110,8 +123,7 @@ class ControlLaw:
         """From the measurements: state 0, and a shaped move from ``theta_rad`` to the setpoint from now."""
         self._x = np.zeros(self.compensator.order)
         self._error = None  # the error in force since the last sample: what the state integrates
-        self._saturated = False
-        self._feedforward = 0.0
+        self._excess = 0.0  # v_sat - v of the output in force since the last sample
         self._move = (theta_rad, now_ns)
 
     def set_setpoint(self, setpoint_rad: float, now_ns: int):
@@ -129,17 +141,10 @@ class ControlLaw:
         """An encoder sample: advance the state over the interval that ended, then the voltage (saturated)."""
         comp = self.compensator
         if comp.order and self._error is not None:
-            advanced = comp.a @ self._x + comp.b @ self._error
-            if not (self._saturated and self._pushes_further(advanced)):
-                self._x = advanced
+            self._x = comp.a @ self._x + comp.b @ self._error
+            if self._excess:
+                self._x = self._x + self._pull * self._excess
         return self.output(theta_rad, w_m, now_ns, feedforward_v)
-
-    def _pushes_further(self, advanced: np.ndarray) -> bool:
-        """Whether the advanced state would drive the (saturated) voltage further beyond the limit."""
-        comp, e = self.compensator, self._error
-        before = self._feedforward - float(comp.c[0] @ self._x + comp.d[0] @ e)
-        after = self._feedforward - float(comp.c[0] @ advanced + comp.d[0] @ e)
-        return abs(after) > abs(before) and after * before > 0
 
     def output(self, theta_rad: float, w_m: float, now_ns: int, feedforward_v: float = 0.0) -> float:
         """The voltage for the newest readings (saturated); the state does not move (a deflection between samples)."""
@@ -152,7 +157,7 @@ class ControlLaw:
             self._error = np.array(error)
         if feedforward_v:
             v += feedforward_v
-        self._feedforward = feedforward_v
         vmax = self.max_voltage_v
-        self._saturated = not -vmax < v < vmax
-        return vmax if v > vmax else (-vmax if v < -vmax else v)
+        saturated = vmax if v > vmax else (-vmax if v < -vmax else v)
+        self._excess = saturated - v if saturated != v else 0.0
+        return saturated

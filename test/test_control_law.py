@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from flexarm_ros.control_law import Compensator, ControlLaw, LawError
+from flexarm_ros.control_law import TRACKING_PER_SAMPLE, Compensator, ControlLaw, LawError
 from flexarm_ros.shaping import Shaper, ShaperError
 
 NS = 1_000_000_000
@@ -42,14 +42,29 @@ def test_given_a_deflection_between_samples_then_the_voltage_changes_through_d_a
     assert law.on_sample(0.2, 0.01, 2 * DT_NS) == pytest.approx(-(0.31 + 0.2 + 0.1))
 
 
-def test_given_a_saturated_voltage_then_the_compensator_state_holds_and_resumes_below_the_limit():
+def integrator_by_hand(errors, feedforward, vmax, tracking=TRACKING_PER_SAMPLE):
+    """u = u_ff - x, x+ = x + e + (-tracking) (sat(u) - u): the back-calculated integrator, written out."""
+    x, out = 0.0, []
+    for e, ff in zip(errors, feedforward):
+        u = ff - x
+        sat = min(max(u, -vmax), vmax)
+        out.append(sat)
+        x = x + e - tracking * (sat - u)
+    return out
+
+
+def test_given_a_saturated_voltage_then_back_calculation_pulls_the_state_toward_the_applied_voltage():
     integrator = Compensator.from_packed([[1.0, 1.0, 0.0], [1.0, 0.0, 0.0]])  # u = -sum of past errors
     law = ControlLaw(integrator, max_voltage_v=1.5)
-    volts = [law.on_sample(-1.0, 0.0, k * DT_NS) for k in range(6)]
-    assert volts == [0.0, 1.0, 1.5, 1.5, 1.5, 1.5]
-    # the error reverses: the state, held at -2 (not wound to -6), is under the limit one sample later
-    back = [law.on_sample(1.0, 0.0, k * DT_NS) for k in (6, 7, 8)]
-    assert back == pytest.approx([1.5, 1.0, 0.0])
+    errors = [-1.0] * 60 + [1.0] * 20
+    volts = [law.on_sample(e, 0.0, k * DT_NS) for k, e in enumerate(errors)]
+    assert volts == pytest.approx(integrator_by_hand(errors, [0.0] * 80, 1.5), rel=1e-12, abs=1e-12)
+    assert volts[:4] == pytest.approx([0.0, 1.0, 1.5, 1.5])
+    # the wind-up is bounded: under a constant error the excess settles at error / tracking (x at -11.5, not -60)
+    held = ControlLaw(integrator, max_voltage_v=1.5)
+    for k in range(200):
+        held.on_sample(-1.0, 0.0, k * DT_NS)
+    assert held._x[0] == pytest.approx(-(1.5 + 1.0 / TRACKING_PER_SAMPLE), rel=1e-6)
 
 
 def test_given_a_restart_after_the_safe_state_then_the_state_is_zero_and_the_move_starts_at_the_measured_angle():
@@ -103,12 +118,13 @@ def test_given_a_packed_compensator_then_packing_it_again_gives_the_same_matrix(
     assert Compensator.static([3.0, -1.0]).order == 0
 
 
-def test_given_a_feedforward_then_it_adds_to_the_law_and_the_whole_saturates_and_holds_the_state():
+def test_given_a_feedforward_then_it_adds_to_the_law_and_the_whole_saturates_and_is_tracked():
     # static: u = u_ff - K e to the last bit
     law = ControlLaw(Compensator.static([2.0, -4.0]), max_voltage_v=12.0)
     assert law.on_sample(0.1, 0.01, 0, feedforward_v=3.0) == 3.0 - (2.0 * 0.1 + -4.0 * 0.01)
-    # an integrator under a feedforward: the sum is what saturates; held there, its state does not wind up
+    # an integrator under a feedforward: the sum is what saturates, and what the state is pulled toward
     law = ControlLaw(Compensator.from_packed([[1.0, 1.0, 0.0], [1.0, 0.0, 0.0]]), max_voltage_v=1.5)
-    volts = [law.on_sample(-1.0, 0.0, k * DT_NS, feedforward_v=1.0) for k in range(5)]
-    assert volts == [1.0, 1.5, 1.5, 1.5, 1.5]  # u_ff 1 + 1 (state -1) reaches the limit; the state stays at -1
-    assert law.on_sample(-1.0, 0.0, 5 * DT_NS, feedforward_v=0.0) == 1.0  # without the feedforward: 0 - (-1)
+    errors, ff = [-1.0] * 8, [1.0] * 6 + [0.0] * 2
+    volts = [law.on_sample(e, 0.0, k * DT_NS, feedforward_v=f) for k, (e, f) in enumerate(zip(errors, ff))]
+    assert volts == pytest.approx(integrator_by_hand(errors, ff, 1.5), rel=1e-12, abs=1e-12)
+    assert volts[:2] == [1.0, 1.5]
