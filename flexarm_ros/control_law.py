@@ -9,12 +9,18 @@ Order 0 is the static gain, D = [K_theta, K_w]. The packed matrix [[A, B], [C, D
 is what ``controller/gain`` carries (docs/interface.md). The state advances once per encoder sample
 with the error in force over the interval (the newest deflection included); a deflection that
 arrives between samples changes u through D at once, not the state. While the voltage is saturated
-the state does not move in the direction that drives it further beyond the limit (conditional
-integration: anti-windup). After the safe state the law restarts from
+each sample also pulls C x toward the voltage applied, by a fraction ``tracking`` of the excess
+(back-calculation: anti-windup; conditional integration, which froze the state, left the fixed-order
+designs' saturated step unsettled, bench/bench_fast_move.py). After the safe state the law restarts from
 the measurements: state 0 and a shaped move from the measured hub angle to the setpoint, so the
 voltage starts from what the error is, not from an integrator that ran on stale samples.
 
-No ROS here: the controller node and the one-process replica (``emulated_loop``) run this code.
+The reference's shaper is ``shaping.Shaper`` (its design lives there). An optional feedforward
+voltage u_ff (u = u_ff - (C x + D y), saturated as a whole; the anti-windup pulls toward the whole) lets the
+offline evaluation (``move_evaluation``) run this law along a planned move; the node passes none (0).
+
+No ROS here: the controller node, the one-process replica (``emulated_loop``) and the offline
+evaluation run this code.
 """
 
 from __future__ import annotations
@@ -24,10 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .arm_model import OUTPUTS
+from .shaping import Shaper
 
 
 class LawError(ValueError):
-    """A compensator or shaper that must not run; the message names what is wrong."""
+    """A compensator that must not run; the message names what is wrong (a shaper's: ``shaping.ShaperError``)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +49,11 @@ class Compensator:
     @property
     def order(self) -> int:
         return self.a.shape[0]
+
+    @property
+    def reads_tip(self) -> bool:
+        """Whether u depends on the tip deflection w (then the safety rules watch its age)."""
+        return bool(self.d[0, 1] != 0.0 or np.any(self.b[:, 1] != 0.0))
 
     @classmethod
     def static(cls, gain_si) -> Compensator:
@@ -79,31 +91,7 @@ class Compensator:
         return np.block([[self.a, self.b], [self.c, self.d]])
 
 
-@dataclass(frozen=True)
-class Shaper:
-    """An input shaper: the reference moves by ``amplitudes[i]`` of the step at ``times_s[i]`` after it."""
-
-    times_s: tuple[float, ...] = (0.0,)
-    amplitudes: tuple[float, ...] = (1.0,)
-
-    def __post_init__(self):
-        t, a = np.asarray(self.times_s, dtype=float), np.asarray(self.amplitudes, dtype=float)
-        if t.ndim != 1 or t.size == 0 or t.shape != a.shape:
-            raise LawError(f"a shaper needs as many impulse times as amplitudes (>= 1), got {t.size} and {a.size}")
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(a))):
-            raise LawError("shaper times and amplitudes must be finite")
-        if t[0] != 0.0 or np.any(np.diff(t) <= 0):
-            raise LawError(f"shaper times must start at 0 s and increase, got {t.tolist()}")
-        if abs(a.sum() - 1.0) > 1e-9:
-            raise LawError(f"shaper amplitudes must sum to 1 (no steady-state error), got {a.sum():.12g}")
-
-    @property
-    def duration_s(self) -> float:
-        return float(self.times_s[-1])
-
-    def fraction(self, elapsed_s: float) -> float:
-        """How much of the step the reference has made ``elapsed_s`` after it (0 before it, 1 at the end)."""
-        return float(sum(a for t, a in zip(self.times_s, self.amplitudes) if elapsed_s >= t))
+TRACKING_PER_SAMPLE = 0.1  # 1 - exp(-5 ms / 47 ms): the back-calculation's pull per sample
 
 
 class ControlLaw:
@@ -114,11 +102,20 @@ class ControlLaw:
     compensator : Compensator
     shaper : Shaper
     max_voltage_v : float
-        Saturation of the returned voltage; beyond it the state does not wind up (anti-windup).
+        Saturation of the returned voltage.
+    tracking : float
+        Anti-windup by back-calculation: per sample, the state is also moved by pull (v_sat - v), which
+        takes the fraction ``tracking`` of the excess v - v_sat off C x (``TRACKING_PER_SAMPLE``: a
+        time constant of about 50 ms at 200 Hz).
     """
 
-    def __init__(self, compensator: Compensator, shaper: Shaper = Shaper(), max_voltage_v: float = np.inf):
+    def __init__(self, compensator: Compensator, shaper: Shaper = Shaper(), max_voltage_v: float = np.inf,
+                 tracking: float = TRACKING_PER_SAMPLE):
         self.compensator, self.shaper, self.max_voltage_v = compensator, shaper, max_voltage_v
+        c = compensator.c[0]
+        cc = float(c @ c)
+        # back-calculation: x += pull (v_sat - v) moves C x by -tracking (v_sat - v), u toward v_sat
+        self._pull = -c / cc * tracking if cc > 0 else np.zeros(compensator.order)
         self.setpoint_rad = 0.0
         self.restart(0.0, 0)
 
@@ -126,7 +123,7 @@ class ControlLaw:
         """From the measurements: state 0, and a shaped move from ``theta_rad`` to the setpoint from now."""
         self._x = np.zeros(self.compensator.order)
         self._error = None  # the error in force since the last sample: what the state integrates
-        self._saturated = False
+        self._excess = 0.0  # v_sat - v of the output in force since the last sample
         self._move = (theta_rad, now_ns)
 
     def set_setpoint(self, setpoint_rad: float, now_ns: int):
@@ -140,23 +137,16 @@ class ControlLaw:
             return start
         return start + self.shaper.fraction((now_ns - since_ns) * 1e-9) * (self.setpoint_rad - start)
 
-    def on_sample(self, theta_rad: float, w_m: float, now_ns: int) -> float:
+    def on_sample(self, theta_rad: float, w_m: float, now_ns: int, feedforward_v: float = 0.0) -> float:
         """An encoder sample: advance the state over the interval that ended, then the voltage (saturated)."""
         comp = self.compensator
         if comp.order and self._error is not None:
-            advanced = comp.a @ self._x + comp.b @ self._error
-            if not (self._saturated and self._pushes_further(advanced)):
-                self._x = advanced
-        return self.output(theta_rad, w_m, now_ns)
+            self._x = comp.a @ self._x + comp.b @ self._error
+            if self._excess:
+                self._x = self._x + self._pull * self._excess
+        return self.output(theta_rad, w_m, now_ns, feedforward_v)
 
-    def _pushes_further(self, advanced: np.ndarray) -> bool:
-        """Whether the advanced state would drive the (saturated) voltage further beyond the limit."""
-        comp, e = self.compensator, self._error
-        before = -float(comp.c[0] @ self._x + comp.d[0] @ e)
-        after = -float(comp.c[0] @ advanced + comp.d[0] @ e)
-        return abs(after) > abs(before) and after * before > 0
-
-    def output(self, theta_rad: float, w_m: float, now_ns: int) -> float:
+    def output(self, theta_rad: float, w_m: float, now_ns: int, feedforward_v: float = 0.0) -> float:
         """The voltage for the newest readings (saturated); the state does not move (a deflection between samples)."""
         comp = self.compensator
         error = (theta_rad - self.reference_rad(now_ns), w_m)
@@ -165,6 +155,9 @@ class ControlLaw:
         if comp.order:
             v -= float(comp.c[0] @ self._x)
             self._error = np.array(error)
+        if feedforward_v:
+            v += feedforward_v
         vmax = self.max_voltage_v
-        self._saturated = not -vmax < v < vmax
-        return vmax if v > vmax else (-vmax if v < -vmax else v)
+        saturated = vmax if v > vmax else (-vmax if v < -vmax else v)
+        self._excess = saturated - v if saturated != v else 0.0
+        return saturated
