@@ -314,7 +314,8 @@ class Plant(Node):
         truth.position = [theta, w]
         truth.velocity = self._arm.output_rates()
         truth.effort = [self._applied_v, 0.0]  # the voltage held over the step that ended at this instant
-        self._truth_pub.publish(truth)
+        if self._truth_pub.get_subscription_count():  # per step: only when someone takes it (a recorder takes
+            self._truth_pub.publish(truth)            # the batched series)
         self._publish_series(self._series.add(t_ns, theta, w, *truth.velocity, self._applied_v))
         schedule = self._camera_schedule
         if schedule.capture_due(t_ns) and not self._faults["camera_dropout"]:
