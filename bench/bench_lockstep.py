@@ -4,7 +4,9 @@
 Runs ``flexarm_ros.rig.run(..., clock="sim")`` (the four nodes as processes, the plant
 owning /clock) ``--runs`` times on one design and prints, per run, the wall time of the
 simulated record (from unpause to the last sample), the real-time factor, the plant's
-lockstep timeouts and the largest sample difference from the one-process replica; then
+lockstep timeouts, the largest sample difference from the one-process replica and the plant's own
+wall time per step (the steps that deliver a camera frame apart: the image's hop to the tracker and the
+re-command on its deflection); then
 whether all runs' recordings (ground truth with the voltage of every step)
 are equal. Target (issue 6): 12 s simulated in at most 4 s of wall time (>= 3x real time).
 Not a test: it measures, with the load it ran under. Usage: bench/bench_lockstep.py [--runs 3] [--duration 12]
@@ -45,8 +47,9 @@ def main() -> int:
         design = Path(tmp) / "design.json"
         rig.design_from("rig", design)
         summaries = []
-        print("| run | simulated s | wall s | x real time | timeouts (controller, tracker) | max diff theta, tip, V |")
-        print("|---:|---:|---:|---:|---|---|")
+        print("| run | simulated s | wall s | x real time | timeouts (controller, tracker) | max diff theta, tip, V "
+              "| step ms (median, mean) | camera-frame step ms (median, mean) |")
+        print("|---:|---:|---:|---:|---|---|---|---|")
         for i in range(args.runs):
             s = rig.run("rig", duration_s=args.duration, out_dir=Path(tmp) / f"run{i}", design_file=design,
                         install_dir=args.install_dir, clock="sim")
@@ -54,7 +57,9 @@ def main() -> int:
             d = s["plant_diagnostics"]
             diffs = ", ".join(f"{r['max_abs_difference']:.2g}" for r in s["samples_agreement"]["samples"].values())
             print(f"| {i + 1} | {args.duration:g} | {s['lockstep_wall_time_s']:.2f} | {s['real_time_factor']:.2f} | "
-                  f"{d.get('lockstep_timeouts_controller')}, {d.get('lockstep_timeouts_tip_tracker')} | {diffs} |")
+                  f"{d.get('lockstep_timeouts_controller')}, {d.get('lockstep_timeouts_tip_tracker')} | {diffs} | "
+                  f"{d.get('lockstep_step_median_ms')}, {d.get('lockstep_step_mean_ms')} | "
+                  f"{d.get('lockstep_frame_step_median_ms')}, {d.get('lockstep_frame_step_mean_ms')} |")
         first = recording(summaries[0])
         same = all(np.array_equal(first, recording(s)) for s in summaries[1:])
         print(f"\nall {args.runs} recordings identical (every sample): {same}; "

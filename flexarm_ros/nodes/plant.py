@@ -28,6 +28,7 @@ from __future__ import annotations
 import array
 import math
 import time
+from collections import deque
 from functools import partial
 
 import numpy as np
@@ -124,6 +125,8 @@ class Plant(Node):
         self._longest_step_s = 0.0
         self._frames_published = 0
         self._frozen_theta = None
+        # lockstep: wall time of the last steps (ns), those that delivered camera frames apart: where a run's time goes
+        self._step_wall_ns, self._step_walls, self._frame_step_walls = None, deque(maxlen=4000), deque(maxlen=1000)
 
         self._encoder_pub = self.create_publisher(JointState, "hub/joint_states", common.SENSOR_QOS)
         self._truth_pub = self.create_publisher(JointState, "plant/ground_truth", common.SENSOR_QOS)
@@ -210,6 +213,9 @@ class Plant(Node):
             self._frozen_theta = None
         if self._paused:  # the rows so far, so that a paused run's recording is complete
             self._publish_series(self._series.flush())
+            self._step_wall_ns = None  # a pause is not a step's time
+        if any(p.name == "paused" for p in parameters):
+            self._diagnostics.publish()  # a rig waiting on the pause hears it at once
 
     # ------------------------------------------------------------------ time
 
@@ -264,6 +270,10 @@ class Plant(Node):
             self._started = True
             self._publish_step(self._sim_ns)
             return
+        wall_ns = time.monotonic_ns()
+        if self._step_wall_ns is not None:
+            (self._frame_step_walls if self._delivered else self._step_walls).append(wall_ns - self._step_wall_ns)
+        self._step_wall_ns = wall_ns
         command = self._gate.command
         if command is not None:
             self._take_command(command.voltage_v, command.stamp_ns)
@@ -412,7 +422,9 @@ class Plant(Node):
                            "answers_connected": ", ".join(p for p in (CONTROLLER, TRACKER) if self._connected(p)),
                            "lockstep_timeouts_controller": self._gate.timeouts[CONTROLLER],
                            "lockstep_timeouts_tip_tracker": self._gate.timeouts[TRACKER],
-                           "given_up_on": ", ".join(sorted(self._gate.given_up))})
+                           "given_up_on": ", ".join(sorted(self._gate.given_up)),
+                           **_wall_times("lockstep_step", self._step_walls),
+                           **_wall_times("lockstep_frame_step", self._frame_step_walls)})
         faults = [k for k, v in self._faults.items() if v]
         if faults:
             return common.WARN, "fault injection: " + ", ".join(faults), values
@@ -420,6 +432,13 @@ class Plant(Node):
             return common.WARN, f"lockstep timeouts {self._gate.timeouts}, not waiting for " \
                                 f"{sorted(self._gate.given_up) or 'anyone'}", values
         return common.OK, "emulating" if commanded else "emulating, no command (0 V)", values
+
+
+def _wall_times(name: str, walls) -> dict:
+    """Median and mean wall time of the recent lockstep steps (ms), and how many."""
+    ms = np.asarray(walls, dtype=float) * 1e-6
+    return {f"{name}s": ms.size, f"{name}_median_ms": float(np.median(ms)) if ms.size else math.nan,
+            f"{name}_mean_ms": float(ms.mean()) if ms.size else math.nan}
 
 
 main = partial(common.run, Plant)  # console script entry point: main(args=None) -> exit code

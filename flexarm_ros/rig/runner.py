@@ -244,6 +244,9 @@ class Rig:
                      f"{duration_s} s of simulated time", alive=self.check_alive)
         self.set_plant(paused=True)
         self.lockstep_wall_s = time.monotonic() - started
+        # the plant's report of the pause: its step times then cover the run
+        rec.wait_for(lambda r: (r.plant or {}).get("paused") == "True", 10.0, "the plant to report the pause",
+                     alive=self.check_alive)
         data = rec.stop_recording()
         step_ns = int(round(1e9 / self.settings.control_rate_hz))
         # ground truth one step past the end: a row carries the voltage held over the step before it
