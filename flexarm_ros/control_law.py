@@ -117,13 +117,14 @@ class ControlLaw:
         # back-calculation: x += pull (v_sat - v) moves C x by -tracking (v_sat - v), u toward v_sat
         self._pull = -c / cc * tracking if cc > 0 else np.zeros(compensator.order)
         self.setpoint_rad = 0.0
+        self._excess = 0.0  # v_sat - v of the output in force since the last sample
         self.restart(0.0, 0)
 
     def restart(self, theta_rad: float, now_ns: int):
         """From the measurements: state 0, and a shaped move from ``theta_rad`` to the setpoint from now."""
         self._x = np.zeros(self.compensator.order)
-        self._error = None  # the error in force since the last sample: what the state integrates
-        self._excess = 0.0  # v_sat - v of the output in force since the last sample
+        self._error = None  # the error in force since the last sample: what the state integrates (and, being
+        # None, the first sample steps nothing: the excess of the output before the restart is never used)
         self._move = (theta_rad, now_ns)
 
     def set_setpoint(self, setpoint_rad: float, now_ns: int):

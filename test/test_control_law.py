@@ -128,3 +128,52 @@ def test_given_a_feedforward_then_it_adds_to_the_law_and_the_whole_saturates_and
     volts = [law.on_sample(e, 0.0, k * DT_NS, feedforward_v=f) for k, (e, f) in enumerate(zip(errors, ff))]
     assert volts == pytest.approx(integrator_by_hand(errors, ff, 1.5), rel=1e-12, abs=1e-12)
     assert volts[:2] == [1.0, 1.5]
+
+
+def test_given_a_two_state_compensator_saturated_then_back_calculation_takes_tracking_of_the_excess_off_c_x():
+    # C = [2, 0]: the pull is -C / |C|^2 * tracking, so one sample moves C x by exactly -tracking * (v_sat - v)
+    tracking = 0.1
+    comp = Compensator.from_packed([[1.0, 0.0, 1.0, 0.0], [0.0, 0.5, 0.0, 0.0], [2.0, 0.0, 0.0, 0.0]])
+    law = ControlLaw(comp, max_voltage_v=1.0, tracking=tracking)
+    law.on_sample(-1.0, 0.0, 0)  # x = 0: u = 0
+    v1 = law.on_sample(-1.0, 0.0, DT_NS)  # x = [-1, 0]: u = 2, saturated at 1, excess -1
+    assert v1 == 1.0
+    x_before = law._x.copy()
+    law.on_sample(-1.0, 0.0, 2 * DT_NS)
+    # by hand: x+ = A x + B e, then + pull * excess with pull = -[2, 0] / 4 * 0.1 and excess = 1 - 2 = -1
+    by_hand = np.array([x_before[0] + -1.0, 0.5 * x_before[1]]) + np.array([-2.0, 0.0]) / 4.0 * tracking * -1.0
+    assert law._x == pytest.approx(by_hand, abs=1e-15)
+
+
+def test_given_a_compensator_whose_state_is_not_in_its_output_when_saturated_then_its_state_stays_finite():
+    # C = 0: no state can pull u back, and nothing must be divided by |C|^2 = 0
+    comp = Compensator.from_packed([[0.5, 1.0, 0.0], [0.0, 10.0, 0.0]])
+    law = ControlLaw(comp, max_voltage_v=1.0)
+    volts = [law.on_sample(-1.0, 0.0, k * DT_NS) for k in range(5)]
+    assert volts == [1.0] * 5 and np.all(np.isfinite(law._x))
+    assert law._x == pytest.approx([-1.0 - 0.5 - 0.25 - 0.125], abs=1e-15)  # plain x+ = 0.5 x + e
+
+
+def test_given_a_restart_after_saturation_then_the_first_sample_steps_the_state_without_a_stale_pull():
+    integrator = Compensator.from_packed([[1.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    law = ControlLaw(integrator, max_voltage_v=0.5)
+    for k in range(4):
+        law.on_sample(-1.0, 0.0, k * DT_NS)  # saturated: an excess in force
+    law.restart(0.0, 10 * DT_NS)
+    law.on_sample(-0.2, 0.0, 10 * DT_NS)  # x = 0, error -0.2: u = 0, nothing to step yet
+    assert law.on_sample(-0.2, 0.0, 11 * DT_NS) == pytest.approx(0.2, abs=1e-15)  # x = -0.2, no pull added
+
+
+def test_given_a_shaped_move_in_progress_when_the_setpoint_changes_then_the_new_move_starts_where_the_reference_is():
+    law = ControlLaw(Compensator.static([1.0, 0.0]), Shaper((0.0, 1.0), (0.5, 0.5)))
+    law.set_setpoint(1.0, 0)  # half the step at once, the rest at 1 s
+    law.set_setpoint(3.0, NS // 2)  # at 0.5 s the reference is at 0.5 rad
+    assert law.reference_rad(NS // 2) == pytest.approx(0.5 + 0.5 * 2.5)
+    assert law.reference_rad(NS // 2 + NS) == pytest.approx(3.0)
+
+
+def test_given_malformed_compensators_then_the_error_names_the_shape_rule_and_where_the_bad_entries_are():
+    with pytest.raises(LawError, match=r"matrix \[\[A, B\], \[C, D\]\]: rows of unequal shape"):
+        Compensator.from_packed([[0.5, 1.0, 1.0], [1.0, 1.0]])
+    with pytest.raises(LawError, match=r"non-finite entries at \[\[0, 2\], \[1, 0\]\]"):
+        Compensator.from_packed([[0.5, 1.0, np.inf], [np.nan, 1.0, 1.0]])
