@@ -88,6 +88,8 @@ def cmd_design(args) -> int:
     config = _config(args)
     result = codesign.codesign(config, shape=args.shape, seed=args.seed)
     rec = design_record.record(config, result, config_source=args.config)
+    if args.order:
+        rec = _with_compensator(rec, config, result, args)
     if args.out:
         design_record.write_json_atomic(args.out, rec)
     problem = result.solution.problem
@@ -111,10 +113,24 @@ def cmd_design(args) -> int:
         "R": problem.R,
         "X": problem.X,
     }
+    if "compensator" in rec:
+        out["compensator"] = rec["compensator"]
     if args.out:
         out["design_file"] = args.out
     _print(out, args.json)
     return 0
+
+
+def _with_compensator(rec: dict, config, result, args) -> dict:
+    """The record with an order-k compensator designed on its beam (Bryson limits from the options), checked."""
+    from . import compensator, gain_check
+    from .weights import BrysonLimits
+
+    model = result.solution.model
+    limits = BrysonLimits(args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
+    _, law = compensator.design_for(model, config, args.order, rec["gain_si"], limits, args.rate)
+    gain_check.check_compensator(gain_check.SampledLoop(model.physical, args.rate, 0.05), law)
+    return design_record.with_law(rec, law, args.rate)
 
 
 def cmd_reproduce(args) -> int:
@@ -169,6 +185,15 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--shape", choices=codesign.OPTIMIZERS, default="gradient")
     d.add_argument("--seed", type=int, default=0, help="seed of the IHR search")
     d.add_argument("--out", help="write the design record (JSON, atomically) here")
+    d.add_argument("--order", type=int, default=0, choices=range(0, 5),
+                   help="also a fixed-order compensator of this many states for the designed beam (0: static only)")
+    d.add_argument("--hub-error-rad", type=float, default=0.05, dest="hub_error_rad",
+                   help="compensator's Bryson limit on the hub error [rad]")
+    d.add_argument("--tip-deflection-m", type=float, default=0.2, dest="tip_deflection_m",
+                   help="compensator's Bryson limit on the tip deflection [m]")
+    d.add_argument("--voltage-v", type=float, default=12.0, dest="voltage_v",
+                   help="compensator's Bryson limit on the voltage [V]")
+    d.add_argument("--rate", type=float, default=200.0, help="control rate the compensator is discrete at [Hz]")
     d.set_defaults(run=cmd_design)
 
     r = sub.add_parser("reproduce", help="regenerate docs/reproduction.md and its figures")

@@ -213,3 +213,53 @@ def to_discrete(compensator: Compensator, rate_hz: float) -> control_law.Compens
         return control_law.Compensator.static(-compensator.D)
     phi, gamma = zoh(compensator.F, compensator.G, 1.0 / rate_hz)
     return control_law.Compensator.from_packed(np.block([[phi, gamma], [-compensator.H, -compensator.D]]))
+
+
+# The rig's recipe (bench/bench_fast_move.py measures it): prescribed degrees of stability by continuation, each
+# design starting the next, up to the highest that still stabilises the loop as sampled with the 30 Hz camera
+DECAYS_PER_S = {1: (0.4,), 2: (0.4,), 3: (0.4, 0.6), 4: (0.4, 0.6)}
+COMPENSATOR_WEIGHT = 0.1
+ITERATIONS = 100
+
+
+def camera_delay_s(config) -> float:
+    """The delay of the tip deflection the design's Pade model takes: the camera's latency + half a frame period."""
+    return config.camera.latency_s + 0.5 / config.camera.rate_hz
+
+
+def design_for(model: ArmModel, config, order: int, static_gain_si, limits, rate_hz: float,
+               decays_per_s=None) -> tuple[Compensator, control_law.Compensator]:
+    """An order-k compensator for ``config``'s rig by the recipe above; the design and the law the node runs.
+
+    Parameters
+    ----------
+    model : ArmModel
+        The arm (its beam as designed).
+    config : ArmConfig
+        Gives the camera's rate and latency.
+    order : int
+        1..4 compensator states.
+    static_gain_si : array_like
+        A stabilising static gain: the start.
+    limits : weights.BrysonLimits
+        The largest acceptable hub error, tip deflection and voltage.
+    rate_hz : float
+        The control (encoder) rate the law is discrete at.
+    decays_per_s : sequence of float, optional
+        The continuation's prescribed decays (default ``DECAYS_PER_S[order]``).
+
+    Returns
+    -------
+    (Compensator, control_law.Compensator)
+    """
+    from .weights import bryson_weights
+
+    if order not in DECAYS_PER_S:
+        raise ValueError(f"compensator order must be one of {sorted(DECAYS_PER_S)}, got {order}")
+    q, r = bryson_weights(model, limits)
+    comp = None
+    for decay in decays_per_s or DECAYS_PER_S[order]:
+        comp = design_compensator(model, q, r, order, static_gain_si, compensator_weight=COMPENSATOR_WEIGHT,
+                                  output_delay_s=camera_delay_s(config), decay_rate_per_s=decay, start=comp,
+                                  max_iterations=ITERATIONS)
+    return comp, to_discrete(comp, rate_hz)

@@ -376,3 +376,22 @@ def test_given_the_console_script_when_it_fails_then_the_process_exit_code_is_ma
     error (test_given_a_malformed_config_when_run_then_the_error_names_the_field checks 1 the same way)."""
     run = flexarm("design", "--shape", "newton")
     assert run.returncode == 2 and run.stdout == ""
+
+
+def test_given_order_2_when_designing_then_the_record_carries_a_compensator_the_controller_would_take(tmp_path):
+    """`flexarm design --order 2 --out FILE`: the record's compensator stabilises the designed beam sampled at
+    200 Hz by the controller's rule, its D is the record's gain_si, and the file loads as a design record."""
+    from flexarm_ros import arm_model, design_record, gain_check
+    from flexarm_ros.parameters import preset
+
+    out = tmp_path / "k2.json"
+    code, _, err = run_cli("design", "--config", "rig", "--order", "2", "--out", str(out))
+    assert code == 0, err
+    record = design_record.load(out)
+    law, rate_hz, shaper = design_record.law_of(record)
+    assert (law.order, rate_hz, shaper) == (2, 200.0, None)
+    assert law.d[0].tolist() == record["gain_si"]
+    config = preset("rig")
+    model = arm_model.build(config, n=len(record["widths"]), widths=record["widths"])
+    loop = gain_check.SampledLoop(model.physical, 200.0, 0.05)
+    assert loop.compensator_radius(law) < loop.bound

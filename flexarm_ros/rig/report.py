@@ -47,6 +47,17 @@ def _wall_lines(summary: dict) -> list[str]:
     ]
 
 
+def _static_lines(summary: dict) -> list[str]:
+    """The static design's figures beside the run's (the demo runs its best design and keeps those)."""
+    static = summary.get("static_design")
+    if not static:
+        return []
+    ran, m = summary["emulated"], static["metrics"]
+    keys = ("settling_time_s", "rise_time_s", "peak_voltage_v", "residual_tip_vibration_m")
+    return [f"static design (gain_si {[round(float(g), 4) for g in static['gain_si']]}), same loop in one process: "
+            + ", ".join(f"{k} {_fmt(m.get(k))} (this run {_fmt(ran.get(k))})" for k in keys)]
+
+
 def report(summary: dict) -> str:
     """The summary of a rig run as text: the metric table, the clock's figures, the safe state, the files.
 
@@ -66,6 +77,7 @@ def report(summary: dict) -> str:
         f"safe-state (0 V) commands during the record: {safe['zero_commands']} of {safe['commands']} in "
         f"{safe['episodes']} episode(s) {safe['reasons_in_diagnostics'] or ''}",
         f"agrees with offline: {summary['agrees_with_offline']}",
+        *_static_lines(summary),
         f"files: {summary['files']['plot']}, {Path(summary['files']['plot']).with_name('summary.json')}, "
         f"{summary['files']['csv']}, logs in {summary['files']['logs']}",
     ]

@@ -431,10 +431,45 @@ def demo(out_dir="results/demo", config="rig", install_dir=None, clock: str = "s
     record = design_from(config, design_file)
     print(f"designed {config}: gain_si = {np.round(record['gain_si'], 4).tolist()} [V/rad, V/m], J = {record['J']:.4g} "
           f"(uniform beam {record['J_uniform']:.4g}); design in {design_file}")
+    run_file, static = design_file, None
+    if clock == "sim":  # the wall-clock comparison is with a static gain's ideal loop: it runs the static design
+        run_file, static = fast_design(config, record, out_dir)
     why_not = stale_install(install_dir) if install_dir else "no install dir given"
     if why_not and package_prefix(install_dir) is not None:
         print(f"not using the colcon install {install_dir}: {why_not}; running the nodes from the source tree")
     summary = run(config, step_rad=0.5, duration_s=12.0, out_dir=out_dir, control_rate_hz=200.0,
-                  design_file=design_file, install_dir=None if why_not else install_dir, clock=clock)
+                  design_file=run_file, install_dir=None if why_not else install_dir, clock=clock)
+    if static is not None:
+        summary["static_design"] = static
+        design_record.write_json_atomic(out_dir / "summary.json", summary)
     print(report(summary))
     return summary
+
+
+FAST_ORDER = 4
+FAST_LIMITS = (0.05, 0.2, 12.0)  # Bryson: hub error [rad], tip deflection [m], voltage [V]
+
+
+def fast_design(config_name: str, record: dict, out_dir: Path, step_rad: float = 0.5, duration_s: float = 12.0,
+                rate_hz: float = 200.0) -> tuple[Path, dict]:
+    """The demo's best design the node runs: an order-4 compensator for the co-designed beam (docs/fast_moves.md).
+
+    Returns the record's path and the static design's figures on the same loop (the one-process replica), for
+    the summary beside the compensator's.
+    """
+    from .. import compensator, emulated_loop, simulation
+    from ..weights import BrysonLimits
+
+    config = resolve_config(str(config_name))
+    model = _model_of(config, record)
+    started = time.monotonic()
+    _, law = compensator.design_for(model, config, FAST_ORDER, record["gain_si"], BrysonLimits(*FAST_LIMITS), rate_hz)
+    path = Path(out_dir) / "design_compensator.json"
+    design_record.write_json_atomic(path, design_record.with_law(record, law, rate_hz))
+    print(f"order-{FAST_ORDER} compensator for that beam (Bryson limits {FAST_LIMITS[0]} rad, {FAST_LIMITS[1]} m, "
+          f"{FAST_LIMITS[2]} V) in {time.monotonic() - started:.1f} s; design in {path}")
+    replica = emulated_loop.simulate_lockstep(model, config, record["gain_si"], step_rad, duration_s, rate_hz)
+    static = {"gain_si": list(record["gain_si"]), "J": record["J"], "design_file": str(Path(out_dir) / "design.json"),
+              "metrics": simulation.step_metrics(replica, step_rad).as_dict(),
+              "metrics_are": "flexarm_ros.emulated_loop.simulate_lockstep: the lockstep loop in one process"}
+    return path, static
