@@ -76,12 +76,9 @@ COMPENSATOR_LIMITS = weights.BrysonLimits(0.05, 0.2, 12.0)
 LQR_LIMITS = weights.BrysonLimits(0.2, 0.5, 12.0)
 LQR_DECAY_PER_S = 1.0
 LQR_MODES = 3
-# prescribed degrees of stability of the SOF designs, by continuation (each design starts the next): the highest
-# that still stabilises the loop as sampled. k=2: no stabilising start at 0.6 /s; k=4: at 0.8 /s the continuous
-# design is stable but the loop with the camera's 30 Hz frames grows (-2.1 /s), at 1.0 /s no stabilising start
-COMPENSATOR_DECAYS_PER_S = {2: (0.4,), 4: (0.4, 0.6)}
-COMPENSATOR_ITERATIONS = 100
-CAMERA_DELAY_S = 0.027  # the camera's latency (10 ms) + half its frame period (16.7 ms): the design's Pade delay
+# the compensators' recipe is compensator.design_for's (prescribed decays by continuation, compensator.DECAYS_PER_S:
+# k=2: no stabilising start at 0.6 /s; k=4: at 0.8 /s the continuous design is stable but the loop with the
+# camera's 30 Hz frames grows, at 1.0 /s no stabilising start; the camera's delay as a Pade model)
 
 
 def structures(config, model):
@@ -102,16 +99,11 @@ def structures(config, model):
                 single_rate.closed_loop(static_law), seconds,
                 f"K = [{k_static[0]:.3g} V/rad, {k_static[1]:.3g} V/m]; "
                 f"decay {multi_rate.decay_rate_per_s(static_law):.3f}/s"))
-    q, r = weights.bryson_weights(model, COMPENSATOR_LIMITS)
     for order in (2, 4):
         t = time.perf_counter()
-        comp = None
-        for decay in COMPENSATOR_DECAYS_PER_S[order]:
-            comp = compensator.design_compensator(model, q, r, order, k_static, compensator_weight=0.1,
-                                                  output_delay_s=CAMERA_DELAY_S, decay_rate_per_s=decay, start=comp,
-                                                  max_iterations=COMPENSATOR_ITERATIONS)
+        comp, law = compensator.design_for(model, config, order, k_static, COMPENSATOR_LIMITS, RATE_HZ)
+        decay = compensator.DECAYS_PER_S[order][-1]
         seconds = time.perf_counter() - t
-        law = compensator.to_discrete(comp, RATE_HZ)
         out.append((f"fixed-order k={order}", control_law.ControlLaw(law, max_voltage_v=vmax),
                     single_rate.closed_loop(law), seconds,
                     f"J {comp.J:.4g} (on A + {decay:g} I), {comp.result.iterations} iterations; "
