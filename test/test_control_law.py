@@ -173,7 +173,8 @@ def test_given_a_shaped_move_in_progress_when_the_setpoint_changes_then_the_new_
 
 
 def test_given_malformed_compensators_then_the_error_names_the_shape_rule_and_where_the_bad_entries_are():
-    with pytest.raises(LawError, match=r"matrix \[\[A, B\], \[C, D\]\]: rows of unequal shape"):
+    whole = r"^a compensator is a \(k\+1\) x \(k\+2\) matrix \[\[A, B\], \[C, D\]\]: rows of unequal shape$"
+    with pytest.raises(LawError, match=whole):
         Compensator.from_packed([[0.5, 1.0, 1.0], [1.0, 1.0]])
     with pytest.raises(LawError, match=r"non-finite entries at \[\[0, 2\], \[1, 0\]\]"):
         Compensator.from_packed([[0.5, 1.0, np.inf], [np.nan, 1.0, 1.0]])

@@ -381,3 +381,43 @@ def test_given_a_frame_still_pending_and_a_command_with_an_older_tip_when_past_t
     go, missing = gate.ready(W0 + S + TIMEOUT + 1)
     assert go is True and missing == [f"{TRACKER}: frame_done for 1 frame(s)"]
     assert gate.timeouts == {CONTROLLER: 0, TRACKER: 1} and gate.given_up == {TRACKER}
+
+
+# ---------------------------------------------------------------------------------------- frames sent second
+
+
+def test_given_an_answered_sample_when_its_frames_go_out_then_it_waits_for_them_timed_from_their_sending(gate):
+    gate.begin_step(5 * MS, [], W0)
+    gate.on_command(Command(stamp_ns=5 * MS, tip_m=0.0, voltage_v=1.0))
+    assert gate.ready(W0 + 1) == GO
+    gate.add_frames([3 * MS], W0 + 400 * MS)  # sent 400 ms into the step: the timeout runs from there
+    assert gate.missing() == [f"{TRACKER}: frame_done for 1 frame(s)"]
+    assert gate.ready(W0 + 400 * MS + TIMEOUT - 1) == NOT_YET  # not from W0: 0.5 s after the sample it would go
+    ready, given_up = gate.ready(W0 + 400 * MS + TIMEOUT)
+    assert ready and given_up == [f"{TRACKER}: frame_done for 1 frame(s)"]
+
+
+def test_given_no_tracker_when_frames_go_out_then_nothing_is_awaited(gate, peers):
+    peers[TRACKER] = False
+    gate.begin_step(5 * MS, [], W0)
+    gate.on_command(Command(stamp_ns=5 * MS, tip_m=0.0, voltage_v=1.0))
+    gate.add_frames([3 * MS], W0 + 1)
+    assert gate.missing() == [] and gate.since_ns == W0  # nothing to wait for: the step's clock is not restarted
+
+
+def test_given_no_frames_when_add_frames_is_called_then_the_steps_clock_is_not_restarted(gate):
+    gate.begin_step(5 * MS, [], W0)
+    gate.add_frames([], W0 + 300 * MS)
+    assert gate.since_ns == W0
+
+
+def test_given_a_detected_frame_when_only_the_command_using_its_deflection_is_missing_then_awaits_tip_match(gate):
+    gate.begin_step(5 * MS, [], W0)
+    gate.on_command(Command(stamp_ns=5 * MS, tip_m=0.0, voltage_v=1.0))
+    gate.add_frames([3 * MS], W0 + 1)
+    assert not gate.awaits_tip_match()  # the frame's own answers come first
+    gate.on_frame_done(3 * MS, True)
+    gate.on_deflection(3 * MS, 0.012)
+    assert gate.awaits_tip_match()
+    gate.on_command(Command(stamp_ns=5 * MS, tip_m=0.012, voltage_v=0.9))
+    assert not gate.awaits_tip_match() and gate.ready(W0 + 2) == GO
