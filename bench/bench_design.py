@@ -66,7 +66,8 @@ def _problem(config, widths):
     objective = codesign.ShapeObjective(config)
     model = objective.model(widths)
     q, r, x = objective.weights(model)
-    return model.dimensionless.A, model.dimensionless.B, model.output_matrix(objective.outputs), q, r, x
+    return design.Problem.of(model.dimensionless.A, model.dimensionless.B, model.output_matrix(objective.outputs),
+                             q, r, x)  # built once, outside the timed solves (as codesign builds it once per shape)
 
 
 def inner_loop(repeat):
@@ -85,17 +86,16 @@ def inner_loop(repeat):
             continue
         for method in design.METHODS:
             try:
-                cold_s, cold = _median_time(lambda: design.output_feedback_lqr(*cold_args, method=method), repeat)
+                cold_s, cold = _median_time(lambda: design.output_feedback_lqr(cold_args, method=method), repeat)
                 warm_s, warm = _median_time(
-                    lambda: design.output_feedback_lqr(*warm_args, K0=cold.K, method=method), repeat)
+                    lambda: design.output_feedback_lqr(warm_args, K0=cold.K, method=method), repeat)
             except design.DesignError as err:
-                print(f"{n:>3} {disc:>4} {cold_args[0].shape[0]:>6} {method:>15}  refused: {str(err)[:110]}")
+                print(f"{n:>3} {disc:>4} {cold_args.A.shape[0]:>6} {method:>15}  refused: {str(err)[:110]}")
                 continue
-            print(f"{n:>3} {disc:>4} {cold_args[0].shape[0]:>6} {method:>15} {1e3 * cold_s:8.2f} {cold.evaluations:5d} "
+            print(f"{n:>3} {disc:>4} {cold_args.A.shape[0]:>6} {method:>15} {1e3 * cold_s:8.2f} {cold.evaluations:5d} "
                   f"{1e3 * warm_s:8.2f} {warm.evaluations:5d}  {cold.J:.10g}")
-    args = _problem(preset("rig").with_design(n_segments=12), np.ones(12))
-    problem = design.Problem.of(*args)
-    K = design.output_feedback_lqr(*args, method="bfgs").K
+    problem = _problem(preset("rig").with_design(n_segments=12), np.ones(12))
+    K = design.output_feedback_lqr(problem, method="bfgs").K
     def per_call(fn, reps=100, blocks=5):  # the fastest of a few blocks: the least disturbed by other load
         best = np.inf
         for _ in range(blocks):

@@ -44,7 +44,8 @@ MAX_ORDER = 4
 
 def _solve_sof(A, B, C, Q, R, X, K0, max_iterations: int = 200):
     """The one place this module calls design.py: the SOF-LQR of the augmented problem."""
-    return design.output_feedback_lqr(A, B, C, Q, R, X, K0=K0, method="bfgs", max_iterations=max_iterations)
+    return design.output_feedback_lqr(design.Problem.of(A, B, C, Q, R, X), K0=K0, method="bfgs",
+                                      max_iterations=max_iterations)
 
 
 def pade_plant(A, B, C, delay_s: float, output: int = 1):

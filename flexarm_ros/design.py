@@ -560,7 +560,7 @@ STEPS = {step.name: step for step in (MoerderCaliseStep, BFGSStep)}
 METHODS = tuple(STEPS)
 
 
-def output_feedback_lqr(problem: Problem, *matrices, K0=None, method: str = "moerder-calise",
+def output_feedback_lqr(problem: Problem, K0=None, method: str = "moerder-calise",
                         rtol: float = 1e-10, gtol: float = 1e-7, max_iterations: int = 500) -> OutputFeedbackResult:
     """Optimal static output feedback u = -K y for J = 1/2 tr(P X) (eqs 30-40).
 
@@ -577,9 +577,7 @@ def output_feedback_lqr(problem: Problem, *matrices, K0=None, method: str = "moe
     Parameters
     ----------
     problem : Problem
-        The plant and weights, ``Problem.of(A, B, C, Q, R, X)``. The six
-        matrices may be passed instead (``output_feedback_lqr(A, B, C, Q, R, X)``),
-        for callers that have no Problem.
+        The plant and weights, ``Problem.of(A, B, C, Q, R, X)``, built once by the caller.
     K0 : array_like, optional
         Initial gain, shape (inputs, outputs). If it does not stabilise (or its
         cost fails the checks) a spectral-abscissa search starts from it; from
@@ -604,16 +602,16 @@ def output_feedback_lqr(problem: Problem, *matrices, K0=None, method: str = "moe
     Raises
     ------
     ValueError
-        An unknown method, or matrices of the wrong shape (``Problem.of``).
+        An unknown method.
+    TypeError
+        ``problem`` is not a Problem.
     DesignError
         No stabilising gain found; ``NumericalError`` when the final J fails ``verify``.
     """
     if method not in STEPS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if matrices:
-        problem = Problem.of(problem, *matrices)
     if not isinstance(problem, Problem):
-        raise TypeError(f"expected a Problem (or the six matrices A, B, C, Q, R, X), got {type(problem).__name__}")
+        raise TypeError(f"expected a Problem (design.Problem.of(A, B, C, Q, R, X)), got {type(problem).__name__}")
     stepper = STEPS[method](problem, rtol)
     ev = _stabilizing_evaluation(problem, K0)
     evaluations = 1

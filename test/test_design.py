@@ -309,8 +309,6 @@ def test_a_wrongly_shaped_matrix_is_named(name, index, bad):
     args[index] = bad
     with pytest.raises(ValueError, match=rf"^{name} has shape"):
         design.Problem.of(*args)
-    with pytest.raises(ValueError, match=rf"^{name} has shape"):
-        design.output_feedback_lqr(*args)
 
 
 def test_an_asymmetric_weight_and_an_indefinite_r_are_refused():
@@ -321,16 +319,10 @@ def test_an_asymmetric_weight_and_an_indefinite_r_are_refused():
         design.Problem.of(*args[:4], np.array([[-1.0]]), args[5])
 
 
-def test_the_six_matrices_give_the_same_design_as_their_problem_and_anything_else_is_refused():
-    """output_feedback_lqr(Problem.of(A, B, C, Q, R, X)) and output_feedback_lqr(A, B, C, Q, R, X) are the same
-    design; a lone matrix is not a Problem (TypeError) and an unknown method is named (ValueError)."""
+def test_anything_but_a_problem_and_an_unknown_method_are_refused():
+    """output_feedback_lqr takes a Problem, built once by its caller: a matrix is not one (TypeError) and an unknown
+    method is named (ValueError)."""
     matrices = velocity_feedback_problem()
-    for method in METHODS:
-        by_problem = design.output_feedback_lqr(design.Problem.of(*matrices), method=method)
-        by_matrices = design.output_feedback_lqr(*matrices, method=method)
-        assert by_problem.method == by_matrices.method == method
-        np.testing.assert_array_equal(by_problem.K, by_matrices.K)
-        assert (by_problem.J, by_problem.iterations) == (by_matrices.J, by_matrices.iterations)
     with pytest.raises(TypeError, match="expected a Problem"):
         design.output_feedback_lqr(matrices[0])
     with pytest.raises(ValueError, match="method must be one of"):
