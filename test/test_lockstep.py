@@ -421,3 +421,10 @@ def test_given_a_detected_frame_when_only_the_command_using_its_deflection_is_mi
     assert gate.awaits_tip_match()
     gate.on_command(Command(stamp_ns=5 * MS, tip_m=0.012, voltage_v=0.9))
     assert not gate.awaits_tip_match() and gate.ready(W0 + 2) == GO
+
+
+def test_given_frames_awaited_from_the_steps_start_when_more_go_out_then_all_of_them_are_awaited(gate):
+    gate.begin_step(5 * MS, [1 * MS], W0)
+    gate.on_command(Command(stamp_ns=5 * MS, tip_m=0.0, voltage_v=1.0))
+    gate.add_frames([3 * MS], W0 + 1)
+    assert gate.missing() == [f"{TRACKER}: frame_done for 2 frame(s)"]
