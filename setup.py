@@ -30,6 +30,7 @@ setup(
             "controller = flexarm_ros.nodes.controller:main",
             "plant = flexarm_ros.nodes.plant:main",
             "tip_tracker = flexarm_ros.nodes.tip_tracker:main",
+            "bag_recorder = flexarm_ros.nodes.bag_recorder:main",
         ],
     },
 )

@@ -133,6 +133,14 @@ def _with_compensator(rec: dict, config, result, args) -> dict:
     return design_record.with_law(rec, law, args.rate)
 
 
+def cmd_record(args) -> int:
+    """The bag_recorder node on the live rig's graph (the caller's ROS environment, as ``ros2 bag record``)."""
+    from .nodes import bag_recorder
+
+    return bag_recorder.main(["bag_recorder", "--ros-args", "-p", f"bag_dir:={args.out}",
+                              "-p", f"images:={'true' if args.images else 'false'}"])
+
+
 def cmd_reproduce(args) -> int:
     from . import reproduction
 
@@ -145,7 +153,7 @@ def cmd_rig(args) -> int:
 
     summary = rig.run(args.config, step_rad=args.step, duration_s=args.duration, out_dir=args.out,
                       install_dir=args.install_dir, control_rate_hz=args.rate, design_file=args.design_file,
-                      clock=args.clock)
+                      clock=args.clock, bag=not args.no_bag, bag_images=args.bag_images)
     _print(summary, args.json)
     return 0
 
@@ -200,6 +208,12 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="docs")
     r.set_defaults(run=cmd_reproduce)
 
+    b = sub.add_parser("record", help="record the rig's topics (a live rig's drivers, or the emulator) into a "
+                                      "rosbag2 (MCAP) until Ctrl-C")
+    b.add_argument("--out", required=True, help="the bag directory to create")
+    b.add_argument("--images", action="store_true", help="also the camera's images (about 300 kB a frame)")
+    b.set_defaults(run=cmd_record)
+
     g = sub.add_parser("rig", help="run the emulated rig as separate processes and report a hub step")
     g.add_argument("--config", default="rig")
     g.add_argument("--step", type=float, default=0.5, help="hub step [rad]")
@@ -209,6 +223,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--design-file", dest="design_file", help="use this design record instead of designing")
     g.add_argument("--install-dir", dest="install_dir", help="colcon install dir whose executables to run")
     g.add_argument("--json", action="store_true")
+    g.add_argument("--no-bag", action="store_true", dest="no_bag", help="do not record OUT/bag (rosbag2, MCAP)")
+    g.add_argument("--bag-images", action="store_true", dest="bag_images", help="record the camera's images too")
     clock_option(g)
     g.set_defaults(run=cmd_rig)
 

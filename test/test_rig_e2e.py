@@ -140,6 +140,36 @@ def test_given_a_lockstep_run_then_it_matches_the_one_process_loop_sample_by_sam
 
 
 @pytest.mark.e2e
+def test_given_a_lockstep_run_then_its_bag_holds_every_message_and_an_independent_reader_gets_the_ground_truth(
+        lockstep_runs):
+    """The rig's bag (OUT/bag, rosbag2 in MCAP) has as many ground-truth batches and deflections as the rig's own
+    recorder received, and the mcap packages (not rosbags, which wrote it) decode ground-truth rows equal, to the
+    bit, to the recording's, stamps included."""
+    from pathlib import Path
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from flexarm_ros.truth_series import rows_from, stamps_ns
+
+    summary = lockstep_runs[0]
+    bag = summary["bag"]
+    assert bag["complete"], bag["checked"]
+    assert set(bag["checked"]) == {"plant/ground_truth_series", "tip/deflection"}
+    assert bag["counts"]["/controller/gain"] >= 1 and bag["counts"]["/hub/joint_states"] > RECORD_S * RATE_HZ
+    [mcap_file] = Path(bag["path"]).glob("*.mcap")
+    rows = []
+    with open(mcap_file, "rb") as f:
+        for _, _, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/plant/ground_truth_series"]):
+            part = rows_from([(d.label, d.size, d.stride) for d in msg.layout.dim], msg.layout.data_offset, msg.data)
+            rows += [(t, *r) for t, r in zip(stamps_ns(part), part[:, 2:].tolist())]
+    recorded = _stamped_rows(summary)
+    by_stamp = {r[0]: r for r in rows}
+    assert all(tuple(row) == by_stamp[int(row[0])] for row in recorded.tolist())
+
+
+@pytest.mark.e2e
 def test_given_a_lockstep_step_then_it_settles_as_the_ideal_sampled_loop_predicts(lockstep_runs, offline):
     # independent of the replica: the ideal loop (exact y, no camera, no encoder counts, no start-up hold)
     got = lockstep_runs[0]["emulated"]

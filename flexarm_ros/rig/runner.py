@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import signal
 import time
 from dataclasses import dataclass, field
@@ -30,6 +31,10 @@ from .report import report
 from .shm import ShmGuard
 
 NODES = ("designer", "plant", "tip_tracker", "controller")  # start order: the gain is latched before the controller
+BAG_DIR = "bag"
+# the bag recorder takes the rig's topics before the step (latched ones also later: transient local)
+BAG_WIRING = {topic: (set(), {"bag_recorder"}) for topic in ("hub/joint_states", "tip/deflection", "motor/voltage",
+                                                             "controller/command", "plant/ground_truth_series")}
 CLOCKS = ("sim", "wall")
 # lockstep: who must be wired to whom before simulated time starts (topic: publishers, subscribers)
 LOCKSTEP_WIRING = {
@@ -72,6 +77,8 @@ class RigSettings:
     install_dir: str | None = None
     node_params: dict = field(default_factory=dict)  # per node name: extra ROS parameters
     clock: str = "sim"  # "sim": lockstep, the plant owns /clock; "wall": real time, as on hardware
+    bag: bool = True  # record the rig's topics into OUT/bag (rosbag2, MCAP) with the bag_recorder node
+    bag_images: bool = False  # ... the camera's images too
 
     def __post_init__(self):
         if self.clock not in CLOCKS:
@@ -101,9 +108,10 @@ def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
             params["controller"].update(shaper_times_s=[float(t) for t in shaper.times_s],
                                         shaper_amplitudes=[float(a) for a in shaper.amplitudes])
     params["designer"]["design_file"] = str((Path(out_dir) / "designer_design.json").resolve())  # a redesign's record
+    params["bag_recorder"] = {"bag_dir": str((Path(out_dir) / BAG_DIR).resolve()), "images": settings.bag_images}
     if settings.clock == "sim":  # the plant starts paused; Rig.run_lockstep starts simulated time
         params["plant"].update(lockstep=True, paused=True)
-        for name in ("designer", "tip_tracker", "controller"):
+        for name in ("designer", "tip_tracker", "controller", "bag_recorder"):
             params[name]["use_sim_time"] = True
     for name, extra in settings.node_params.items():
         params.setdefault(name, {}).update(extra)
@@ -125,6 +133,10 @@ class Rig:
         self.log_dir = self.out_dir / "logs"
         for old_log in self.log_dir.glob("*.log"):  # this run's logs only (a restarted node appends to its own)
             old_log.unlink()
+        for old_bag in (self.out_dir / BAG_DIR, self.out_dir / f"{BAG_DIR}.partial"):  # this run's bag only
+            shutil.rmtree(old_bag, ignore_errors=True)
+        if settings.bag and "bag_recorder" not in nodes:  # first: it records from the start
+            nodes = ("bag_recorder", *nodes)
         self.domain_id = choose_domain_id() if domain_id is None else domain_id
         self.env = ros_environment(self.domain_id, settings.install_dir)
         self.params = node_parameters(settings, self.out_dir)
@@ -278,8 +290,11 @@ def design_from(config_name: str, out_path: Path):
 
 
 def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_dir="results/rig", install_dir=None,
-        control_rate_hz: float = 200.0, design_file=None, clock: str = "sim") -> dict:
+        control_rate_hz: float = 200.0, design_file=None, clock: str = "sim", bag: bool = True,
+        bag_images: bool = False) -> dict:
     """Design (unless ``design_file``), run the emulated rig, apply the step, compare with offline; summary.json.
+
+    ``bag``: record the rig's topics into ``out_dir/bag`` (rosbag2, MCAP; ``bag_images``: the camera's too).
 
     ``clock``: "sim" (lockstep: deterministic, compared sample by sample with the one-process replica of the
     same loop) or "wall" (real time, as on hardware: compared with the ideal sampled loop within a bound for
@@ -297,8 +312,11 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         design_from(str(config_path), design_file)
     design = design_record.load(design_file)
     settings = RigSettings(config=str(config_path), design_file=str(design_file), control_rate_hz=control_rate_hz,
-                           install_dir=install_dir, clock=clock)
+                           install_dir=install_dir, clock=clock, bag=bag, bag_images=bag_images)
     with Rig(settings, out_dir) as rig:
+        if bag:
+            rig.recorder.wait_for(lambda r: r.wired(BAG_WIRING), 60.0, "the bag recorder on the rig's topics",
+                                  alive=rig.check_alive)
         if clock == "sim":
             data, t0 = rig.run_lockstep(duration_s, step_rad)
         else:
@@ -310,6 +328,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         commanded = {"volt": data["gt"][:, [0, 6]]} if clock == "sim" else data  # sim: per step
         safe = safe_episodes(commanded, rig.recorder.diag_events, t0)
         commands = [c.cmd for c in rig.children.values()]
+        received = dict(rig.recorder.received)
         domain = rig.domain_id
         lockstep_wall_s = rig.lockstep_wall_s
     compared = (_compare_lockstep if clock == "sim" else _compare_wall)(
@@ -323,6 +342,9 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
                              else "offline (ideal sampled loop)"))
     files["design"] = str(design_file)
     files["logs"] = str(out_dir / "logs")
+    bag_summary = _bag_summary(out_dir / BAG_DIR, received, clock) if bag else None
+    if bag_summary:
+        files["bag"] = bag_summary["path"]
     cross = recorder_latency(data) if clock == "wall" else {}
     summary = {
         "format": "flexarm_ros/rig-summary/2",
@@ -352,6 +374,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         "real_time_factor": duration_s / lockstep_wall_s if lockstep_wall_s else None,
         "controller_diagnostics": status,
         "plant_diagnostics": plant_status,
+        "bag": bag_summary,
         "recorder_cross_check": cross,
         "safe_state_during_record": safe,
         "samples": {k: int(len(v)) for k, v in data.items()},
@@ -361,6 +384,18 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
     }
     summary = design_record.plain(summary, nonfinite_as_null=True)  # null: not reached within the record
     design_record.write_json_atomic(out_dir / "summary.json", summary)
+    return summary
+
+
+def _bag_summary(path: Path, received: dict, clock: str) -> dict:
+    """The bag's messages per topic, read back; in lockstep, checked against what the rig's recorder received."""
+    from .. import rosbag
+
+    counts = rosbag.read_counts(path)
+    summary = {"path": str(path), "counts": counts}
+    if clock == "sim":  # the topics both recorders take from before the step to the pause
+        checked = {t: {"bag": counts.get("/" + t, 0), "recorder": n} for t, n in received.items()}
+        summary.update(checked=checked, complete=all(c["bag"] == c["recorder"] for c in checked.values()))
     return summary
 
 

@@ -1,0 +1,71 @@
+"""bag_recorder: records the rig's topics into a ROS bag (rosbag2, MCAP storage) until it is stopped.
+
+What ``ros2 bag record -s mcap`` would record, for a machine without ``ros2 bag``: every topic of
+``flexarm_ros.rosbag.RIG_TOPICS`` (and the camera's with ``images``), each message as the CDR bytes
+it arrived in (a raw subscription), logged at the node's clock (simulated time under ``use_sim_time``).
+Latched topics are taken with a transient-local reader, so a recorder started late still gets them;
+the others with a deep best-effort reader, which any publisher serves. The bag is completed (its
+metadata written, the directory renamed from ``<bag_dir>.partial``) when the node is destroyed:
+SIGINT/SIGTERM, as for the other nodes. ``flexarm record`` runs it.
+"""
+
+from __future__ import annotations
+
+import importlib
+from functools import partial
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from .. import rosbag
+from . import common
+
+ANY_PUBLISHER = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+LATCHED_READER = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def message_class(msgtype: str):
+    """The Python class of ``pkg/msg/Type``."""
+    package, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+class BagRecorder(Node):
+    def __init__(self, **kwargs):
+        super().__init__("bag_recorder", **kwargs)
+        bag_dir = common.declare(self, "bag_dir", "", "the bag directory to create (must not exist)", read_only=True)
+        images = common.declare(self, "images", False, "also record camera/image_raw and camera/camera_info "
+                                "(about 300 kB a frame)", read_only=True)
+        if not bag_dir:
+            raise common.ConfigError("bag_dir is required: the bag directory to create")
+        topics = dict(rosbag.RIG_TOPICS, **(rosbag.IMAGE_TOPICS if images else {}))
+        names = {relative: self.resolve_topic_name(relative) for relative in topics}
+        self._bag = rosbag.BagWriter(bag_dir, {names[t]: msgtype for t, msgtype in topics.items()},
+                                     latched={names[t] for t in rosbag.LATCHED})
+        for relative, msgtype in topics.items():
+            qos = LATCHED_READER if relative in rosbag.LATCHED else ANY_PUBLISHER
+            self.create_subscription(message_class(msgtype), relative, partial(self._on_message, names[relative]),
+                                     qos, raw=True)
+        self.get_logger().info(f"recording {len(topics)} topics into {bag_dir}")
+
+    def _on_message(self, topic: str, cdr: bytes):
+        self._bag.write(topic, self.get_clock().now().nanoseconds, cdr)
+
+    @property
+    def counts(self) -> dict:
+        return dict(self._bag.counts)
+
+    def destroy_node(self):
+        bag, self._bag = getattr(self, "_bag", None), None
+        if bag is not None:
+            path = bag.close()
+            self.get_logger().info(f"bag complete: {path} ({sum(bag.counts.values())} messages)")
+        return super().destroy_node()
+
+
+main = partial(common.run, BagRecorder)  # console script entry point: main(args=None) -> exit code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,103 @@
+"""Rig recordings as ROS bags: a rosbag2 directory in MCAP storage, what ``ros2 bag record -s mcap`` writes.
+
+The format is the ``rosbags`` library's (metadata.yaml + one .mcap file, Jazzy's message definitions from its
+type store), not a serializer of ours: messages go in as the CDR bytes they arrived in (an rclpy ``raw``
+subscription), so what is played back is what was published. A bag is written into ``<dir>.partial`` and
+renamed to ``<dir>`` when it is closed: a directory named like a bag is a complete one (metadata written), and
+a crash leaves the partial one for inspection, never a half bag under the real name. No ROS here.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections import Counter
+from pathlib import Path
+
+# the rig's topics (docs/interface.md), relative as the nodes name them, and the latched ones
+RIG_TOPICS = {
+    "hub/joint_states": "sensor_msgs/msg/JointState",
+    "tip/deflection": "geometry_msgs/msg/PointStamped",
+    "motor/voltage": "std_msgs/msg/Float64",
+    "controller/setpoint": "std_msgs/msg/Float64",
+    "controller/gain": "std_msgs/msg/Float64MultiArray",
+    "controller/command": "sensor_msgs/msg/JointState",
+    "plant/ground_truth_series": "std_msgs/msg/Float64MultiArray",
+    "tip_tracker/frame_done": "std_msgs/msg/Header",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+IMAGE_TOPICS = {"camera/image_raw": "sensor_msgs/msg/Image", "camera/camera_info": "sensor_msgs/msg/CameraInfo"}
+LATCHED = {"controller/setpoint", "controller/gain", "/diagnostics"}
+BAG_VERSION = 8  # rosbag2's metadata version of Jazzy
+
+
+class BagError(ValueError):
+    """A bag that cannot be written or read; the message names the path and the problem."""
+
+
+def _qos(latched: bool):
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    never = QosTime(sec=0, nsec=0)
+    return Qos(history=QosHistory.KEEP_LAST, depth=1, reliability=QosReliability.RELIABLE,
+               durability=QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
+               deadline=never, lifespan=never, liveliness=QosLiveliness.AUTOMATIC,
+               liveliness_lease_duration=never, avoid_ros_namespace_conventions=False)
+
+
+class BagWriter:
+    """Writes one bag; ``write`` takes a message's CDR bytes, ``close`` completes the bag and names it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory to create (it must not exist).
+    topics : dict
+        Topic name (as recorded, absolute) -> message type (``pkg/msg/Type``).
+    latched : set of str, optional
+        Topics offered as transient local (``ros2 bag play`` republishes them latched).
+    """
+
+    def __init__(self, path, topics: dict, latched=frozenset()):
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f"{self.path}: exists; a bag is written into a new directory")
+        self._partial = self.path.with_name(self.path.name + ".partial")
+        shutil.rmtree(self._partial, ignore_errors=True)  # a crashed run's leftovers under this name
+        store = get_typestore(Stores.ROS2_JAZZY)
+        self._writer = Writer(self._partial, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._connections = {
+            name: self._writer.add_connection(name, msgtype, typestore=store,
+                                              offered_qos_profiles=[_qos(name in latched)])
+            for name, msgtype in topics.items()}
+        self.counts: Counter = Counter()
+
+    def write(self, topic: str, log_time_ns: int, cdr: bytes) -> None:
+        """One message as received: its topic, the time it was logged (ns) and its serialized bytes."""
+        self._writer.write(self._connections[topic], int(log_time_ns), cdr)
+        self.counts[topic] += 1
+
+    def close(self) -> Path:
+        """Finish the bag (metadata, MCAP summary) and give it its name; the bag's path."""
+        self._writer.close()
+        self._partial.rename(self.path)
+        return self.path
+
+
+def read_counts(path) -> dict[str, int]:
+    """Message count per topic of a bag, read back by ``rosbags``; BagError naming what is wrong."""
+    from rosbags.rosbag2 import Reader, ReaderError
+
+    path = Path(path)
+    if not (path / "metadata.yaml").is_file():
+        raise BagError(f"{path}: not a rosbag2 directory (no metadata.yaml)")
+    try:
+        with Reader(path) as reader:
+            counts = Counter(conn.topic for conn, _, _ in reader.messages())
+    except ReaderError as err:
+        raise BagError(f"{path}: unreadable bag ({err})") from None
+    return dict(counts)
