@@ -40,8 +40,11 @@ def main() -> int:
     p.add_argument("--runs", type=int, default=3)
     p.add_argument("--duration", type=float, default=12.0)
     p.add_argument("--install-dir", default=os.environ.get(rig.INSTALL_ENV))
+    p.add_argument("--bag", action="store_true", help="record OUT/bag too, as flexarm rig does by default (a fifth "
+                   "process taking every topic); off: the loop alone")
     args = p.parse_args()
-    print(f"# bench_lockstep: {platform.machine()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} "
+    print(f"# bench_lockstep (bag {'on' if args.bag else 'off'}): {platform.machine()}, {os.cpu_count()} CPUs, "
+          f"load average {os.getloadavg()[0]:.2f} "
           f"at the start, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     with tempfile.TemporaryDirectory() as tmp:
         design = Path(tmp) / "design.json"
@@ -52,7 +55,7 @@ def main() -> int:
         print("|---:|---:|---:|---:|---|---|---|---|")
         for i in range(args.runs):
             s = rig.run("rig", duration_s=args.duration, out_dir=Path(tmp) / f"run{i}", design_file=design,
-                        install_dir=args.install_dir, clock="sim")
+                        install_dir=args.install_dir, clock="sim", bag=args.bag)
             summaries.append(s)
             d = s["plant_diagnostics"]
             diffs = ", ".join(f"{r['max_abs_difference']:.2g}" for r in s["samples_agreement"]["samples"].values())
