@@ -503,3 +503,11 @@ def test_given_a_zero_check_voltage_when_pushing_negative_after_0_v_then_the_pus
         assert sends(m.decide(t, -1.0)), t
     m.encoder(0.0, start + FROZEN_TIMEOUT + 1)
     assert m.decide(start + FROZEN_TIMEOUT + 1, -1.0).reasons == (ENCODER_FROZEN,)
+
+
+def test_given_a_new_monitor_then_its_flags_are_booleans_that_say_nothing_is_allowed_yet():
+    """A new monitor is not active, has no gain, does not use the tip, is not frozen and not running: False, the
+    booleans the controller reports, not merely falsy values."""
+    monitor = SafetyMonitor(SafetyLimits())
+    flags = {name: getattr(monitor, name) for name in ("active", "has_gain", "uses_tip", "frozen", "running")}
+    assert all(value is False for value in flags.values()), flags
