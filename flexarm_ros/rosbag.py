@@ -28,6 +28,9 @@ RIG_TOPICS = {
 }
 IMAGE_TOPICS = {"camera/image_raw": "sensor_msgs/msg/Image", "camera/camera_info": "sensor_msgs/msg/CameraInfo"}
 LATCHED = {"controller/setpoint", "controller/gain", "/diagnostics"}
+# published reliable: read reliable, so the bag loses none of them even when the recorder lags; the others are
+# best effort at the source (sensor data, echoes, /clock): a lagging reader can miss some, as with ros2 bag record
+RELIABLE = {"motor/voltage", "plant/ground_truth_series", "tip_tracker/frame_done"}
 BAG_VERSION = 8  # rosbag2's metadata version of Jazzy
 
 

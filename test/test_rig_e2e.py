@@ -142,9 +142,10 @@ def test_given_a_lockstep_run_then_it_matches_the_one_process_loop_sample_by_sam
 @pytest.mark.e2e
 def test_given_a_lockstep_run_then_its_bag_holds_every_message_and_an_independent_reader_gets_the_ground_truth(
         lockstep_runs):
-    """The rig's bag (OUT/bag, rosbag2 in MCAP) has as many ground-truth batches and deflections as the rig's own
-    recorder received, and the mcap packages (not rosbags, which wrote it) decode ground-truth rows equal, to the
-    bit, to the recording's, stamps included."""
+    """The rig's bag (OUT/bag, rosbag2 in MCAP) has as many ground-truth batches (published reliable) as the rig's
+    own recorder received, and the mcap packages (not rosbags, which wrote it) decode ground-truth rows equal, to
+    the bit, to the recording's, stamps included. (Best-effort topics are counted, not checked: a recorder that
+    lags on a loaded machine may miss some, as ros2 bag record may.)"""
     from pathlib import Path
 
     from mcap.reader import make_reader
@@ -155,7 +156,7 @@ def test_given_a_lockstep_run_then_its_bag_holds_every_message_and_an_independen
     summary = lockstep_runs[0]
     bag = summary["bag"]
     assert bag["complete"], bag["checked"]
-    assert set(bag["checked"]) == {"plant/ground_truth_series", "tip/deflection"}
+    assert set(bag["checked"]) == {"plant/ground_truth_series"}
     assert bag["counts"]["/controller/gain"] >= 1 and bag["counts"]["/hub/joint_states"] > RECORD_S * RATE_HZ
     [mcap_file] = Path(bag["path"]).glob("*.mcap")
     rows = []

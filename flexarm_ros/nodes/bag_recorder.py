@@ -4,7 +4,8 @@ What ``ros2 bag record -s mcap`` would record, for a machine without ``ros2 bag`
 ``flexarm_ros.rosbag.RIG_TOPICS`` (and the camera's with ``images``), each message as the CDR bytes
 it arrived in (a raw subscription), logged at the node's clock (simulated time under ``use_sim_time``).
 Latched topics are taken with a transient-local reader, so a recorder started late still gets them;
-the others with a deep best-effort reader, which any publisher serves. The bag is completed (its
+those published reliable with a deep reliable reader (none lost); the others, best effort at the source,
+with a deep best-effort reader (a lagging recorder can miss some, as ``ros2 bag record`` can). The bag is completed (its
 metadata written, the directory renamed from ``<bag_dir>.partial``) when the node is destroyed:
 SIGINT/SIGTERM, as for the other nodes. ``flexarm record`` runs it.
 """
@@ -23,6 +24,7 @@ from . import common
 ANY_PUBLISHER = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 LATCHED_READER = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE_READER = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def message_class(msgtype: str):
@@ -44,7 +46,8 @@ class BagRecorder(Node):
         self._bag = rosbag.BagWriter(bag_dir, {names[t]: msgtype for t, msgtype in topics.items()},
                                      latched={names[t] for t in rosbag.LATCHED})
         for relative, msgtype in topics.items():
-            qos = LATCHED_READER if relative in rosbag.LATCHED else ANY_PUBLISHER
+            qos = (LATCHED_READER if relative in rosbag.LATCHED
+                   else RELIABLE_READER if relative in rosbag.RELIABLE else ANY_PUBLISHER)
             self.create_subscription(message_class(msgtype), relative, partial(self._on_message, names[relative]),
                                      qos, raw=True)
         self.get_logger().info(f"recording {len(topics)} topics into {bag_dir}")

@@ -390,11 +390,12 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
 def _bag_summary(path: Path, received: dict, clock: str) -> dict:
     """The bag's messages per topic, read back; in lockstep, checked against what the rig's recorder received."""
     from .. import rosbag
+    from ..rosbag import RELIABLE
 
     counts = rosbag.read_counts(path)
     summary = {"path": str(path), "counts": counts}
-    if clock == "sim":  # the topics both recorders take from before the step to the pause
-        checked = {t: {"bag": counts.get("/" + t, 0), "recorder": n} for t, n in received.items()}
+    if clock == "sim":  # reliable topics both recorders take from before the step to the pause: none may be lost
+        checked = {t: {"bag": counts.get("/" + t, 0), "recorder": n} for t, n in received.items() if t in RELIABLE}
         summary.update(checked=checked, complete=all(c["bag"] == c["recorder"] for c in checked.values()))
     return summary
 
