@@ -677,3 +677,35 @@ def test_given_a_good_compensator_when_an_inconsistent_one_arrives_then_it_is_re
     log = [line for line in capfd.readouterr().err.splitlines() if "rejected gain" in line]
     assert len(log) == 1 and why in log[0] and "order-1 compensator, D [2, 0]" in log[0], log
     assert np.array_equal(bench.node._compensator.packed(), np.array(LAG))
+
+
+def test_given_a_configured_but_inactive_controller_then_not_active_leads_the_joined_reasons(rig):
+    """Given autostart false and only configure, then its diagnostics say every rule that holds, `not active`
+    first, joined by `; ` (module docstring order): not active, no valid gain, no encoder sample yet."""
+    bench = ControllerBench(rig, autostart=False)
+    assert bench.node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    values = bench.report()
+    assert (values["state"], values["reason"]) == ("safe", "not active; no valid gain; no encoder sample yet")
+
+
+def test_given_a_design_file_then_the_controller_judges_gains_on_that_designs_beam(rig, tmp_path, capfd):
+    """Given design_file = a record of a tapered beam, when a gain that diverges sampled at 200 Hz arrives, then the
+    spectral radius it logs is the tapered beam's (computed here from its model), not the uniform beam's."""
+    import json
+
+    from flexarm_ros import arm_model
+
+    n = RIG.design.n_segments
+    widths = list(np.linspace(1.6, 0.4, n))  # mean 1: the beam's volume kept
+    record = tmp_path / "tapered.json"
+    record.write_text(json.dumps({"format": "flexarm_ros/design/1", "gain_si": GOOD_GAIN, "widths": widths}))
+    tapered = arm_model.build(RIG, n=n, widths=np.array(widths))
+    gain = [1e4, 0.0]
+    expected, uniform = sampled_radius(gain, CHECK_RATE_HZ, tapered), sampled_radius(gain, CHECK_RATE_HZ)
+    assert abs(expected - uniform) > 1e-4 * expected  # the two beams tell apart (the log has 8 digits)
+    bench = ControllerBench(rig, design_file=str(record))
+    capfd.readouterr()
+    bench.send_gain(gain)
+    [line] = [line for line in capfd.readouterr().err.splitlines() if "rejected gain" in line]
+    logged = float(line.split("spectral radius of Ad - Bd K C = ")[1].split(" ")[0])
+    assert logged == pytest.approx(expected, rel=1e-6) and logged != pytest.approx(uniform, rel=1e-6)
