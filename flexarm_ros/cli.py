@@ -153,7 +153,7 @@ def cmd_rig(args) -> int:
 
     summary = rig.run(args.config, step_rad=args.step, duration_s=args.duration, out_dir=args.out,
                       install_dir=args.install_dir, control_rate_hz=args.rate, design_file=args.design_file,
-                      clock=args.clock, bag=not args.no_bag, bag_images=args.bag_images)
+                      clock=args.clock, bag=not args.no_bag, bag_images=args.bag_images, plant_config=args.plant_config)
     _print(summary, args.json)
     return 0
 
@@ -223,6 +223,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--design-file", dest="design_file", help="use this design record instead of designing")
     g.add_argument("--install-dir", dest="install_dir", help="colcon install dir whose executables to run")
     g.add_argument("--json", action="store_true")
+    g.add_argument("--plant-config", dest="plant_config", help="the arm the plant emulates, if not --config's (which "
+                   "the designer and the controller assume): a mismatch run")
     g.add_argument("--no-bag", action="store_true", dest="no_bag", help="do not record OUT/bag (rosbag2, MCAP)")
     g.add_argument("--bag-images", action="store_true", dest="bag_images", help="record the camera's images too")
     clock_option(g)

@@ -214,6 +214,37 @@ def test_given_a_compensator_and_a_shaper_then_the_lockstep_rig_runs_them_as_the
     assert np.max(np.abs(voltage[:n] - static.voltage[:n])) > 1e-3
 
 
+@pytest.mark.e2e
+def test_given_a_heavier_payload_than_designed_for_then_the_rig_is_compared_with_the_loop_on_the_emulated_arm(
+        design, tmp_path):
+    """A mismatch run: the designer and the controller assume the rig's 0.2 kg tip, the plant emulates 0.3 kg
+    (--plant-config). The summary names both configs, the run agrees sample by sample with the one-process loop on
+    the emulated arm, and that loop is not the nominal one."""
+    import yaml
+
+    from flexarm_ros import emulated_loop
+    from flexarm_ros.parameters import config_dir, resolve_config
+
+    path, record = design
+    heavy = yaml.safe_load((config_dir() / "rig.yaml").read_text())
+    heavy["tip"]["mass_kg"] = 0.3
+    heavy_path = tmp_path / "rig_heavy.yaml"
+    heavy_path.write_text(yaml.safe_dump(heavy))
+    summary = rig.run(CONFIG, step_rad=STEP_RAD, duration_s=4.0, out_dir=tmp_path / "run", install_dir=INSTALL_DIR,
+                      control_rate_hz=RATE_HZ, design_file=path, clock="sim", plant_config=heavy_path, bag=False)
+    assert (summary["config"], summary["plant_config"]) == (CONFIG, str(heavy_path))
+    samples = summary["samples_agreement"]
+    assert samples["steps_missing"] == 0 and all(r["max_abs_difference"] <= 1e-12 for r in samples["samples"].values())
+    nominal = preset(CONFIG)
+    model = arm_model.build(nominal, n=nominal.design.n_segments, widths=record["widths"])
+    assert resolve_config(str(heavy_path)).tip.mass_kg == 0.3
+    as_designed = emulated_loop.simulate_lockstep(model, nominal, record["gain_si"], STEP_RAD, 4.0, RATE_HZ)
+    with np.load(summary["files"]["npz"]) as f:
+        theta = f["ground_truth"][:-1, 2]
+    n = min(len(theta), len(as_designed.theta))
+    assert np.max(np.abs(theta[:n] - as_designed.theta[:n])) > 1e-4  # the heavier tip moves otherwise
+
+
 @pytest.fixture(scope="module")
 def running_rig(design, tmp_path_factory):
     """The wall-clock rig with the controller started late: 1 s after the designer's gain is latched."""

@@ -77,6 +77,7 @@ class RigSettings:
     install_dir: str | None = None
     node_params: dict = field(default_factory=dict)  # per node name: extra ROS parameters
     clock: str = "sim"  # "sim": lockstep, the plant owns /clock; "wall": real time, as on hardware
+    plant_config: str | None = None  # the arm the plant emulates, when it is not the one designed for (a mismatch run)
     bag: bool = True  # record the rig's topics into OUT/bag (rosbag2, MCAP) with the bag_recorder node
     bag_images: bool = False  # ... the camera's images too
 
@@ -87,11 +88,11 @@ class RigSettings:
 
 def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
     """The ROS parameters each node starts with (see config/rig_params.yaml and docs/interface.md)."""
-    config = (str(Path(settings.config).resolve()) if Path(settings.config).suffix in (".yaml", ".yml")
-              else settings.config)
+    config, plant_config = (str(Path(c).resolve()) if Path(c).suffix in (".yaml", ".yml") else c
+                            for c in (settings.config, settings.plant_config or settings.config))
     params = {
         "designer": {"config_file": config},
-        "plant": {"config_file": config, "physics_rate_hz": float(settings.control_rate_hz)},  # = encoder rate
+        "plant": {"config_file": plant_config, "physics_rate_hz": float(settings.control_rate_hz)},  # = encoder rate
         "tip_tracker": {"config_file": config},
         "controller": {"config_file": config},
     }
@@ -291,10 +292,12 @@ def design_from(config_name: str, out_path: Path):
 
 def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_dir="results/rig", install_dir=None,
         control_rate_hz: float = 200.0, design_file=None, clock: str = "sim", bag: bool = True,
-        bag_images: bool = False) -> dict:
+        bag_images: bool = False, plant_config=None) -> dict:
     """Design (unless ``design_file``), run the emulated rig, apply the step, compare with offline; summary.json.
 
     ``bag``: record the rig's topics into ``out_dir/bag`` (rosbag2, MCAP; ``bag_images``: the camera's too).
+    ``plant_config``: the arm the plant emulates when it is not ``config_path``'s, which the designer and the
+    controller assume (a mismatch run); the offline loop compared with is then the one on the emulated arm.
 
     ``clock``: "sim" (lockstep: deterministic, compared sample by sample with the one-process replica of the
     same loop) or "wall" (real time, as on hardware: compared with the ideal sampled loop within a bound for
@@ -312,7 +315,8 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         design_from(str(config_path), design_file)
     design = design_record.load(design_file)
     settings = RigSettings(config=str(config_path), design_file=str(design_file), control_rate_hz=control_rate_hz,
-                           install_dir=install_dir, clock=clock, bag=bag, bag_images=bag_images)
+                           install_dir=install_dir, clock=clock, bag=bag, bag_images=bag_images,
+                           plant_config=None if plant_config is None else str(plant_config))
     with Rig(settings, out_dir) as rig:
         if bag:
             rig.recorder.wait_for(lambda r: r.wired(BAG_WIRING), 60.0, "the bag recorder on the rig's topics",
@@ -331,8 +335,9 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         received = dict(rig.recorder.received)
         domain = rig.domain_id
         lockstep_wall_s = rig.lockstep_wall_s
+    emulated_arm = resolve_config(str(plant_config or config_path))  # the offline loop runs on the emulated arm
     compared = (_compare_lockstep if clock == "sim" else _compare_wall)(
-        resolve_config(str(config_path)), design, data, t0, step_rad, duration_s, control_rate_hz, status)
+        emulated_arm, design, data, t0, step_rad, duration_s, control_rate_hz, status)
     traj, offline_traj, rows = compared["traj"], compared["offline_traj"], compared["rows"]
     files = save_recording(out_dir, data, traj, t0)
     files["plot"] = str(plot(out_dir / "step_response.png", traj, offline_traj, step_rad,
@@ -349,6 +354,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
     summary = {
         "format": "flexarm_ros/rig-summary/2",
         "config": str(config_path),
+        "plant_config": str(plant_config or config_path),
         "clock": clock,
         "step_rad": step_rad,
         "duration_s": duration_s,
