@@ -386,3 +386,21 @@ def test_tracker_killed_commands_zero_volts_within_the_timeout_and_resumes_when_
     events = _outage(running_rig, lambda: running_rig.stop("tip_tracker", hard=True),
                      lambda: running_rig.start("tip_tracker"), timeout_s, "tip")
     assert any("tip" in e[4].get("reason", "") for e in events)
+
+
+def test_given_a_restarted_node_then_its_environment_gives_it_a_fresh_fast_dds_participant_id(tmp_path):
+    """A node killed hard and started again must not take its dead predecessor's participant id (and shared-memory
+    port, which its peers still map): the profile names the id asked for, and ids outside the reserved range are
+    refused."""
+    import xml.etree.ElementTree as ET
+
+    from flexarm_ros.rig.processes import FRESH_PARTICIPANT_IDS, fresh_participant_environment
+
+    env = fresh_participant_environment({"ROS_DOMAIN_ID": "7"}, 61, tmp_path)
+    assert env["ROS_DOMAIN_ID"] == "7" and env["FASTRTPS_DEFAULT_PROFILES_FILE"] == env["FASTDDS_DEFAULT_PROFILES_FILE"]
+    ns = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    profile = ET.parse(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).getroot().find("p:participant", ns)
+    assert profile.get("is_default_profile") == "true"
+    assert profile.find("p:rtps/p:participantID", ns).text == "61"
+    with pytest.raises(rig.RigError, match="outside"):
+        fresh_participant_environment({}, FRESH_PARTICIPANT_IDS[-1] + 1, tmp_path)

@@ -144,6 +144,30 @@ def _die_with_parent():  # in the child, before exec: SIGTERM when the process t
         pass
 
 
+FRESH_PARTICIPANT_IDS = range(60, 120)  # Fast DDS participant ids for restarted nodes; first starts take 0, 1, ...
+
+
+def fresh_participant_environment(env: dict, participant_id: int, profile_dir: Path) -> dict:
+    """``env`` with a Fast DDS default profile that gives the process's participant ``participant_id``.
+
+    A node killed hard and started again takes the id (hence the shared-memory port) it had; the processes that
+    sent to the dead one keep their mapping of that port's segment and go on sending into it, so the new node
+    can receive nothing from them (a restarted tracker got no image for a minute). A fresh id is a fresh port.
+    """
+    if participant_id not in FRESH_PARTICIPANT_IDS:
+        raise RigError(f"participant id {participant_id} is outside {FRESH_PARTICIPANT_IDS}")
+    profile_dir.mkdir(parents=True, exist_ok=True)
+    path = profile_dir / f"fastdds_participant_{participant_id}.xml"
+    path.write_text(
+        '<?xml version="1.0" encoding="UTF-8" ?>\n'
+        '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
+        '  <participant profile_name="flexarm_restarted" is_default_profile="true">\n'
+        f'    <rtps><participantID>{participant_id}</participantID></rtps>\n'
+        '  </participant>\n'
+        '</profiles>\n')
+    return {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(path), "FASTDDS_DEFAULT_PROFILES_FILE": str(path)}
+
+
 def start_process(name: str, cmd: list[str], env: dict, log_dir: Path, cwd=None) -> Child:
     """Start ``cmd`` in a process group (session) of its own, output to ``log_dir/<name>.log``.
 

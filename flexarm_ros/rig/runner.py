@@ -23,8 +23,9 @@ from ..agreement import agreement_tolerance, compare, lockstep_agreement, lockst
 from .analysis import (emulated_trajectory, lockstep_trajectory, recorder_latency, safe_episodes, save_recording,
                        trajectory_of)
 from .errors import RigError
-from .processes import (Child, _signal_group, choose_domain_id, default_install_dir, node_command, package_prefix,
-                        ros_environment, stale_install, start_process, stop_processes)
+from .processes import (FRESH_PARTICIPANT_IDS, Child, _signal_group, choose_domain_id, default_install_dir,
+                        fresh_participant_environment, node_command, package_prefix, ros_environment, stale_install,
+                        start_process, stop_processes)
 from .recorder import Recorder
 from ..plotting import rig_step_figure as plot
 from .report import report
@@ -149,6 +150,7 @@ class Rig:
         self.shm: ShmGuard | None = None
         self.stop_report: dict = {}
         self.lockstep_wall_s: float | None = None  # wall time of the last run_lockstep's simulated record
+        self._restarts = 0
 
     # ---- lifecycle
 
@@ -180,7 +182,11 @@ class Rig:
             raise RigError(f"{name} is already running")
         cmd = node_command(name, self.settings.install_dir, self.params.get(name))
         self.stopped.discard(name)
-        self.children[name] = start_process(name, cmd, self.env, self.log_dir, cwd=self.out_dir)
+        env = self.env
+        if name in self.children:  # a restart: a participant id (and shm port) of its own, not the dead one's
+            self._restarts += 1
+            env = fresh_participant_environment(env, FRESH_PARTICIPANT_IDS[0] + self._restarts, self.log_dir)
+        self.children[name] = start_process(name, cmd, env, self.log_dir, cwd=self.out_dir)
         return self.children[name]
 
     def stop(self, name: str, hard: bool = False) -> str:
