@@ -162,3 +162,46 @@ class ControlLaw:
         saturated = vmax if v > vmax else (-vmax if v < -vmax else v)
         self._excess = saturated - v if saturated != v else 0.0
         return saturated
+
+
+def safe_command(law: "ControlLaw | None", monitor, theta_rad: float, w_m: float, now_ns: int, from_encoder: bool,
+                 was_safe: bool, feedforward_v: float = 0.0):
+    """The controller's command for its newest readings: the law under the safety rules.
+
+    An encoder sample steps the law, a fresh deflection only re-evaluates it; ``monitor``
+    (``safety.SafetyMonitor``) decides; in the safe state the command is 0 V, and leaving it
+    (``was_safe``) restarts the law from the measurements. The controller node and the
+    one-process replica both command through here.
+
+    Parameters
+    ----------
+    law : ControlLaw or None
+        None before a law is accepted (the monitor then says "no valid gain").
+    monitor : safety.SafetyMonitor
+    theta_rad, w_m : float
+        The law's inputs (hub angle, or its error from a planned reference; tip deflection).
+    now_ns : int
+        The time the command is judged at.
+    from_encoder : bool
+        An encoder sample (the state steps) or a fresh deflection (it does not).
+    was_safe : bool
+        Whether the last command was the safe state's 0 V.
+    feedforward_v : float
+        Added to the law's voltage.
+
+    Returns
+    -------
+    (float, safety.Decision)
+        The voltage and the decision that gave it.
+    """
+    v = 0.0
+    if law is not None:
+        v = (law.on_sample if from_encoder else law.output)(theta_rad, w_m, now_ns, feedforward_v)
+    decision = monitor.decide(now_ns, v)
+    if decision.safe:
+        return 0.0, decision
+    if was_safe:
+        law.restart(theta_rad, now_ns)
+        v = law.output(theta_rad, w_m, now_ns, feedforward_v)
+    return v, decision
+

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import vision
 from .arm_model import ArmModel
-from .control_law import Compensator, ControlLaw
+from .control_law import Compensator, ControlLaw, safe_command
 from .emulation import STEP_GRID_NS, CameraSchedule, EmulatedArm
 from .parameters import ArmConfig
 from .safety import SafetyLimits, SafetyMonitor
@@ -115,14 +115,8 @@ class ControllerNode:
         if self.offsets is not None:
             theta_ref, u_ff = self.offsets.hub(now_ns)
             theta -= theta_ref
-        v = (law.on_sample if from_encoder else law.output)(theta, w, now_ns, u_ff)
-        if self.monitor.decide(now_ns, v).safe:
-            self.safe = True
-            return 0.0
-        if self.safe:
-            law.restart(theta, now_ns)
-            v = law.output(theta, w, now_ns, u_ff)
-            self.safe = False
+        v, decision = safe_command(law, self.monitor, theta, w, now_ns, from_encoder, self.safe, u_ff)
+        self.safe = decision.safe
         return v
 
     def __call__(self, t_ns: int, reading: float, detections) -> float:

@@ -2,12 +2,35 @@
 
 Set here, at import, before any test imports rclpy, and inherited by every
 subprocess a test starts; never taken from the caller's shell (which may share
-its domain with another run).
+its domain with another run). Fast DDS shared-memory files that no live process
+holds (a process killed hard leaves them in /dev/shm) are removed at the start and
+at the end of the session, as ``fastdds shm clean`` does: it only takes segments
+whose lock no process holds, so another run's live files stay.
 """
 
 import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 from flexarm_ros.rig import choose_domain_id
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["ROS_DOMAIN_ID"] = str(choose_domain_id())
+
+
+def _fastdds_shm_clean():
+    beside = Path(sys.executable).parent / "fastdds"  # the venv's (ros wheels), else a ROS install's on PATH
+    tool = str(beside) if beside.exists() else shutil.which("fastdds")
+    if tool is not None:
+        subprocess.run([tool, "shm", "clean"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=60,
+                       check=False)
+
+
+def pytest_sessionstart(session):
+    _fastdds_shm_clean()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _fastdds_shm_clean()

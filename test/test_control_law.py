@@ -178,3 +178,23 @@ def test_given_malformed_compensators_then_the_error_names_the_shape_rule_and_wh
         Compensator.from_packed([[0.5, 1.0, 1.0], [1.0, 1.0]])
     with pytest.raises(LawError, match=r"non-finite entries at \[\[0, 2\], \[1, 0\]\]"):
         Compensator.from_packed([[0.5, 1.0, np.inf], [np.nan, 1.0, 1.0]])
+
+
+def test_given_the_safety_rules_then_safe_command_gives_0_v_when_safe_and_restarts_the_law_when_leaving_it():
+    from flexarm_ros.control_law import safe_command
+    from flexarm_ros.safety import SafetyLimits, SafetyMonitor
+
+    law = ControlLaw(Compensator.from_packed([[1.0, 1.0, 0.0], [1.0, 2.0, 0.0]]))  # u = -(x + 2 e), x += e
+    monitor = SafetyMonitor(SafetyLimits(resume_hold_s=0.0, frozen_encoder_timeout_s=0.0))
+    monitor.has_gain = True
+    monitor.encoder(0.3, 0)
+    v, decision = safe_command(law, monitor, 0.3, 0.0, 0, True, was_safe=True)  # not active: safe
+    assert (v, decision.safe) == (0.0, True)
+    law.on_sample(0.3, 0.0, DT_NS)  # the state winds up meanwhile: x = 0.3
+    monitor.active = True
+    monitor.encoder(0.3, 2 * DT_NS)
+    v, decision = safe_command(law, monitor, 0.3, 0.0, 2 * DT_NS, True, was_safe=True)
+    assert not decision.safe and v == pytest.approx(-0.6)  # restarted: -(0 + 2 * 0.3), not -(0.6 + 0.6)
+    v, _ = safe_command(law, monitor, 0.3, 0.0, 2 * DT_NS, False, was_safe=False)
+    assert v == pytest.approx(-0.6)  # running: a re-evaluation keeps the state
+    assert safe_command(None, SafetyMonitor(SafetyLimits()), 0.3, 0.0, 0, True, True)[0] == 0.0  # no law: 0 V

@@ -196,6 +196,15 @@ def test_given_a_stalled_controller_in_lockstep_then_the_plant_waits_then_times_
     assert rig.spin_until(lambda: "controller" not in plant._gate.given_up)
 
 
+def let_the_plant_clock_pass(plant, seconds_, timeout_s=10.0):
+    """The test's input is elapsed time: until the plant's clock reads ``seconds_`` past its last step (a deadline,
+    not a wait for anything the plant does; nothing spins meanwhile)."""
+    deadline = time.monotonic() + timeout_s
+    while plant.get_clock().now().nanoseconds - plant._last_ns < seconds_ * 1e9:
+        assert time.monotonic() < deadline, f"the plant's clock did not move {seconds_} s in {timeout_s} s"
+        time.sleep(min(seconds_, 0.001))
+
+
 def test_given_a_command_during_a_step_then_the_plant_holds_the_previous_voltage_over_it(rig):
     """Given a wall-clock plant at rest, when 2 V arrives during a step, then that step integrates the 0 V held from
     its start and the 2 V drives the next (never over time before it arrived)."""
@@ -205,11 +214,11 @@ def test_given_a_command_during_a_step_then_the_plant_holds_the_previous_voltage
         plant._wall_step()
         # When: 2 V arrives during the first step
         plant._on_voltage(Float64(data=2.0))
-        time.sleep(0.005)  # the step's length (a wall-clock plant integrates over the measured time)
+        let_the_plant_clock_pass(plant, 0.005)  # the step's length (a wall-clock plant integrates the measured time)
         plant._wall_step()
         # Then: that step integrated the 0 V applied at its start; the 2 V drives the next one
         assert not np.any(plant._arm.x) and plant._applied_v == 2.0
-        time.sleep(0.005)
+        let_the_plant_clock_pass(plant, 0.005)
         plant._wall_step()
         assert plant._arm.outputs()[0] > 0
     finally:
@@ -245,7 +254,7 @@ def test_given_a_stall_longer_than_max_step_s_on_the_wall_clock_then_the_step_is
     volts.publish(Float64(data=5.0))
     assert rig.spin_until(lambda: truth and truth[-1][1].velocity[0] > 0.5, 20.0)  # turning
     stalls = plant._stalls
-    time.sleep(0.3)  # the stall itself (nothing spins): not a wait for anything
+    let_the_plant_clock_pass(plant, 0.3)  # the stall itself: nothing spins until the plant's clock is 0.3 s on
     n = len(truth)
     assert rig.spin_until(lambda: len(truth) > n + 2)
     gaps = [seconds(truth[i + 1][1]) - seconds(truth[i][1]) for i in range(len(truth) - 1)]

@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .. import gain_check, safety
-from ..control_law import Compensator, ControlLaw
+from ..control_law import Compensator, ControlLaw, safe_command
 from ..shaping import Shaper, ShaperError
 from ..safety import NOT_ACTIVE, SafetyLimits, SafetyMonitor
 from . import common
@@ -334,19 +334,14 @@ class Controller(LifecycleNode):
     def _command(self, from_encoder: bool):
         # judged at the sample's own time at the earliest: in lockstep the sample may arrive before its /clock
         now_ns = max(self._now_ns(), self._encoder_ns)
-        law = self._law
-        v = 0.0
-        if law is not None:
-            law.max_voltage_v = self._vmax
-            v = (law.on_sample if from_encoder else law.output)(self._theta, self._w, now_ns)
-        decision = self._safety.decide(now_ns, v)
+        if self._law is not None:
+            self._law.max_voltage_v = self._vmax
+        v, decision = safe_command(self._law, self._safety, self._theta, self._w, now_ns, from_encoder,
+                                   self._decision.safe)
         if decision.safe:
-            v = 0.0
             self._go_safe(decision)
         else:
-            if self._decision.safe:  # leaving the safe state: the law restarts from the measurements
-                law.restart(self._theta, now_ns)
-                v = law.output(self._theta, self._w, now_ns)
+            if self._decision.safe:  # it left the safe state: the law restarted from the measurements
                 self.get_logger().info("running: commanding from fresh samples")
                 self._decision = decision
                 self._diagnostics.publish()

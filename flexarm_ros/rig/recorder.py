@@ -80,7 +80,7 @@ class Recorder:
         # rows of floats, times in ns: stamps of the rig's clock (simulated in lockstep), receipt on the system clock
         self.gt, self.enc, self.tip, self.volt, self.cmd = [], [], [], [], []
         self.series_errors = []  # why a ground-truth series message was refused
-        self.received = Counter()  # messages received per topic, recording or not (a bag's check)
+        self.received = Counter()  # ground-truth batches received, recording or not (a bag's check)
         self.last_gt_ns = None  # stamp of the newest ground truth, recording or not: how far the rig's time is
         self.diag_events = []  # (recv_ns, name, level, message, values) for every status received
         self.controller: dict | None = None
@@ -137,7 +137,6 @@ class Recorder:
                 self.enc.append((self._stamp_ns(msg.header), time.time_ns(), msg.position[0]))
 
     def _on_tip(self, msg):
-        self.received["tip/deflection"] += 1
         if self.recording:
             with self.lock:
                 self.tip.append((self._stamp_ns(msg.header), time.time_ns(), msg.point.y))
