@@ -123,14 +123,11 @@ def cmd_design(args) -> int:
 
 def _with_compensator(rec: dict, config, result, args) -> dict:
     """The record with an order-k compensator designed on its beam (Bryson limits from the options), checked."""
-    from . import compensator, gain_check
+    from . import compensator
     from .weights import BrysonLimits
 
-    model = result.solution.model
     limits = BrysonLimits(args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
-    _, law = compensator.design_for(model, config, args.order, rec["gain_si"], limits, args.rate)
-    gain_check.check_compensator(gain_check.SampledLoop(model.physical, args.rate, 0.05), law)
-    return design_record.with_law(rec, law, args.rate)
+    return compensator.record_with_compensator(rec, config, result.solution.model, args.order, limits, args.rate)
 
 
 def cmd_record(args) -> int:

@@ -264,3 +264,38 @@ def design_for(model: ArmModel, config, order: int, static_gain_si, limits, rate
                                   output_delay_s=camera_delay_s(config), decay_rate_per_s=decay, start=comp,
                                   max_iterations=ITERATIONS)
     return comp, to_discrete(comp, rate_hz)
+
+
+def record_with_compensator(record: dict, config, model: ArmModel, order: int, limits, rate_hz: float,
+                            min_decay_rate_per_s: float = 0.05) -> dict:
+    """A design record with an order-k compensator for its beam (``design_for``), checked as the controller checks.
+
+    Parameters
+    ----------
+    record : dict
+        The static design's record (``design_record.record``); its ``gain_si`` starts the design.
+    config, model : ArmConfig, ArmModel
+        The arm and its model with the record's beam.
+    order : int
+        Compensator states, 1..4.
+    limits : weights.BrysonLimits
+    rate_hz : float
+        The control rate the law is discrete at (and checked at).
+    min_decay_rate_per_s : float
+        The controller's margin: every mode of the sampled loop decays at least this fast.
+
+    Returns
+    -------
+    dict
+        The record with the law (``design_record.with_law``).
+
+    Raises
+    ------
+    gain_check.GainError
+        When the law does not stabilise the sampled loop with that margin.
+    """
+    from . import design_record, gain_check
+
+    _, law = design_for(model, config, order, record["gain_si"], limits, rate_hz)
+    gain_check.check_compensator(gain_check.SampledLoop(model.physical, rate_hz, min_decay_rate_per_s), law)
+    return design_record.with_law(record, law, rate_hz)

@@ -511,9 +511,9 @@ def fast_design(config_name: str, record: dict, out_dir: Path, step_rad: float =
     config = resolve_config(str(config_name))
     model = _model_of(config, record)
     started = time.monotonic()
-    _, law = compensator.design_for(model, config, FAST_ORDER, record["gain_si"], BrysonLimits(*FAST_LIMITS), rate_hz)
+    fast = compensator.record_with_compensator(record, config, model, FAST_ORDER, BrysonLimits(*FAST_LIMITS), rate_hz)
     path = Path(out_dir) / "design_compensator.json"
-    design_record.write_json_atomic(path, design_record.with_law(record, law, rate_hz))
+    design_record.write_json_atomic(path, fast)
     print(f"order-{FAST_ORDER} compensator for that beam (Bryson limits {FAST_LIMITS[0]} rad, {FAST_LIMITS[1]} m, "
           f"{FAST_LIMITS[2]} V) in {time.monotonic() - started:.1f} s; design in {path}")
     replica = emulated_loop.simulate_lockstep(model, config, record["gain_si"], step_rad, duration_s, rate_hz)
