@@ -31,6 +31,7 @@ setup(
             "plant = flexarm_ros.nodes.plant:main",
             "tip_tracker = flexarm_ros.nodes.tip_tracker:main",
             "bag_recorder = flexarm_ros.nodes.bag_recorder:main",
+            "container = flexarm_ros.nodes.container:main",
         ],
     },
 )

@@ -150,7 +150,8 @@ def cmd_rig(args) -> int:
 
     summary = rig.run(args.config, step_rad=args.step, duration_s=args.duration, out_dir=args.out,
                       install_dir=args.install_dir, control_rate_hz=args.rate, design_file=args.design_file,
-                      clock=args.clock, bag=not args.no_bag, bag_images=args.bag_images, plant_config=args.plant_config)
+                      clock=args.clock, bag=not args.no_bag, bag_images=args.bag_images, plant_config=args.plant_config,
+                      container=args.container)
     _print(summary, args.json)
     return 0
 
@@ -222,6 +223,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--json", action="store_true")
     g.add_argument("--plant-config", dest="plant_config", help="the arm the plant emulates, if not --config's (which "
                    "the designer and the controller assume): a mismatch run")
+    g.add_argument("--container", action=argparse.BooleanOptionalAction, default=None,
+                   help="plant, tracker and controller in one process (default: with --clock sim), or a process each")
     g.add_argument("--no-bag", action="store_true", dest="no_bag", help="do not record OUT/bag (rosbag2, MCAP)")
     g.add_argument("--bag-images", action="store_true", dest="bag_images", help="record the camera's images too")
     clock_option(g)

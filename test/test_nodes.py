@@ -82,3 +82,13 @@ def test_given_the_rig_params_file_then_it_lists_every_node_parameter_at_its_def
                 same = value == declared[name] or (isinstance(value, float) and math.isnan(value)
                                                    and math.isnan(declared[name]))
                 assert same or value == pytest.approx(declared[name]), (node_name, name, value, declared[name])
+
+
+@pytest.mark.parametrize("names", [[], ["plant", "designer"], ["nosuch"]])
+def test_given_a_container_asked_for_no_node_or_one_it_cannot_host_then_it_says_which_and_exits_2(names, capsys):
+    from flexarm_ros.nodes import container
+
+    assert container.main(["container", *names, "--ros-args", "-p", "x:=1"]) == 2
+    err = capsys.readouterr().err
+    assert "plant, tip_tracker, controller" in err
+    assert all(n in err for n in names if n not in container.NODE_CLASSES)

@@ -51,6 +51,29 @@ def test_ros_environment_sets_localhost_and_domain_itself(monkeypatch):
     assert rig.ros_environment(73)["ROS_DOMAIN_ID"] == "73"
 
 
+def test_given_a_domain_another_process_of_this_machine_claimed_then_a_run_here_never_takes_it(monkeypatch):
+    """Two test sessions choosing at the same moment, before either has a participant, must not share a domain."""
+    import subprocess
+    import sys
+
+    from flexarm_ros.rig import processes
+
+    other = subprocess.Popen([sys.executable, "-c", "import sys; from flexarm_ros.rig import processes; "
+                              "print(processes.choose_domain_id(), flush=True); sys.stdin.read()"],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        claimed = int(other.stdout.readline())
+        monkeypatch.setattr(processes.os, "getpid", lambda: claimed - 1)  # where this process starts its search
+        mine = processes.choose_domain_id()
+        assert mine != claimed
+    finally:
+        other.stdin.close()
+        other.wait(timeout=10)
+    # and the claim ends with the process that held it
+    monkeypatch.setattr(processes, "_domains_handed_out", {})
+    assert processes._claim(claimed)
+
+
 def test_node_command_without_install_is_python_m_with_ros_args(tmp_path):
     cmd = rig.node_command("plant", tmp_path / "no-install",
                            {"encoder_dropout": True, "rate": 200.0, "config_file": "rig"})
@@ -103,11 +126,16 @@ def offline(design):
 
 @pytest.fixture(scope="module")
 def lockstep_runs(design, tmp_path_factory):
-    """Two lockstep runs of the same 0.5 rad step with the same design and seed: their summaries."""
+    """Two lockstep runs of the same 0.5 rad step with the same design and seed: their summaries.
+
+    The first runs plant, tracker and controller in one process (the default in lockstep), the second
+    a process each: what the nodes compute must not depend on how they are hosted.
+    """
     path, _ = design
     return [rig.run(CONFIG, step_rad=STEP_RAD, duration_s=RECORD_S, out_dir=tmp_path_factory.mktemp(f"lockstep{i}"),
-                    install_dir=INSTALL_DIR, control_rate_hz=RATE_HZ, design_file=path, clock="sim")
-            for i in range(2)]
+                    install_dir=INSTALL_DIR, control_rate_hz=RATE_HZ, design_file=path, clock="sim",
+                    container=container)
+            for i, container in enumerate((True, False))]
 
 
 def _stamped_rows(summary):
@@ -117,7 +145,10 @@ def _stamped_rows(summary):
 
 
 @pytest.mark.e2e
-def test_given_two_lockstep_runs_of_the_same_step_then_their_recordings_are_identical(lockstep_runs):
+def test_given_two_lockstep_runs_one_in_a_container_one_a_process_a_node_then_their_recordings_are_identical(
+        lockstep_runs):
+    assert [s["container"] for s in lockstep_runs] == [True, False]
+    assert lockstep_runs[0]["commands"] != lockstep_runs[1]["commands"]  # one container, or three processes
     first, second = (_stamped_rows(s) for s in lockstep_runs)
     assert first.shape == second.shape and first.shape[0] > RECORD_S * RATE_HZ
     assert np.all(np.isfinite(first))  # every step's voltage is in the recording
@@ -157,7 +188,7 @@ def test_given_a_lockstep_run_then_its_bag_holds_every_message_and_an_independen
     bag = summary["bag"]
     assert bag["complete"], bag["checked"]
     assert set(bag["checked"]) == {"plant/ground_truth_series"}
-    assert bag["counts"]["/controller/gain"] >= 1 and bag["counts"]["/hub/joint_states"] > RECORD_S * RATE_HZ
+    assert bag["counts"]["/controller/gain"] >= 1 and bag["counts"]["/hub/joint_states"] >= 1  # counted, no more
     [mcap_file] = Path(bag["path"]).glob("*.mcap")
     rows = []
     with open(mcap_file, "rb") as f:

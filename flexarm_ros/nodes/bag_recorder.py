@@ -7,7 +7,9 @@ Latched topics are taken with a transient-local reader, so a recorder started la
 those published reliable with a deep reliable reader (none lost); the others, best effort at the source,
 with a deep best-effort reader (a lagging recorder can miss some, as ``ros2 bag record`` can). The bag is completed (its
 metadata written, the directory renamed from ``<bag_dir>.partial``) when the node is destroyed:
-SIGINT/SIGTERM, as for the other nodes. ``flexarm record`` runs it.
+SIGINT/SIGTERM, as for the other nodes. ``flexarm record`` runs it. Its diagnostics (``flexarm/bag_recorder``,
+twice a second of wall-clock time, also while simulated time is paused) count the messages recorded per topic,
+so that whoever stops it can first wait for it to catch up.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import importlib
 from functools import partial
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -50,7 +53,12 @@ class BagRecorder(Node):
                    else RELIABLE_READER if relative in rosbag.RELIABLE else ANY_PUBLISHER)
             self.create_subscription(message_class(msgtype), relative, partial(self._on_message, names[relative]),
                                      qos, raw=True)
+        self._diagnostics = common.Diagnostics(self, self._report, period_s=0.5,
+                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {len(topics)} topics into {bag_dir}")
+
+    def _report(self):
+        return 0, "recording", {f"messages {topic}": n for topic, n in self.counts.items()}
 
     def _on_message(self, topic: str, cdr: bytes):
         self._bag.write(topic, self.get_clock().now().nanoseconds, cdr)

@@ -42,8 +42,10 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliabili
 # the controller answers the repeat alike; deep enough that a slow recorder keeps up
 ECHO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE)
-# plant/ground_truth_series: reliable, so that a recorder keeps every step of a run
-SERIES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+# plant/ground_truth_series: reliable, so that a recorder keeps every step of a run; a writer keeps the last
+# 1000 batches (100 s of simulated time at 200 Hz, about 1 MB) for a reader that lags: the bag recorder, which
+# takes every topic, falls seconds of simulated time behind a lockstep loop that runs 5-10x real time
+SERIES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 # /clock as rclpy's TimeSource subscribes to it
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -109,13 +111,13 @@ class Diagnostics:
     ``report()`` returns (level, message, {key: value}); values are sent as strings.
     """
 
-    def __init__(self, node, report: Callable[[], tuple[int, str, dict]], period_s: float = 1.0):
+    def __init__(self, node, report: Callable[[], tuple[int, str, dict]], period_s: float = 1.0, clock=None):
         self._node = node
         self._report = report
         self._name = f"flexarm/{node.get_name()}"
         self._hardware_id = node.get_fully_qualified_name()
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self._timer = node.create_timer(period_s, self.publish)
+        self._timer = node.create_timer(period_s, self.publish, clock=clock)  # clock: the node's by default
 
     def publish(self) -> DiagnosticStatus:
         level, message, values = self._report()
@@ -293,29 +295,42 @@ def run(factory: Callable[..., "rclpy.node.Node"], args=None) -> int:
     signal arrives: the node's ``on_exit()`` (if it has one, e.g. the last 0 V)
     can still publish before the node is destroyed.
     """
+    return run_nodes([factory], args)
+
+
+def run_nodes(factories, args=None) -> int:
+    """``run`` for several nodes in one process: one context, one executor (what a component container does).
+
+    The executor is the first node's choice (``_executor_for``); on exit every node's ``on_exit()`` runs,
+    in reverse order of creation, before any is destroyed.
+    """
     single_threaded_blas()
     context = rclpy.Context()
     rclpy.init(args=args if args is not None else sys.argv, context=context,
                signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    nodes = []
     code = 0
+    name = "node"
     try:
-        node = factory(context=context)
-        executor = _executor_for(node, context)
-        executor.add_node(node)
+        for factory in factories:
+            name = getattr(factory, "__name__", "node")
+            nodes.append(factory(context=context))
+        executor = _executor_for(nodes[0], context)
+        for node in nodes:
+            executor.add_node(node)
         while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.1)
     except Exception as err:  # noqa: BLE001 - the process boundary: say what failed, exit non-zero
-        name = getattr(factory, "__name__", "node")
         rclpy.logging.get_logger(name).fatal(f"{type(err).__name__}: {err}")
         code = 1
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             on_exit: Optional[Callable] = getattr(node, "on_exit", None)
             if on_exit is not None and context.ok():
                 on_exit()
+        for node in reversed(nodes):
             node.destroy_node()
         for sig, handler in previous.items():
             signal.signal(sig, handler)

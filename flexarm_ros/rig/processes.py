@@ -8,10 +8,12 @@ SIGTERM, then SIGKILL.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -24,19 +26,37 @@ PACKAGE = "flexarm_ros"
 
 
 _domain_lock = threading.Lock()
-_domains_handed_out: set[int] = set()
+_domains_handed_out: dict[int, int] = {}  # domain -> the open lock file that claims it, until this process exits
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "flexarm_ros-domains"
+
+
+def _claim(domain: int) -> bool:
+    """Claim ``domain`` machine-wide: an exclusive lock on its file, held until this process exits.
+
+    Shm files show only domains whose participants exist already; two runs choosing at the same moment would
+    both take a domain that is still empty (seen: two test sessions of one machine, each recording the other's
+    plant). The lock closes that window; the kernel releases it when the process ends, however it ends.
+    """
+    DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    fd = os.open(DOMAIN_LOCK_DIR / f"{domain}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return False
+    _domains_handed_out[domain] = fd
+    return True
 
 
 def choose_domain_id() -> int:
-    """A domain in 1..100 for this run: from the pid, skipping domains already in use on this machine."""
+    """A domain in 1..100 for this run: from the pid, skipping domains in use or claimed on this machine."""
     candidates = list(range(1, 101))
     with _domain_lock:
-        busy = _domains_in_use() | _domains_handed_out
+        busy = _domains_in_use() | set(_domains_handed_out)
         start = os.getpid() % len(candidates)
         for i in range(len(candidates)):
             d = candidates[(start + i) % len(candidates)]
-            if d not in busy:
-                _domains_handed_out.add(d)
+            if d not in busy and _claim(d):
                 return d
     raise RigError("no free ROS domain id in 1..100")
 
@@ -103,8 +123,8 @@ def _ros_value(value) -> str:
     return str(value)
 
 
-def node_command(name: str, install_dir=None, params: dict | None = None, ros_args=()) -> list[str]:
-    """The command ``ros2 run flexarm_ros <name>`` would execute, with ``--ros-args -p k:=v ...``."""
+def node_command(name: str, install_dir=None, params: dict | None = None, ros_args=(), args=()) -> list[str]:
+    """The command ``ros2 run flexarm_ros <name> [args]`` would execute, with ``--ros-args -p k:=v ...``."""
     prefix = package_prefix(install_dir)
     if prefix is not None:
         exe = prefix / "lib" / PACKAGE / name
@@ -113,6 +133,7 @@ def node_command(name: str, install_dir=None, params: dict | None = None, ros_ar
         cmd = [str(exe)]
     else:
         cmd = [sys.executable, "-m", f"{PACKAGE}.nodes.{name}"]
+    cmd += list(args)
     extra = [a for k, v in (params or {}).items() for a in ("-p", f"{k}:={_ros_value(v)}")] + list(ros_args)
     return cmd + (["--ros-args", *extra] if extra else [])
 

@@ -85,6 +85,7 @@ class Recorder:
         self.diag_events = []  # (recv_ns, name, level, message, values) for every status received
         self.controller: dict | None = None
         self.plant: dict | None = None
+        self.bag_recorder: dict | None = None
         self.gain: list[float] | None = None
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -93,7 +94,9 @@ class Recorder:
         diagnostics = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)  # each node's last status, latched
         n = self.node
-        series = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        # a reliable reader drops its oldest unread sample once its history is full: deep enough for this process
+        # to be stalled a second (load 11 seen) while the lockstep plant runs 10x real time (100 batches a second)
+        series = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         n.create_subscription(Float64MultiArray, "plant/ground_truth_series", self._on_series, series)
         if raw_sensors:
             n.create_subscription(JointState, "hub/joint_states", self._on_enc, deep)
@@ -165,6 +168,8 @@ class Recorder:
                     self.controller = values
                 elif status.name.endswith("plant"):
                     self.plant = values
+                elif status.name.endswith("bag_recorder"):
+                    self.bag_recorder = values
 
     def _on_gain(self, msg):
         with self.lock:

@@ -32,6 +32,8 @@ from .report import report
 from .shm import ShmGuard
 
 NODES = ("designer", "plant", "tip_tracker", "controller")  # start order: the gain is latched before the controller
+CONTAINED = ("plant", "tip_tracker", "controller")  # what RigSettings.container runs in one process
+CONTAINER = "container"
 BAG_DIR = "bag"
 # the bag recorder takes the rig's topics before the step (latched ones also later: transient local)
 BAG_WIRING = {topic: (set(), {"bag_recorder"}) for topic in ("hub/joint_states", "tip/deflection", "motor/voltage",
@@ -81,6 +83,7 @@ class RigSettings:
     plant_config: str | None = None  # the arm the plant emulates, when it is not the one designed for (a mismatch run)
     bag: bool = True  # record the rig's topics into OUT/bag (rosbag2, MCAP) with the bag_recorder node
     bag_images: bool = False  # ... the camera's images too
+    container: bool = False  # plant, tracker and controller in one process (nodes/container.py), not three
 
     def __post_init__(self):
         if self.clock not in CLOCKS:
@@ -164,6 +167,10 @@ class Rig:
                         self.wait_for_gain()
                     if not self.start_controller:
                         continue
+                if self.settings.container and name in CONTAINED:
+                    if name == "controller":  # all of them once the gain is latched
+                        self.start_container()
+                    continue
                 self.start(name)
         except BaseException:
             self.close()
@@ -188,6 +195,21 @@ class Rig:
             env = fresh_participant_environment(env, FRESH_PARTICIPANT_IDS[0] + self._restarts, self.log_dir)
         self.children[name] = start_process(name, cmd, env, self.log_dir, cwd=self.out_dir)
         return self.children[name]
+
+    def start_container(self) -> Child:
+        """Plant, tracker and controller in one process, each with its own parameters (a params file)."""
+        import yaml
+
+        if CONTAINER in self.children and self.children[CONTAINER].alive:
+            raise RigError("the container is already running")
+        params_file = self.log_dir / "container_params.yaml"
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        params_file.write_text(yaml.safe_dump(
+            {name: {"ros__parameters": self.params.get(name, {})} for name in CONTAINED}))
+        cmd = node_command(CONTAINER, self.settings.install_dir, args=CONTAINED,
+                           ros_args=("--params-file", str(params_file)))
+        self.children[CONTAINER] = start_process(CONTAINER, cmd, self.env, self.log_dir, cwd=self.out_dir)
+        return self.children[CONTAINER]
 
     def stop(self, name: str, hard: bool = False) -> str:
         child = self.children.get(name)
@@ -240,6 +262,25 @@ class Rig:
     def set_plant(self, **values):
         return self.recorder.set_parameters("plant", **values)
 
+    def wait_for_bag(self, timeout_s: float = 60.0) -> bool:
+        """Until the bag recorder has recorded every message of the reliable topics this process received.
+
+        It takes every topic and so lags a fast lockstep loop; stopped at once, it would lose its backlog.
+        False when it has not caught up within ``timeout_s`` (the bag summary then says what is missing).
+        """
+        from ..rosbag import RELIABLE
+
+        def caught_up(rec: Recorder) -> bool:
+            counts = rec.bag_recorder or {}
+            return all(int(counts.get(f"messages /{topic}", 0)) >= n
+                       for topic, n in rec.received.items() if topic in RELIABLE)
+
+        try:
+            self.recorder.wait_for(caught_up, timeout_s, "the bag recorder to catch up", alive=self.check_alive)
+        except RigError:
+            return False
+        return True
+
     def run_lockstep(self, duration_s: float, setpoint_rad: float, timeout_s: float = 120.0) -> tuple[dict, int]:
         """Lockstep: the setpoint in force from t = 0, then ``duration_s`` of simulated time; arrays and t0 = 0.
 
@@ -266,8 +307,16 @@ class Rig:
         # the plant's report of the pause: its step times then cover the run
         rec.wait_for(lambda r: (r.plant or {}).get("paused") == "True", 10.0, "the plant to report the pause",
                      alive=self.check_alive)
-        data = rec.stop_recording()
         step_ns = int(round(1e9 / self.settings.control_rate_hz))
+        # every step up to one past the end: a reliable batch lost in transport comes again, but only after the
+        # writer's next heartbeat, which may be after the last batch; the comparison counts any still missing
+        expected = end_ns // step_ns + 2
+        try:
+            rec.wait_for(lambda r: sum(1 for row in r.gt if row[0] <= end_ns + step_ns) >= expected, 30.0,
+                         "every ground-truth step of the record")
+        except RigError:
+            pass
+        data = rec.stop_recording()
         # ground truth one step past the end: a row carries the voltage held over the step before it
         return {k: v[v[:, 0] <= end_ns + (step_ns if k == "gt" else 0)] for k, v in data.items()}, 0
 
@@ -298,12 +347,15 @@ def design_from(config_name: str, out_path: Path):
 
 def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_dir="results/rig", install_dir=None,
         control_rate_hz: float = 200.0, design_file=None, clock: str = "sim", bag: bool = True,
-        bag_images: bool = False, plant_config=None) -> dict:
+        bag_images: bool = False, plant_config=None, container: bool | None = None) -> dict:
     """Design (unless ``design_file``), run the emulated rig, apply the step, compare with offline; summary.json.
 
     ``bag``: record the rig's topics into ``out_dir/bag`` (rosbag2, MCAP; ``bag_images``: the camera's too).
     ``plant_config``: the arm the plant emulates when it is not ``config_path``'s, which the designer and the
     controller assume (a mismatch run); the offline loop compared with is then the one on the emulated arm.
+    ``container``: plant, tracker and controller in one process (nodes/container.py), by default in lockstep:
+    the same recording, two to three times sooner (docs/benchmarks.md, Lockstep); on the wall clock each node
+    is a process of its own by default, as on a rig whose drivers run apart.
 
     ``clock``: "sim" (lockstep: deterministic, compared sample by sample with the one-process replica of the
     same loop) or "wall" (real time, as on hardware: compared with the ideal sampled loop within a bound for
@@ -313,6 +365,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
     from .. import design_record
 
     started = time.time()
+    container = clock == "sim" if container is None else bool(container)
     install_dir = default_install_dir(install_dir)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -322,7 +375,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
     design = design_record.load(design_file)
     settings = RigSettings(config=str(config_path), design_file=str(design_file), control_rate_hz=control_rate_hz,
                            install_dir=install_dir, clock=clock, bag=bag, bag_images=bag_images,
-                           plant_config=None if plant_config is None else str(plant_config))
+                           plant_config=None if plant_config is None else str(plant_config), container=container)
     with Rig(settings, out_dir) as rig:
         if bag:
             rig.recorder.wait_for(lambda r: r.wired(BAG_WIRING), 60.0, "the bag recorder on the rig's topics",
@@ -337,6 +390,8 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
             plant_status = dict(rig.recorder.plant or {})
         commanded = {"volt": data["gt"][:, [0, 6]]} if clock == "sim" else data  # sim: per step
         safe = safe_episodes(commanded, rig.recorder.diag_events, t0)
+        if bag and clock == "sim":  # on the wall clock the plant runs on: a count to compare with only in lockstep
+            rig.wait_for_bag()
         commands = [c.cmd for c in rig.children.values()]
         received = dict(rig.recorder.received)
         domain = rig.domain_id
@@ -362,6 +417,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         "config": str(config_path),
         "plant_config": str(plant_config or config_path),
         "clock": clock,
+        "container": container,
         "step_rad": step_rad,
         "duration_s": duration_s,
         "control_rate_hz_nominal": control_rate_hz,
