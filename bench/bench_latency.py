@@ -12,8 +12,8 @@ Targets, in turn and alone on the CPU, in one run:
   install's executable with --install-dir);
 * ``echo``: a bare rclpy node (this file with --echo) that subscribes JointState and
   publishes Float64 on motor/voltage immediately, spun the way the nodes are: the floor;
-* ``controller-events``: the same controller code spun with rclpy.experimental.EventsExecutor
-  instead of the SingleThreadedExecutor it spins on the wall clock (``python -c`` that replaces
+* ``controller-single``: the same controller code spun with rclpy's SingleThreadedExecutor instead of
+  the EventsExecutor every node spins (``python -c`` that replaces
   ``flexarm_ros.nodes.common._executor_for``, then the node's ``main()``; the package is unchanged):
   what the executor costs in latency, side by side with the other two (docs/benchmarks.md, Executors).
 
@@ -21,7 +21,7 @@ Reported per target and rate: median, p95, p99 and max latency, achieved rate an
 jitter of command inter-arrival (std, p99). Targets: the controller adds < 0.1 ms to the
 echo's median and holds >= 95 % of 500 Hz.
 Not a test: it measures, and prints the load average it ran under.
-Usage: bench/bench_latency.py [--seconds 8] [--rates 200 500] [--targets echo controller controller-events]
+Usage: bench/bench_latency.py [--seconds 8] [--rates 200 500] [--targets echo controller controller-single]
 """
 
 from __future__ import annotations
@@ -54,7 +54,6 @@ GAIN_WITH_TIP = (1.0, -1.0)  # K_w != 0 so the controller also needs (and checks
 def echo_main() -> int:
     """Subscribe hub/joint_states, publish Float64(-theta) on motor/voltage at once; the nodes' QoS and spin."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
@@ -77,7 +76,9 @@ def echo_main() -> int:
         pub.publish(out)
 
     node.create_subscription(JointState, "hub/joint_states", on_sample, qos_profile_sensor_data)
-    executor = SingleThreadedExecutor(context=context)
+    from flexarm_ros.nodes.common import _executor_for
+
+    executor = _executor_for(node, context)  # as the nodes spin
     executor.add_node(node)
     while not stop.is_set() and context.ok():
         executor.spin_once(timeout_sec=0.1)
@@ -196,23 +197,23 @@ def analyse(sent: np.ndarray, received, first: int, scale: float, rate_hz: float
     }
 
 
-EVENTS_CONTROLLER = """\
+SINGLE_THREADED_CONTROLLER = """\
 import sys
 import flexarm_ros.nodes.common as common
-from rclpy.experimental import EventsExecutor
-common._executor_for = lambda node, context: EventsExecutor(context=context)
-print("bench_latency: this controller spins EventsExecutor", file=sys.stderr)
+from rclpy.executors import SingleThreadedExecutor
+common._executor_for = lambda node, context: SingleThreadedExecutor(context=context)
+print("bench_latency: this controller spins SingleThreadedExecutor", file=sys.stderr)
 from flexarm_ros.nodes import controller
 sys.exit(controller.main())
 """
-TARGETS = ("echo", "controller", "controller-events")
+TARGETS = ("echo", "controller", "controller-single")
 
 
 def target_command(target: str, install_dir, config: str, controller_command: str | None = None) -> list[str]:
     if target == "echo":
         return [sys.executable, str(Path(__file__).resolve()), "--echo"]
-    if target == "controller-events":  # the package as the environment has it (the install's, if given)
-        return [sys.executable, "-c", EVENTS_CONTROLLER, "--ros-args", "-p", f"config_file:={config}"]
+    if target == "controller-single":  # the package as the environment has it (the install's, if given)
+        return [sys.executable, "-c", SINGLE_THREADED_CONTROLLER, "--ros-args", "-p", f"config_file:={config}"]
     if controller_command:
         return shlex.split(controller_command)
     return rig.node_command("controller", install_dir, {"config_file": config})
@@ -277,12 +278,12 @@ def verdict(rows) -> list[str]:
                        f"{100 * c['rate_fraction']:.1f} % of the rate"
                        + (f" (target >= 95 % at 500 Hz: {'met' if c['rate_fraction'] >= 0.95 else 'NOT met'})"
                           if rate == 500 else ""))
-        ev = by.get((rate, "controller-events"), {})
-        if ev.get("answered") and e.get("answered") and c.get("answered"):
-            out.append(f"{rate:g} Hz: the controller on EventsExecutor adds "
-                       f"{(ev['median_ms'] - e['median_ms']) * 1e3:+.0f} us to the echo's median "
-                       f"({(ev['median_ms'] - c['median_ms']) * 1e3:+.0f} us against the controller on "
-                       f"SingleThreadedExecutor); holds {100 * ev['rate_fraction']:.1f} % of the rate")
+        st = by.get((rate, "controller-single"), {})
+        if st.get("answered") and e.get("answered") and c.get("answered"):
+            out.append(f"{rate:g} Hz: the controller on SingleThreadedExecutor adds "
+                       f"{(st['median_ms'] - e['median_ms']) * 1e3:+.0f} us to the echo's median "
+                       f"({(st['median_ms'] - c['median_ms']) * 1e3:+.0f} us against the controller on "
+                       f"EventsExecutor); holds {100 * st['rate_fraction']:.1f} % of the rate")
     return out
 
 
@@ -363,8 +364,8 @@ def append_section(path: Path, command: str, text: str, notes, args, elapsed: fl
     body = (f"{SECTION}\n\n`{command}` ({time.strftime('%Y-%m-%d')}; {versions()}; {elapsed:.0f} s)\n\n"
             f"Cross-process sensor-to-command latency: the probe times each JointState sample from publication "
             f"to the motor/voltage that answers it, for the controller process, for a bare rclpy echo node "
-            f"(the floor: one DDS hop each way plus rclpy's spin) and for the controller spun with "
-            f"EventsExecutor (controller-events), {args.seconds:g} s per target and rate, "
+            f"(the floor: one DDS hop each way plus rclpy's spin, on the nodes' executor) and for the controller "
+            f"spun with SingleThreadedExecutor (controller-single), {args.seconds:g} s per target and rate, "
             f"targets run one at a time. Jitter = command inter-arrival: std, and p99 of |gap - period|.\n\n"
             f"{text}\n\n" + "\n".join(f"- {n}" for n in notes) + "\n")
     old = path.read_text() if path.exists() else ""

@@ -15,7 +15,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -261,31 +260,22 @@ def single_threaded_blas() -> int:
 
 
 def _executor_for(node, context):
-    """EventsExecutor in simulated time, SingleThreadedExecutor on the wall clock.
+    """EventsExecutor, in simulated time and on the wall clock.
 
-    In lockstep every physics step costs each node a wakeup, and SingleThreadedExecutor rebuilds its wait set
-    at every wakeup. Measured in three sessions on 2026-12-15 on this 2-core machine at load average 3.6-12
-    (docs/benchmarks.md, Executors): bench/bench_executor_wakeup.py, CPU per encoder sample,
-    SingleThreadedExecutor 0.74-1.2 ms (bare node) and 1.4-1.9 ms (the controller, a lifecycle node with
-    services) against 0.22-0.33 and 0.38-0.65 ms with EventsExecutor; bench/bench_executor_lockstep.py, the
-    12 s lockstep step in 25.1-46.0 s of wall time with every node on SingleThreadedExecutor against
-    8.6-13.5 s on EventsExecutor (medians of 2 runs each per session).
-    On the wall clock the plant's physics and the controller's watchdog are timers (in lockstep the physics
-    is driven by the answers and the watchdog by /clock). SingleThreadedExecutor is kept there because
-    EventsExecutor's timers were once seen to run late; bench/bench_executor_timers.py has not shown that
-    since: within the scatter of two runs on 2026-12-13 (load < 1.2), and in three runs on 2026-12-15 at
-    load 6.1-8.4 EventsExecutor held more ticks (197.7-200.0 against 176.0-190.8 Hz of 200 Hz, 454.2-470.0
-    against 330.5-368.0 Hz of 500 Hz, medians of 2 rounds each); the longest single gap was its in 5 of 12
-    comparisons (up to 61.6 against 14.8 ms at 200 Hz). So no current measurement backs the wall-clock
-    choice; it stands until one decides it.
+    SingleThreadedExecutor rebuilds its wait set at every wakeup, which a lifecycle node with services pays
+    per encoder sample. Measured on this 2-core machine on 2026-12-15 (docs/benchmarks.md, Executors), each
+    comparison side by side in one run: CPU per encoder sample (bench/bench_executor_wakeup.py, load 3.6-9)
+    1.4-1.9 ms for the controller on SingleThreadedExecutor against 0.38-0.65 ms on EventsExecutor; the 12 s
+    lockstep step (bench/bench_executor_lockstep.py) 25.1-46.0 s against 8.6-13.5 s; the wall-clock
+    timers (bench/bench_executor_timers.py, load 6.1-8.4) 176.0-190.8 against 197.7-200.0 Hz of 200 Hz
+    held; the controller's sensor-to-command latency (bench/bench_latency.py, 20 s per target, load 7.6-8.6)
+    a median 0.27-0.56 ms lower. The one measure that went the other way, the longest single timer gap (its
+    in 5 of 12 comparisons, up to 61.6 ms against 14.8 ms), is what the watchdog's timeouts already allow
+    for: a loaded machine stalls any process for 100+ ms now and then, whatever its executor.
     """
-    simulated = node.get_parameter("use_sim_time").value or (
-        node.has_parameter("lockstep") and node.get_parameter("lockstep").value)
-    if simulated:
-        from rclpy.experimental import EventsExecutor
+    from rclpy.experimental import EventsExecutor
 
-        return EventsExecutor(context=context)
-    return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
 
 
 def run(factory: Callable[..., "rclpy.node.Node"], args=None) -> int:

@@ -72,7 +72,7 @@ class Plant(Node):
         self._paused = common.declare(self, "paused", False, "lockstep only: hold simulated time (e.g. until "
                                       "every node is up)")
         # The description's "~0.3 ms" per wakeup: bench/bench_executor_wakeup.py, CPU per sample on EventsExecutor
-        # (what nodes in simulated time spin), measured 0.22-0.33 ms for a bare node and 0.38-0.65 ms for the
+        # (what the nodes spin), measured 0.22-0.33 ms for a bare node and 0.38-0.65 ms for the
         # controller at load average 3.6-9.0 (2026-12-15, three sessions; docs/benchmarks.md, Executors);
         # 0.74-1.9 ms on SingleThreadedExecutor.
         clock_rate_hz = common.declare(self, "clock_rate_hz", 50.0, "lockstep only: /clock is published every "
