@@ -127,6 +127,9 @@ class ControlLaw:
         # None, the first sample steps nothing: the excess of the output before the restart is never used)
         self._move = (theta_rad, now_ns)
 
+    def on_safe_state(self, decision, now_ns: int):
+        """The safe state's 0 V went out instead of this law's command: nothing to do (it restarts on leaving)."""
+
     def set_setpoint(self, setpoint_rad: float, now_ns: int):
         """A new target: the shaped move starts from where the reference is now."""
         self._move = (self.reference_rad(now_ns), now_ns)
@@ -169,14 +172,15 @@ def safe_command(law: "ControlLaw | None", monitor, theta_rad: float, w_m: float
     """The controller's command for its newest readings: the law under the safety rules.
 
     An encoder sample steps the law, a fresh deflection only re-evaluates it; ``monitor``
-    (``safety.SafetyMonitor``) decides; in the safe state the command is 0 V, and leaving it
-    (``was_safe``) restarts the law from the measurements. The controller node and the
-    one-process replica both command through here.
+    (``safety.SafetyMonitor``) decides; in the safe state the command is 0 V (the law hears of it:
+    ``on_safe_state``; an excitation stops for good), and leaving it (``was_safe``) restarts the law
+    from the measurements. The controller node and the one-process replica both command through here.
 
     Parameters
     ----------
     law : ControlLaw or None
-        None before a law is accepted (the monitor then says "no valid gain").
+        None before a law is accepted (the monitor then says "no valid gain"); or any object with its
+        ``on_sample``, ``output``, ``restart`` and ``on_safe_state`` (``excitation.ExcitationLaw``).
     monitor : safety.SafetyMonitor
     theta_rad, w_m : float
         The law's inputs (hub angle, or its error from a planned reference; tip deflection).
@@ -199,6 +203,8 @@ def safe_command(law: "ControlLaw | None", monitor, theta_rad: float, w_m: float
         v = (law.on_sample if from_encoder else law.output)(theta_rad, w_m, now_ns, feedforward_v)
     decision = monitor.decide(now_ns, v)
     if decision.safe:
+        if law is not None:
+            law.on_safe_state(decision, now_ns)
         return 0.0, decision
     if was_safe:
         law.restart(theta_rad, now_ns)

@@ -160,7 +160,36 @@ def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad:
     vmax = config.motor.max_voltage_v if max_voltage_v is None else max_voltage_v
     law = ControlLaw(compensator, shaper, vmax)
     law.setpoint_rad = setpoint_rad
+    return _record(model, config, ControllerNode(law, limits, vmax), duration_s, rate_hz, seed)
+
+
+def _record(model: ArmModel, config: ArmConfig, side: ControllerNode, duration_s: float, rate_hz: float,
+            seed: int) -> LoopRecord:
+    """``run_loop`` from rest at 0 rad for ``duration_s`` (one more step: the end included), as a LoopRecord."""
     arm = EmulatedArm(model, config, np.random.default_rng(seed))
-    rows = run_loop(arm, config, rate_hz, int(round(duration_s * rate_hz)) + 1, ControllerNode(law, limits, vmax))
+    rows = run_loop(arm, config, rate_hz, int(round(duration_s * rate_hz)) + 1, side)
     rows[:, 0] *= 1e-9
     return LoopRecord(*(rows[:, i].copy() for i in range(6)))
+
+
+def simulate_excitation(model: ArmModel, config: ArmConfig, law, duration_s: float, rate_hz: float, seed: int = 0,
+                        limits: SafetyLimits | None = None, max_voltage_v: float | None = None) -> LoopRecord:
+    """The lockstep loop from rest at 0 rad under an open-loop excitation (the controller's ``mode: excitation``).
+
+    Parameters
+    ----------
+    model, config : ArmModel, ArmConfig
+        The emulated arm and its encoder and camera.
+    law : excitation.ExcitationLaw
+        The signal under its guard, unstarted (it starts when the safety rules first let a command through).
+    duration_s, rate_hz : float
+        Simulated time, physics (= encoder) rate.
+    seed, limits, max_voltage_v
+        As for ``simulate_lockstep``.
+
+    Returns
+    -------
+    LoopRecord
+    """
+    vmax = config.motor.max_voltage_v if max_voltage_v is None else max_voltage_v
+    return _record(model, config, ControllerNode(law, limits, vmax, uses_tip=False), duration_s, rate_hz, seed)

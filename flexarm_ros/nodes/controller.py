@@ -21,6 +21,11 @@ least at ``min_decay_rate_per_s`` (gain_check.SampledLoop); among several publis
 ``controller/gain`` the newest valid message (source timestamp) wins. A setpoint is
 taken only if it is finite and within +-``max_setpoint_rad``. Otherwise the previous
 one is kept.
+
+``mode: excitation`` (commissioning, issue 9): instead of the feedback law, an open-loop chirp or
+PRBS (``flexarm_ros.excitation``) through the same command path, under the same safety rules, and
+under the hub-angle guard: 0 V for good once |theta| leaves ``excitation_guard_rad``, the signal ends,
+or any safe state interrupts it. Gains and setpoints are not taken in that mode.
 """
 
 from __future__ import annotations
@@ -38,13 +43,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from .. import gain_check, safety
+from .. import excitation, gain_check, safety
 from ..control_law import Compensator, ControlLaw, safe_command
 from ..shaping import Shaper, ShaperError
 from ..safety import NOT_ACTIVE, SafetyLimits, SafetyMonitor
 from . import common
 
 HUB_JOINT = "hub"
+MODES = ("feedback", "excitation")
 FINAL_ZERO_ACK_S = 0.2  # how long the last 0 V waits to be acknowledged before the publisher goes
 LOG_THROTTLE_S = 2.0
 # latched, and deep enough that every publisher's latched gain reaches the callback (depth 1 kept only the
@@ -105,6 +111,12 @@ class Controller(LifecycleNode):
                        "(sum 1)", read_only=True)
         common.declare(self, "latency_window", 500, "samples in the rolling latency/rate window", read_only=True,
                        range=(10, 100000))
+        common.declare(self, "mode", "feedback", "'feedback': the law on controller/gain; 'excitation': the open-loop "
+                       "excitation_* signal under the hub-angle guard (commissioning; gains are not taken)",
+                       read_only=True)
+        for name, default, description, limits in _excitation_parameters(vmax):
+            common.declare(self, f"excitation_{name}", default, f"excitation: {description}", read_only=True,
+                           range=limits)
         autostart = common.declare(self, "autostart", True, "configure and activate at start-up", read_only=True)
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
@@ -123,7 +135,8 @@ class Controller(LifecycleNode):
         self._safety = SafetyMonitor(self._limits)
         self._compensator = None  # the last good one
         self._gain = None  # its D = (K_theta, K_w), floats
-        self._law = None  # ControlLaw running the compensator
+        self._law = None  # ControlLaw running the compensator (or the excitation)
+        self._excitation = None  # mode excitation: the ExcitationLaw (also self._law)
         self._gain_source_ns = -1  # source timestamp of the message it came in (0: the parameters)
         self._setpoint = 0.0
         self._theta = 0.0
@@ -173,6 +186,12 @@ class Controller(LifecycleNode):
             self.get_logger().error(f"configure failed: shaper_times_s/shaper_amplitudes: {err}")
             return TransitionCallbackReturn.FAILURE
         self._reset_state()
+        if self.get_parameter("mode").value != "feedback":
+            try:
+                self._arm_excitation(model)
+            except excitation.ExcitationError as err:
+                self.get_logger().error(f"configure failed: {err}")
+                return TransitionCallbackReturn.FAILURE
         self._pub = self.create_publisher(Float64, "motor/voltage", common.COMMAND_QOS)
         self._echo_pub = self.create_publisher(JointState, "controller/command", common.ECHO_QOS)
         self._msg = Float64()
@@ -187,7 +206,7 @@ class Controller(LifecycleNode):
         self._watchdog = self.create_timer(1.0 / self.get_parameter("watchdog_rate_hz").value, self._on_watchdog)
         k_theta = self.get_parameter("gain_v_per_rad").value
         k_w = self.get_parameter("gain_v_per_m").value
-        if math.isfinite(k_theta) or math.isfinite(k_w):
+        if self._excitation is None and (math.isfinite(k_theta) or math.isfinite(k_w)):
             try:
                 initial = Compensator.static(gain_check.check_finite_gain([k_theta, 0.0 if math.isnan(k_w) else k_w]))
             except gain_check.GainError as err:
@@ -196,6 +215,26 @@ class Controller(LifecycleNode):
                 self._offer_gain(initial, "parameters gain_v_per_rad/gain_v_per_m", 0)
         self._publish_zero()
         return TransitionCallbackReturn.SUCCESS
+
+    def _arm_excitation(self, model):
+        """mode excitation: the signal, checked on the model (preflight), as the law; ExcitationError if not."""
+        mode = self.get_parameter("mode").value
+        if mode not in MODES:
+            raise excitation.ExcitationError(f"mode must be one of {MODES}, got {mode!r}")
+        p = {name: self.get_parameter(f"excitation_{name}").value
+             for name in ("signal", "amplitude_v", "band_hz", "duration_s", "guard_rad", "seed")}
+        rate_hz = self.get_parameter("check_rate_hz").value
+        signal = excitation.make_signal(p["signal"], p["amplitude_v"], p["band_hz"], p["duration_s"], self._vmax,
+                                        rate_hz, p["seed"])
+        law = excitation.ExcitationLaw(signal, p["guard_rad"], self._vmax)
+        peak = excitation.preflight(model, self._config, signal, rate_hz, p["guard_rad"])
+        self._law = self._excitation = law
+        self._safety.has_gain, self._safety.uses_tip = True, False
+        self.get_logger().info(
+            f"excitation armed: {p['signal']} {p['amplitude_v']:g} V, {p['band_hz'][0]:g}-{p['band_hz'][1]:g} Hz, "
+            f"{p['duration_s']:g} s, guard +-{p['guard_rad']:g} rad (on the nominal model: hub "
+            f"{peak['peak_theta_rad']:.3g} rad, tip {peak['peak_tip_m']:.3g} m at most); it starts when the safety "
+            f"rules first allow")
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
         self._safety.active = True
@@ -270,6 +309,10 @@ class Controller(LifecycleNode):
             self._command(from_encoder=False)  # the fresh deflection acts at once, not a sample later
 
     def _on_setpoint(self, msg: Float64):
+        if self._excitation is not None:
+            self._ignored_setpoints += 1
+            self.get_logger().warning(f"excitation mode: setpoint {msg.data} rad not taken")
+            return
         if not math.isfinite(msg.data):
             self._ignored_setpoints += 1
             self.get_logger().warning(f"ignored non-finite setpoint {msg.data}; keeping {self._setpoint} rad")
@@ -286,6 +329,9 @@ class Controller(LifecycleNode):
 
     def _on_gain(self, msg: Float64MultiArray, info=None):
         source_ns = info["source_timestamp"] if info is not None else 0
+        if self._excitation is not None:
+            self.get_logger().info("excitation mode: controller/gain not taken", throttle_duration_sec=LOG_THROTTLE_S)
+            return
         try:
             compensator = common.compensator_from_msg(msg)
         except gain_check.GainError as err:
@@ -336,8 +382,11 @@ class Controller(LifecycleNode):
         now_ns = max(self._now_ns(), self._encoder_ns)
         if self._law is not None:
             self._law.max_voltage_v = self._vmax
+        before = self._excitation.state if self._excitation is not None else None
         v, decision = safe_command(self._law, self._safety, self._theta, self._w, now_ns, from_encoder,
                                    self._decision.safe)
+        if self._excitation is not None and self._excitation.state != before:
+            self._excitation_changed()
         if decision.safe:
             self._go_safe(decision)
         else:
@@ -362,8 +411,22 @@ class Controller(LifecycleNode):
         if decision.safe and decision.reasons != (safety.RESUMING,):  # the hold's 0 V goes out with each sample
             self._go_safe(decision)
 
+    def _excitation_changed(self):
+        ex = self._excitation
+        if ex.state == "running":
+            self.get_logger().info("excitation started")
+        elif ex.state == "stopped":
+            log = self.get_logger().error if ex.guard_tripped else self.get_logger().info
+            log(f"excitation stopped, 0 V from now on: {ex.stop_reason} "
+                f"({(ex.stop_ns - ex.start_ns) * 1e-9:.3f} s after its start)")
+        self._diagnostics.publish()
+
     def _go_safe(self, decision: safety.Decision):
         self._publish_zero()
+        ex = self._excitation
+        if ex is not None and ex.state == "running":  # the watchdog's 0 V stops it too, for good
+            ex.on_safe_state(decision, self._now_ns())
+            self._excitation_changed()
         self._safe_commands += 1
         changed = decision.reasons != self._decision.reasons
         if changed and decision.reason != safety.RESUMING:
@@ -417,6 +480,9 @@ class Controller(LifecycleNode):
         reason = None
         if self._decision.safe:
             reason = "; ".join(self._safety.violations(now_ns) or self._decision.reasons)
+        ex = self._excitation
+        if ex is not None and ex.state == "stopped":
+            reason = "; ".join(r for r in (f"excitation stopped: {ex.stop_reason}", reason) if r)
         k = self._gain or (math.nan, math.nan)
         values = {
             "state": "safe" if reason else "running",
@@ -436,10 +502,28 @@ class Controller(LifecycleNode):
             "setpoint_rad": self._setpoint,
             "max_voltage_v": self._vmax,
             "max_setpoint_rad": self._max_setpoint,
+            "mode": "feedback" if ex is None else "excitation",
         }
+        if ex is not None:
+            values.update(excitation_state=ex.state, excitation_stop_reason=ex.stop_reason or "",
+                          excitation_guard_tripped=ex.guard_tripped,
+                          excitation_started_s=math.nan if ex.start_ns is None else ex.start_ns * 1e-9,
+                          excitation_stopped_s=math.nan if ex.stop_ns is None else ex.stop_ns * 1e-9)
         if reason:
             return common.WARN, f"commanding 0 V: {reason}", values
         return common.OK, "running", values
+
+
+def _excitation_parameters(vmax: float):
+    """(name after excitation_, default, description, range) of the excitation's parameters."""
+    return (
+        ("signal", "chirp", "'chirp' (log sweep) or 'prbs' (inverse-repeat maximum-length sequence)", None),
+        ("amplitude_v", excitation.DEFAULT_AMPLITUDE_V, "bound of |v|, V (at most max_voltage_v)", (0.0, vmax)),
+        ("band_hz", list(excitation.DEFAULT_BAND_HZ), "[low, high] edge of the band, Hz", None),
+        ("duration_s", excitation.DEFAULT_DURATION_S, "length of the signal, s (then 0 V)", (0.0, 3600.0)),
+        ("guard_rad", excitation.DEFAULT_GUARD_RAD, "0 V for good once |theta| exceeds this, rad", (0.0, 100.0)),
+        ("seed", 0, "the PRBS register's start", (0, 2**31 - 1)),
+    )
 
 
 def _describe(compensator: Compensator) -> str:
