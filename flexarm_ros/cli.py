@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from . import arm_model, codesign, design, design_record
+from . import arm_model, codesign, design, design_record, excitation
 from .discretization import ModelError
 from .parameters import ConfigError, resolve_config
 from .rig.errors import RigError
@@ -33,6 +33,15 @@ def _widths(text: str) -> np.ndarray:
         return np.array([float(v) for v in text.split(",")])
     except ValueError:
         raise argparse.ArgumentTypeError(f"widths must be comma-separated numbers, got {text!r}") from None
+
+
+def _band(text: str) -> tuple[float, float]:
+    try:
+        low, high = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"band must be two comma-separated frequencies LOW,HIGH [Hz], got "
+                                         f"{text!r}") from None
+    return low, high
 
 
 def _feedback(text: str) -> tuple[str, ...]:
@@ -148,11 +157,30 @@ def cmd_reproduce(args) -> int:
 def cmd_rig(args) -> int:
     from . import rig
 
-    summary = rig.run(args.config, step_rad=args.step, duration_s=args.duration, out_dir=args.out,
-                      install_dir=args.install_dir, control_rate_hz=args.rate, design_file=args.design_file,
-                      clock=args.clock, bag=not args.no_bag, bag_images=args.bag_images, plant_config=args.plant_config)
+    common = dict(out_dir=args.out, install_dir=args.install_dir, control_rate_hz=args.rate,
+                  design_file=args.design_file, clock=args.clock, bag=not args.no_bag, bag_images=args.bag_images,
+                  plant_config=args.plant_config)
+    if args.excitation is None:
+        for option in ("amplitude_v", "band_hz", "guard_rad", "seed"):
+            if getattr(args, option) is not None:
+                raise UsageError(f"--{option.replace('_', '-')} is an option of --excitation")
+        summary = rig.run(args.config, step_rad=0.5 if args.step is None else args.step,
+                          duration_s=12.0 if args.duration is None else args.duration, **common)
+    else:
+        from .rig.excitation_run import run_excitation
+
+        if args.step is not None:
+            raise UsageError("--step and --excitation exclude each other (an excitation run has no hub step)")
+        summary = run_excitation(
+            args.config, signal=args.excitation,
+            amplitude_v=excitation.DEFAULT_AMPLITUDE_V if args.amplitude_v is None else args.amplitude_v,
+            band_hz=excitation.DEFAULT_BAND_HZ if args.band_hz is None else args.band_hz,
+            duration_s=excitation.DEFAULT_DURATION_S if args.duration is None else args.duration,
+            guard_rad=excitation.DEFAULT_GUARD_RAD if args.guard_rad is None else args.guard_rad,
+            seed=0 if args.seed is None else args.seed, **common)
     _print(summary, args.json)
     return 0
+
 
 
 def cmd_demo(args) -> int:
@@ -211,10 +239,21 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--images", action="store_true", help="also the camera's images (about 300 kB a frame)")
     b.set_defaults(run=cmd_record)
 
-    g = sub.add_parser("rig", help="run the emulated rig as separate processes and report a hub step")
+    g = sub.add_parser("rig", help="run the emulated rig as separate processes and report a hub step (or record "
+                                   "an open-loop excitation)")
     g.add_argument("--config", default="rig")
-    g.add_argument("--step", type=float, default=0.5, help="hub step [rad]")
-    g.add_argument("--duration", type=float, default=12.0, help="record length [s]")
+    g.add_argument("--step", type=float, help="hub step [rad] (default 0.5)")
+    g.add_argument("--duration", type=float, help="record length [s] (default 12); with --excitation the signal's "
+                   f"(default {excitation.DEFAULT_DURATION_S:g})")
+    g.add_argument("--excitation", choices=excitation.SIGNALS, help="instead of a step: drive motor/voltage open "
+                   "loop with this signal under a hub-angle guard, and record it (commissioning, docs/interface.md)")
+    g.add_argument("--amplitude-v", type=float, dest="amplitude_v",
+                   help=f"excitation: bound of |v| [V] (default {excitation.DEFAULT_AMPLITUDE_V:g})")
+    g.add_argument("--band-hz", type=_band, dest="band_hz", help="excitation: LOW,HIGH [Hz] (default "
+                   f"{excitation.DEFAULT_BAND_HZ[0]:g},{excitation.DEFAULT_BAND_HZ[1]:g})")
+    g.add_argument("--guard-rad", type=float, dest="guard_rad", help="excitation: 0 V for good once |theta| exceeds "
+                   f"this [rad] (default {excitation.DEFAULT_GUARD_RAD:g})")
+    g.add_argument("--seed", type=int, help="excitation: the PRBS register's start (default 0)")
     g.add_argument("--rate", type=float, default=200.0, help="encoder/control rate [Hz]")
     g.add_argument("--out", default="results/rig")
     g.add_argument("--design-file", dest="design_file", help="use this design record instead of designing")
@@ -243,6 +282,7 @@ def main(argv=None) -> int:
         print(f"flexarm: usage error: {err} (see flexarm --help)", file=sys.stderr)
         return 2
     except (ConfigError, ModelError, design.DesignError, design_record.DesignFileError, ValueError) as err:
+        # ValueError includes excitation.ExcitationError: refused before anything is written
         print(f"flexarm: error: {err}", file=sys.stderr)
         return 1
     except RigError as err:  # a node's log tail may follow the message: one line, its parts joined

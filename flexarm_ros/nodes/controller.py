@@ -239,6 +239,8 @@ class Controller(LifecycleNode):
     def on_activate(self, state: State) -> TransitionCallbackReturn:
         self._safety.active = True
         self.get_logger().info("active")
+        if self._excitation is not None:  # say it is armed (a lockstep rig waits for that before time starts)
+            self._diagnostics.publish()
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:

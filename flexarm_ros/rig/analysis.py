@@ -178,8 +178,8 @@ def recorder_latency(data: dict) -> dict:
     }
 
 
-def save_recording(out_dir: Path, data: dict, traj: dict, t0_ns: int) -> dict:
-    """The raw recording (recording.npz, with its column names) and the step response (step_response.csv).
+def save_recording(out_dir: Path, data: dict, traj: dict, t0_ns: int, csv_name: str = "step_response.csv") -> dict:
+    """The raw recording (recording.npz, with its column names) and the trajectory (``csv_name``).
 
     Parameters
     ----------
@@ -191,6 +191,8 @@ def save_recording(out_dir: Path, data: dict, traj: dict, t0_ns: int) -> dict:
         The step response (``emulated_trajectory`` or ``lockstep_trajectory``).
     t0_ns : int
         The step's time origin.
+    csv_name : str
+        The trajectory's file (an excitation run's: excitation.csv).
 
     Returns
     -------
@@ -205,7 +207,7 @@ def save_recording(out_dir: Path, data: dict, traj: dict, t0_ns: int) -> dict:
                             "enc: stamp_ns recv_ns theta",
                             "tip: stamp_ns recv_ns w", "voltage: recv_ns v",
                             "command: sample_stamp_ns recv_ns theta w v"]))
-    csv = out_dir / "step_response.csv"
+    csv = out_dir / csv_name
     np.savetxt(csv, np.column_stack((traj["t"], traj["theta"], traj["tip"], traj["voltage"])), delimiter=",",
                header="t_s,theta_rad,tip_m,voltage_v", comments="", fmt="%.9g")
     return {"npz": str(npz), "csv": str(csv)}

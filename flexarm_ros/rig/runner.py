@@ -240,16 +240,22 @@ class Rig:
     def set_plant(self, **values):
         return self.recorder.set_parameters("plant", **values)
 
-    def run_lockstep(self, duration_s: float, setpoint_rad: float, timeout_s: float = 120.0) -> tuple[dict, int]:
+    def run_lockstep(self, duration_s: float, setpoint_rad: float | None, timeout_s: float = 120.0
+                     ) -> tuple[dict, int]:
         """Lockstep: the setpoint in force from t = 0, then ``duration_s`` of simulated time; arrays and t0 = 0.
 
-        Simulated time starts (the plant unpaused) once the controller reports the gain and the setpoint and
-        every node is wired to its peers, so that the run does not depend on when each process came up.
+        Simulated time starts (the plant unpaused) once the controller reports the gain and the setpoint (or,
+        ``setpoint_rad`` None, its excitation armed) and every node is wired to its peers, so that the run does
+        not depend on when each process came up.
         """
         rec = self.recorder
-        self.step(setpoint_rad)
-        rec.wait_for(lambda r: _has_setpoint(r, setpoint_rad), 60.0,
-                     f"the controller to report a gain and the setpoint {setpoint_rad} rad", alive=self.check_alive)
+        if setpoint_rad is None:
+            rec.wait_for(lambda r: (r.controller or {}).get("excitation_state") == "waiting", 60.0,
+                         "the controller to report its excitation armed", alive=self.check_alive)
+        else:
+            self.step(setpoint_rad)
+            rec.wait_for(lambda r: _has_setpoint(r, setpoint_rad), 60.0,
+                         f"the controller to report a gain and the setpoint {setpoint_rad} rad", alive=self.check_alive)
         rec.wait_for(lambda r: r.wired(LOCKSTEP_WIRING), 60.0, "every node wired to its lockstep peers",
                      alive=self.check_alive)
         # and the plant's own view: it waits only for peers whose answers it hears (diagnostics, every second)

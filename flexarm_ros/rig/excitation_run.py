@@ -1,0 +1,157 @@
+"""The rig's excitation run (issue 9, commissioning): the controller in ``mode: excitation``, no hub step, recorded.
+
+No science here: the signal, its guard and the preflight are ``flexarm_ros.excitation``'s, the
+controller node runs them (docs/interface.md, *Excitation*), the replica is
+``emulated_loop.simulate_excitation``. No designer runs: an excitation needs no gain.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .. import arm_model, design_record, excitation
+from ..parameters import resolve_config
+from .analysis import emulated_trajectory, lockstep_trajectory, safe_episodes, save_recording
+from .processes import default_install_dir
+from .runner import BAG_DIR, BAG_WIRING, Rig, RigSettings, _bag_summary, _float
+
+NODES = ("plant", "tip_tracker", "controller")
+TAIL_S = 1.0  # recorded after the signal's end: the arm coasting at 0 V (a ring-down the fit can use)
+RESUME_HOLD_S = 0.2  # the controller's default resume_hold_s: the signal starts that long after the first sample
+
+
+def controller_parameters(signal: str, amplitude_v: float, band_hz, duration_s: float, guard_rad: float,
+                          seed: int) -> dict:
+    """The controller's ROS parameters of an excitation (docs/interface.md)."""
+    return {"mode": "excitation", "excitation_signal": signal, "excitation_amplitude_v": float(amplitude_v),
+            "excitation_band_hz": [float(f) for f in band_hz], "excitation_duration_s": float(duration_s),
+            "excitation_guard_rad": float(guard_rad), "excitation_seed": int(seed)}
+
+
+def _arm_of(config, design_file):
+    d = config.design
+    widths = None if design_file is None else design_record.load(design_file)["widths"]
+    return arm_model.build(config, n=d.n_segments if widths is None else len(widths), discretization=d.discretization,
+                           widths=widths)
+
+
+def run_excitation(config_path="rig", signal: str = "chirp", amplitude_v: float = excitation.DEFAULT_AMPLITUDE_V,
+                   band_hz=excitation.DEFAULT_BAND_HZ, duration_s: float = excitation.DEFAULT_DURATION_S,
+                   guard_rad: float = excitation.DEFAULT_GUARD_RAD, seed: int = 0, out_dir="results/excitation",
+                   install_dir=None, control_rate_hz: float = 200.0, design_file=None, clock: str = "sim",
+                   bag: bool = True, bag_images: bool = False, plant_config=None) -> dict:
+    """Run the emulated rig with the controller exciting the arm open loop; summary.json, the bag in OUT/bag.
+
+    The excitation is checked first (``excitation.make_signal``, ``excitation.preflight`` on the arm the
+    controller assumes): a bad one raises ExcitationError before anything is written. Lockstep (``clock``
+    "sim"): the signal starts ``RESUME_HOLD_S`` after the first sample and the record runs ``TAIL_S`` past its
+    end; the run is compared sample by sample with the one-process replica. Wall clock: recorded from the
+    controller's start until ``TAIL_S`` after it reports the excitation stopped.
+
+    Returns
+    -------
+    dict
+        The summary (``run`` "excitation", ``excitation``: the signal, the preflight and why it stopped).
+    """
+    started = time.time()
+    config = resolve_config(str(config_path))
+    law = excitation.ExcitationLaw(excitation.make_signal(signal, amplitude_v, band_hz, duration_s,
+                                                          config.motor.max_voltage_v, control_rate_hz, seed),
+                                   guard_rad, config.motor.max_voltage_v)
+    predicted = excitation.preflight(_arm_of(config, design_file), config, law.signal, control_rate_hz, guard_rad)
+    params = controller_parameters(signal, amplitude_v, band_hz, duration_s, guard_rad, seed)
+    install_dir = default_install_dir(install_dir)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    settings = RigSettings(config=str(config_path), design_file=None if design_file is None else str(design_file),
+                           control_rate_hz=control_rate_hz, install_dir=install_dir, clock=clock, bag=bag,
+                           bag_images=bag_images, plant_config=None if plant_config is None else str(plant_config),
+                           node_params={"controller": params})
+    record_s = RESUME_HOLD_S + duration_s + TAIL_S
+    with Rig(settings, out_dir, nodes=NODES, start_controller=clock == "sim") as rig:
+        rec = rig.recorder
+        if bag:
+            rec.wait_for(lambda r: r.wired(BAG_WIRING), 60.0, "the bag recorder on the rig's topics",
+                         alive=rig.check_alive)
+        if clock == "sim":
+            data, t0 = rig.run_lockstep(record_s, None)
+        else:
+            rec.start_recording()
+            t0 = time.time_ns()
+            rig.start("controller")
+            rec.wait_for(lambda r: (r.controller or {}).get("excitation_state") == "stopped", duration_s + 120.0,
+                         "the controller to report the excitation stopped", alive=rig.check_alive)
+            time.sleep(TAIL_S)  # the coasting after the stop, recorded (wall clock: the record is real time)
+            data = rec.stop_recording()
+        status = rec.wait_for(lambda r: dict(r.controller) if (r.controller or {}).get("excitation_state") == "stopped"
+                              else None, 30.0, "the controller to report the excitation stopped",
+                              alive=rig.check_alive)
+        with rec.lock:
+            plant_status = dict(rec.plant or {})
+        commanded = {"volt": data["gt"][:, [0, 6]]} if clock == "sim" else data
+        safe = safe_episodes(commanded, rec.diag_events, t0)
+        commands = [c.cmd for c in rig.children.values()]
+        received, domain, wall_s = dict(rec.received), rig.domain_id, rig.lockstep_wall_s
+    files = {}
+    samples_agreement = None
+    if clock == "sim":
+        traj = lockstep_trajectory(data)
+        samples_agreement = _replica_agreement(traj, plant_config or config_path, design_file, law, record_s,
+                                               control_rate_hz)
+        files.update(save_recording(out_dir, data, traj, t0, csv_name="excitation.csv"))
+    else:
+        files.update(save_recording(out_dir, data, emulated_trajectory(data, t0), t0, csv_name="excitation.csv"))
+    files["logs"] = str(out_dir / "logs")
+    bag_summary = _bag_summary(out_dir / BAG_DIR, received, clock) if bag else None
+    if bag_summary:
+        files["bag"] = bag_summary["path"]
+    summary = {
+        "format": "flexarm_ros/rig-summary/2",
+        "run": "excitation",
+        "config": str(config_path),
+        "plant_config": str(plant_config or config_path),
+        "design_file": None if design_file is None else str(design_file),
+        "clock": clock,
+        "duration_s": record_s,
+        "control_rate_hz_nominal": control_rate_hz,
+        "ros_domain_id": domain,
+        "install_dir": str(install_dir) if install_dir else None,
+        "commands": commands,
+        "excitation": {
+            **{k[len("excitation_"):]: v for k, v in params.items() if k.startswith("excitation_")},
+            "preflight_on_nominal_model": predicted,
+            "state": status.get("excitation_state"),
+            "stop_reason": status.get("excitation_stop_reason"),
+            "guard_tripped": status.get("excitation_guard_tripped") == "True",
+            "started_s": _float(status.get("excitation_started_s")),
+            "stopped_s": _float(status.get("excitation_stopped_s")),
+        },
+        "samples_agreement": samples_agreement,
+        "agrees_with_replica": None if samples_agreement is None else samples_agreement["agrees"],
+        "lockstep_wall_time_s": wall_s,
+        "real_time_factor": record_s / wall_s if wall_s else None,
+        "controller_diagnostics": status,
+        "plant_diagnostics": plant_status,
+        "bag": bag_summary,
+        "safe_state_during_record": safe,
+        "samples": {k: int(len(v)) for k, v in data.items()},
+        "shutdown": rig.stop_report,
+        "files": files,
+        "wall_time_s": time.time() - started,
+    }
+    summary = design_record.plain(summary, nonfinite_as_null=True)
+    design_record.write_json_atomic(out_dir / "summary.json", summary)
+    return summary
+
+
+def _replica_agreement(traj: dict, emulated_config, design_file, law, record_s: float, rate_hz: float) -> dict:
+    """The lockstep recording against the one-process loop with a fresh copy of the same excitation."""
+    from .. import emulated_loop
+    from ..agreement import lockstep_agreement
+
+    config = resolve_config(str(emulated_config))
+    fresh = excitation.ExcitationLaw(law.signal, law.guard_rad, law.max_voltage_v)
+    replica = emulated_loop.simulate_excitation(_arm_of(config, design_file), config, fresh, record_s, rate_hz)
+    return lockstep_agreement(traj, replica)
+
