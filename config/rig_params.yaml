@@ -37,6 +37,13 @@
     shaper_times_s: [0.0]               # input shaper impulse times after a setpoint step ([0.0]: none)
     shaper_amplitudes: [1.0]            # ... and the step's fraction at each (sum 1)
     latency_window: 500
+    mode: feedback                      # excitation: the open-loop excitation_* signal instead (commissioning)
+    excitation_signal: chirp            # chirp | prbs
+    excitation_amplitude_v: 0.3         # |v| at most this
+    excitation_band_hz: [0.1, 10.0]     # the band's low and high edge
+    excitation_duration_s: 20.0         # then 0 V
+    excitation_guard_rad: 0.5           # 0 V for good once |theta| exceeds this (or a safe state, or the end)
+    excitation_seed: 0                  # the PRBS register's start
     autostart: true
 
 /**/plant:
