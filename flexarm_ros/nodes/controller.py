@@ -483,8 +483,11 @@ class Controller(LifecycleNode):
         if self._decision.safe:
             reason = "; ".join(self._safety.violations(now_ns) or self._decision.reasons)
         ex = self._excitation
-        if ex is not None and ex.state == "stopped":
-            reason = "; ".join(r for r in (f"excitation stopped: {ex.stop_reason}", reason) if r)
+        if ex is not None and ex.state == "stopped":  # first, then the monitor's reasons unless it names them
+            parts = [f"excitation stopped: {ex.stop_reason}"]
+            if reason and reason not in ex.stop_reason:
+                parts.append(reason)
+            reason = "; ".join(parts)
         k = self._gain or (math.nan, math.nan)
         values = {
             "state": "safe" if reason else "running",
@@ -509,8 +512,7 @@ class Controller(LifecycleNode):
         if ex is not None:
             values.update(excitation_state=ex.state, excitation_stop_reason=ex.stop_reason or "",
                           excitation_guard_tripped=ex.guard_tripped,
-                          excitation_started_s=math.nan if ex.start_ns is None else ex.start_ns * 1e-9,
-                          excitation_stopped_s=math.nan if ex.stop_ns is None else ex.stop_ns * 1e-9)
+                          excitation_started_s=_seconds(ex.start_ns), excitation_stopped_s=_seconds(ex.stop_ns))
         if reason:
             return common.WARN, f"commanding 0 V: {reason}", values
         return common.OK, "running", values
@@ -526,6 +528,11 @@ def _excitation_parameters(vmax: float):
         ("guard_rad", excitation.DEFAULT_GUARD_RAD, "0 V for good once |theta| exceeds this, rad", (0.0, 100.0)),
         ("seed", 0, "the PRBS register's start", (0, 2**31 - 1)),
     )
+
+
+def _seconds(ns) -> str:
+    """A time of the node's clock to the nanosecond ('nan' for none): wall-clock epochs need all ten digits."""
+    return "nan" if ns is None else f"{ns // 1_000_000_000}.{ns % 1_000_000_000:09d}"
 
 
 def _describe(compensator: Compensator) -> str:
