@@ -110,6 +110,13 @@ def test_given_the_cosine_phase_chirp_then_the_hubs_angle_swings_about_where_it_
     theta = y[:, 0]
     assert abs(np.mean(theta)) <= 0.1 * np.ptp(theta)
     np.testing.assert_allclose(excitation.predicted_outputs(MODEL, signal, RATE_HZ), y, atol=1e-9 * np.ptp(theta))
+    # the same sweep in sine phase (written out here): the hub stays on one side of its start, over twice as far
+    f0, f1, T = 0.1, 10.0, 20.0
+    k = np.log(f1 / f0)
+    ramp = np.clip(np.minimum(t, T - t) / (0.05 * T), 0.0, 1.0)
+    sine = (0.5 - 0.5 * np.cos(np.pi * ramp)) * np.sin(2 * np.pi * f0 * T / k * np.expm1(k * t / T))
+    _, y_sine, _ = scipy.signal.lsim((ss.A, ss.B, ss.C, np.zeros((2, 1))), sine, t, interp=False)
+    assert np.min(y_sine[:, 0]) >= -1e-6 and np.max(y_sine[:, 0]) >= 2 * np.max(np.abs(theta))
 
 
 @pytest.mark.parametrize("args,message", [
