@@ -206,3 +206,47 @@ def rig_step_figure(path: Path, traj: dict, offline, step_rad: float, title: str
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def excitation_figure(path: Path, traj: dict, guard_rad: float, span_s, title: str) -> Path:
+    """An excitation run: the voltage commanded, the hub angle within its guard, the tip deflection.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG to write.
+    traj : dict
+        The recording (``rig.analysis.lockstep_trajectory`` or ``emulated_trajectory``): arrays ``t``, ``theta``,
+        ``tip`` and the commands ``voltage_t``, ``voltage_v``.
+    guard_rad : float
+        The hub-angle guard (red lines at +-guard_rad).
+    span_s : tuple of float or None
+        When the excitation started and stopped, on the recording's time axis (grey lines; None: unknown).
+    title : str
+        Title of the figure.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    axes[0].step(traj["voltage_t"], traj["voltage_v"], "C1", where="post", lw=0.8)
+    axes[0].set_ylabel("voltage [V]")
+    axes[1].plot(traj["t"], traj["theta"], "C0", lw=0.8)
+    for sign in (1, -1):
+        axes[1].axhline(sign * guard_rad, color="C3", lw=0.8, ls="--", label="guard" if sign > 0 else None)
+    axes[1].set_ylabel("theta [rad]")
+    axes[1].legend(loc="upper right")
+    axes[2].plot(traj["t"], traj["tip"] * 1e3, "C2", lw=0.8)
+    axes[2].set_ylabel("tip w [mm]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        for t in span_s or ():
+            if t is not None:
+                ax.axvline(t, color="grey", lw=0.6)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)

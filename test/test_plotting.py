@@ -45,3 +45,9 @@ def test_a_step_figure_without_the_optimal_shape_fails_before_writing(tmp_path):
     with pytest.raises(KeyError):
         plotting.step_figure(tmp_path / "bad.png", [("case", {"uniform": _trajectory()})], "steps")
     assert not any(tmp_path.iterdir())
+
+
+def test_excitation_figure_draws_voltage_hub_and_tip_with_the_guard(tmp_path):
+    off = _trajectory()
+    traj = {"t": off.t, "theta": off.theta, "tip": off.tip, "voltage_t": off.t, "voltage_v": off.voltage}
+    _written(plotting.excitation_figure(tmp_path / "excitation.png", traj, 0.5, (0.2, None), "excitation"))

@@ -12,13 +12,16 @@ from pathlib import Path
 
 from .. import arm_model, design_record, excitation
 from ..parameters import resolve_config
+from ..plotting import excitation_figure
+from ..safety import SafetyLimits
 from .analysis import emulated_trajectory, lockstep_trajectory, safe_episodes, save_recording
 from .processes import default_install_dir
 from .runner import BAG_DIR, BAG_WIRING, Rig, RigSettings, _bag_summary, _float
 
 NODES = ("plant", "tip_tracker", "controller")
 TAIL_S = 1.0  # recorded after the signal's end: the arm coasting at 0 V (a ring-down the fit can use)
-RESUME_HOLD_S = 0.2  # the controller's default resume_hold_s: the signal starts that long after the first sample
+RESUME_HOLD_S = SafetyLimits().resume_hold_s  # the controller's default: the signal starts this long after the
+# first sample
 
 
 def controller_parameters(signal: str, amplitude_v: float, band_hz, duration_s: float, guard_rad: float,
@@ -99,9 +102,16 @@ def run_excitation(config_path="rig", signal: str = "chirp", amplitude_v: float 
         traj = lockstep_trajectory(data)
         samples_agreement = _replica_agreement(traj, plant_config or config_path, design_file, law, record_s,
                                                control_rate_hz)
-        files.update(save_recording(out_dir, data, traj, t0, csv_name="excitation.csv"))
     else:
-        files.update(save_recording(out_dir, data, emulated_trajectory(data, t0), t0, csv_name="excitation.csv"))
+        traj = emulated_trajectory(data, t0)
+    files.update(save_recording(out_dir, data, traj, t0, csv_name="excitation.csv"))
+    span_s = (_float(status.get("excitation_started_s")), _float(status.get("excitation_stopped_s")))
+    if clock == "wall":  # node clock (epoch) to the recording's axis
+        span_s = tuple(None if s is None else s - t0 * 1e-9 for s in span_s)
+    files["plot"] = str(excitation_figure(
+        out_dir / "excitation.png", traj, guard_rad, span_s,
+        f"{signal} excitation {amplitude_v:g} V, {band_hz[0]:g}-{band_hz[1]:g} Hz, guard +-{guard_rad:g} rad: "
+        f"{status.get('excitation_stop_reason')}"))
     files["logs"] = str(out_dir / "logs")
     bag_summary = _bag_summary(out_dir / BAG_DIR, received, clock) if bag else None
     if bag_summary:
