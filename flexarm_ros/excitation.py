@@ -23,7 +23,8 @@ tens of percent), or leave the hub still.
 ``ExcitationLaw`` is the signal as the controller's law (``control_law.safe_command`` runs it under
 the safety monitor as it runs a compensator): it starts when the monitor first lets a command
 through and stops for good (0 V, latched) on the guard (``guard_violation``: the hub beyond
-+-guard_rad, a non-finite reading, the end of the signal) or on any safe state the monitor declares
++-guard_rad, a non-finite reading, a reading unchanged much longer than on the nominal model,
+the end of the signal) or on any safe state the monitor declares
 while it runs (a stale or frozen encoder, the node deactivated): an open-loop signal must never
 resume on its own.
 """
@@ -52,11 +53,17 @@ MAX_PRBS_ORDER = 16
 RAMP_FRACTION = 0.05  # the chirp fades in and out over this fraction of its duration, each end
 PREFLIGHT_GUARD_FRACTION = 0.5  # the nominal model's hub must stay within this fraction of the guard
 PREFLIGHT_MIN_COUNTS = 20  # ... and move at least this many encoder counts
+# a reading unchanged this many times longer than on the nominal model (and at least MIN_STILL_S) stops the
+# excitation: the safety monitor's frozen-encoder rule needs a push one way for 0.5 s, which these signals never
+# make (the PRBS's longest run of bits is ~0.3 s, the chirp reverses faster than that above 1 Hz)
+STILL_MARGIN = 2.0
+MIN_STILL_S = 0.5
 NS_PER_S = 1_000_000_000
 
 # why an excitation stopped
 END = "end of the excitation"
 HUB_OUT = "hub angle beyond the guard"
+STILL = "encoder reading unchanged"
 NONFINITE = "hub angle reading not finite"
 SAFE_STATE = "the controller's safe state"
 
@@ -169,7 +176,8 @@ def samples(signal, rate_hz: float, start_ns: int = 0) -> np.ndarray:
 # --------------------------------------------------------------------------- the guard
 
 
-def guard_violation(theta_rad: float, elapsed_ns: int, guard_rad: float, duration_s: float):
+def guard_violation(theta_rad: float, elapsed_ns: int, guard_rad: float, duration_s: float, still_ns: int = 0,
+                    still_limit_s: float = math.inf):
     """Why the excitation must stop at this sample (None: it may go on).
 
     Parameters
@@ -182,16 +190,22 @@ def guard_violation(theta_rad: float, elapsed_ns: int, guard_rad: float, duratio
         The bound on |theta|.
     duration_s : float
         The signal's length.
+    still_ns : int
+        How long the reading has not changed (a frozen encoder, a seized joint: the guard would be blind).
+    still_limit_s : float
+        More than this is a fault (``still_limit_s``).
 
     Returns
     -------
     str or None
-        The reason, starting with ``NONFINITE``, ``HUB_OUT`` or ``END``.
+        The reason, starting with ``NONFINITE``, ``HUB_OUT``, ``STILL`` or ``END``.
     """
     if not math.isfinite(theta_rad):
         return f"{NONFINITE} ({theta_rad})"
     if abs(theta_rad) > guard_rad:
         return f"{HUB_OUT} ({theta_rad:.6g} rad, guard +-{guard_rad:g} rad)"
+    if still_ns > still_limit_s * NS_PER_S:
+        return f"{STILL} for {still_ns * 1e-9:.3f} s (limit {still_limit_s:.3g} s): a frozen encoder or a stuck hub"
     if elapsed_ns >= duration_s * NS_PER_S:
         return f"{END} ({duration_s:g} s)"
     return None
@@ -207,12 +221,17 @@ class ExcitationLaw:
         0 V for good once |theta| exceeds this (positive).
     max_voltage_v : float
         Saturation (the controller's, live: a lowered one clips the signal).
+    still_limit_s : float
+        0 V for good once the reading has not changed for longer than this (``still_limit_s`` of the
+        preflight; inf: no such rule).
     """
 
-    def __init__(self, signal, guard_rad: float, max_voltage_v: float = math.inf):
+    def __init__(self, signal, guard_rad: float, max_voltage_v: float = math.inf, still_limit_s: float = math.inf):
         if not (math.isfinite(guard_rad) and guard_rad > 0.0):
             raise ExcitationError(f"excitation guard {guard_rad} rad must be positive")
         self.signal, self.guard_rad, self.max_voltage_v = signal, float(guard_rad), max_voltage_v
+        self.still_limit_s = still_limit_s
+        self._reading = None  # (the last reading, since when it has not changed)
         self.start_ns = None
         self.stop_ns = None
         self.stop_reason = None
@@ -252,8 +271,11 @@ class ExcitationLaw:
         """The voltage for the newest reading; the tip deflection is not used."""
         if self.start_ns is None:
             return 0.0
+        if self._reading is None or theta_rad != self._reading[0]:
+            self._reading = (theta_rad, now_ns)
         if self.stop_reason is None:
-            reason = guard_violation(theta_rad, now_ns - self.start_ns, self.guard_rad, self.signal.duration_s)
+            reason = guard_violation(theta_rad, now_ns - self.start_ns, self.guard_rad, self.signal.duration_s,
+                                     now_ns - self._reading[1], self.still_limit_s)
             if reason is not None:
                 self.stop(reason, now_ns)
         if self.stop_reason is not None:
@@ -295,7 +317,8 @@ def preflight(model, config, signal, rate_hz: float, guard_rad: float) -> dict:
 
     Unsafe: the hub beyond ``PREFLIGHT_GUARD_FRACTION`` of the guard, or the tip beyond that fraction of
     what the camera can track (the real arm may well be twice as mobile as its datasheet model). Useless:
-    the hub within ``PREFLIGHT_MIN_COUNTS`` encoder counts (it would stay still in the recording).
+    the hub within ``PREFLIGHT_MIN_COUNTS`` encoder counts (it would stay still in the recording). Also
+    the longest the encoder's reading stays unchanged on the nominal model, for ``still_limit_s``.
 
     Parameters
     ----------
@@ -310,9 +333,11 @@ def preflight(model, config, signal, rate_hz: float, guard_rad: float) -> dict:
     Returns
     -------
     dict
-        ``peak_theta_rad`` and ``peak_tip_m`` on the nominal model.
+        ``peak_theta_rad``, ``peak_tip_m`` and ``longest_still_s`` (of the reading; None without an encoder)
+        on the nominal model.
     """
-    peak_theta, peak_tip = (float(p) for p in np.max(np.abs(predicted_outputs(model, signal, rate_hz)), axis=0))
+    outputs = predicted_outputs(model, signal, rate_hz)
+    peak_theta, peak_tip = (float(p) for p in np.max(np.abs(outputs), axis=0))
     f = PREFLIGHT_GUARD_FRACTION
     if peak_theta > f * guard_rad:
         raise ExcitationError(f"the excitation would swing the nominal arm's hub to {peak_theta:.3g} rad, beyond "
@@ -330,4 +355,27 @@ def preflight(model, config, signal, rate_hz: float, guard_rad: float) -> dict:
             raise ExcitationError(f"the excitation would leave the hub still: {peak_theta:.3g} rad at most on the "
                                   f"nominal arm, under {PREFLIGHT_MIN_COUNTS} encoder counts ({still:.3g} rad): "
                                   f"raise the amplitude")
-    return {"peak_theta_rad": peak_theta, "peak_tip_m": peak_tip}
+    longest = None
+    if config.encoder is not None:
+        counts = np.round(outputs[:, 0] / (2.0 * math.pi / config.encoder.counts_per_rev))  # as the encoder reads
+        changes = np.flatnonzero(np.diff(counts) != 0) + 1
+        longest = float(np.max(np.diff(np.concatenate([[0], changes, [len(counts) - 1]])))) / rate_hz
+    return {"peak_theta_rad": peak_theta, "peak_tip_m": peak_tip, "longest_still_s": longest}
+
+
+def still_limit_s(predicted: dict) -> float:
+    """How long a reading may stay unchanged during the excitation: ``STILL_MARGIN`` times the nominal model's
+    longest, at least ``MIN_STILL_S`` (inf without an encoder model).
+
+    Parameters
+    ----------
+    predicted : dict
+        ``preflight``'s result.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    longest = predicted.get("longest_still_s")
+    return math.inf if longest is None else max(MIN_STILL_S, STILL_MARGIN * longest)

@@ -157,6 +157,9 @@ def test_the_guard_rule_hub_beyond_the_bound_non_finite_reading_and_end_of_signa
         assert guard_violation(reading, 0, 0.5, 20.0).startswith(excitation.NONFINITE)
     assert guard_violation(0.0, 20 * 10**9 - 1, 0.5, 20.0) is None
     assert guard_violation(0.0, 20 * 10**9, 0.5, 20.0).startswith(excitation.END)
+    assert guard_violation(0.0, 0, 0.5, 20.0, still_ns=500_000_000, still_limit_s=0.5) is None
+    assert guard_violation(0.0, 0, 0.5, 20.0, still_ns=500_000_001, still_limit_s=0.5).startswith(excitation.STILL)
+    assert guard_violation(0.0, 0, 0.5, 20.0, still_ns=10**12) is None  # no limit given: no such rule
 
 
 class Loop:
@@ -225,6 +228,31 @@ def test_given_a_stale_encoder_during_the_excitation_then_0_v_and_it_never_resum
     assert prbs_law.guard_tripped
 
 
+def test_given_a_frozen_encoder_then_the_monitors_rule_stays_blind_to_the_excitation_but_the_still_limit_stops_it():
+    """The monitor's frozen-encoder rule (its defaults: 0.5 s of >= 0.3 V one way) needs a push the PRBS never makes
+    (its longest run of equal bits, n bits of 44 ms, is 0.31 s); the excitation's own still limit does: 0 V for good
+    from the first sample whose reading has been unchanged longer than it."""
+    signal = make_signal("prbs", 1.0, (0.1, 10.0), 20.0, VMAX, RATE_HZ)
+    runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], signal.bits, [0]])) != 0))
+    assert runs.max() * signal.bit_ns * 1e-9 < 0.5  # premise: no 0.5 s one way
+    blind = Loop(ExcitationLaw(signal, 0.2, VMAX), resume_hold_s=0.0, frozen_encoder_timeout_s=0.5)
+    assert all(blind.sample(0.01) != 0.0 for _ in range(400))  # 2 s frozen: the monitor never trips
+    law = ExcitationLaw(signal, 0.2, VMAX, still_limit_s=0.5)
+    loop = Loop(law, resume_hold_s=0.0, frozen_encoder_timeout_s=0.5)
+    volts = [loop.sample(0.01) for _ in range(400)]
+    first = int(0.5 * RATE_HZ) + 1  # the first sample more than 0.5 s after the reading was first seen
+    assert all(v != 0.0 for v in volts[:first]) and volts[first:] == [0.0] * (400 - first)
+    assert law.stop_reason.startswith(excitation.STILL) and law.guard_tripped
+
+
+def test_given_a_moving_reading_then_the_still_limit_counts_from_its_last_change(prbs_law):
+    prbs_law.still_limit_s = 0.1
+    loop = Loop(prbs_law, resume_hold_s=0.0)
+    readings = [0.0] * 15 + [0.01] * 15 + [0.0] * 15  # 70 ms still at most, three times
+    assert all(loop.sample(theta) != 0.0 for theta in readings)
+    assert prbs_law.state == "running"
+
+
 def test_given_the_end_of_the_signal_then_0_v_and_the_guard_did_not_trip():
     law = ExcitationLaw(make_signal("prbs", 1.0, (1.0, 10.0), 0.5, VMAX, RATE_HZ), 0.2, VMAX)
     loop = Loop(law, resume_hold_s=0.0)
@@ -247,12 +275,18 @@ def test_given_the_defaults_then_the_preflight_passes_on_the_rig_and_predicts_wh
     signal = make_signal("chirp", excitation.DEFAULT_AMPLITUDE_V, excitation.DEFAULT_BAND_HZ,
                          excitation.DEFAULT_DURATION_S, VMAX, RATE_HZ)
     predicted = excitation.preflight(MODEL, RIG, signal, RATE_HZ, excitation.DEFAULT_GUARD_RAD)
-    law = ExcitationLaw(signal, excitation.DEFAULT_GUARD_RAD, VMAX)
+    law = ExcitationLaw(signal, excitation.DEFAULT_GUARD_RAD, VMAX, excitation.still_limit_s(predicted))
     run = emulated_loop.simulate_excitation(MODEL, RIG, law, 0.2 + excitation.DEFAULT_DURATION_S + 0.5, RATE_HZ)
-    assert law.stop_reason.startswith(excitation.END)
+    assert law.stop_reason.startswith(excitation.END)  # neither the guard nor the still limit on the nominal arm
     # the replica's true hub follows the open-loop prediction (the same arm, the signal from 0.2 s)
     assert np.max(np.abs(run.theta)) == pytest.approx(predicted["peak_theta_rad"], rel=1e-9)
     assert np.max(np.abs(run.voltage)) <= excitation.DEFAULT_AMPLITUDE_V
+    # and its encoder's longest unchanged stretch during the signal is the predicted one (within a sample)
+    during = run.encoder[(run.t >= 0.2) & (run.t <= 0.2 + excitation.DEFAULT_DURATION_S)]
+    changes = np.flatnonzero(np.diff(during) != 0)
+    longest_s = np.max(np.diff(np.concatenate([[0], changes + 1, [len(during) - 1]]))) / RATE_HZ
+    assert longest_s == pytest.approx(predicted["longest_still_s"], abs=1.5 / RATE_HZ)
+    assert excitation.still_limit_s(predicted) == max(0.5, 2 * predicted["longest_still_s"])
 
 
 def test_given_an_excitation_too_strong_or_too_weak_for_the_nominal_arm_then_the_preflight_refuses_it():

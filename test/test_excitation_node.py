@@ -76,6 +76,18 @@ def test_given_an_excitation_running_when_the_encoder_goes_stale_then_the_watchd
     assert bench.report()["excitation_guard_tripped"] == "True"
 
 
+def test_given_an_excitation_running_when_the_encoder_reads_the_same_count_too_long_then_0_v_for_good(rig):
+    """A frozen encoder: fresh samples of one reading. The excitation's still limit (twice the nominal model's
+    longest unchanged stretch, at least 0.5 s) stops it: 0 V from the first sample past the limit."""
+    bench = ControllerBench(rig, sim_time=True, **PARAMS)
+    limit_s = bench.node._excitation.still_limit_s
+    assert limit_s == 0.5  # the PRBS moves the nominal hub every few samples: the floor
+    n = int(round(limit_s / DT_S))
+    volts = start(bench, [0.01] * (n + 3))
+    assert all(v != 0.0 for v in volts[:n + 1]) and volts[n + 1:] == [0.0, 0.0]
+    assert bench.report()["reason"].startswith(f"excitation stopped: {excitation.STILL} for 0.510 s")
+
+
 def test_given_mode_excitation_then_a_gain_is_not_taken_and_the_command_is_the_signal(rig):
     bench = ControllerBench(rig, sim_time=True, gain_v_per_rad=2.0, **PARAMS)
     assert bench.node._compensator is None

@@ -226,15 +226,15 @@ class Controller(LifecycleNode):
         rate_hz = self.get_parameter("check_rate_hz").value
         signal = excitation.make_signal(p["signal"], p["amplitude_v"], p["band_hz"], p["duration_s"], self._vmax,
                                         rate_hz, p["seed"])
-        law = excitation.ExcitationLaw(signal, p["guard_rad"], self._vmax)
         peak = excitation.preflight(model, self._config, signal, rate_hz, p["guard_rad"])
+        law = excitation.ExcitationLaw(signal, p["guard_rad"], self._vmax, excitation.still_limit_s(peak))
         self._law = self._excitation = law
         self._safety.has_gain, self._safety.uses_tip = True, False
         self.get_logger().info(
             f"excitation armed: {p['signal']} {p['amplitude_v']:g} V, {p['band_hz'][0]:g}-{p['band_hz'][1]:g} Hz, "
             f"{p['duration_s']:g} s, guard +-{p['guard_rad']:g} rad (on the nominal model: hub "
-            f"{peak['peak_theta_rad']:.3g} rad, tip {peak['peak_tip_m']:.3g} m at most); it starts when the safety "
-            f"rules first allow")
+            f"{peak['peak_theta_rad']:.3g} rad, tip {peak['peak_tip_m']:.3g} m at most; a reading unchanged for "
+            f"more than {law.still_limit_s:.3g} s stops it); it starts when the safety rules first allow")
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
         self._safety.active = True

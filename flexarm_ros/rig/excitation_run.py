@@ -59,10 +59,10 @@ def run_excitation(config_path="rig", signal: str = "chirp", amplitude_v: float 
     """
     started = time.time()
     config = resolve_config(str(config_path))
-    law = excitation.ExcitationLaw(excitation.make_signal(signal, amplitude_v, band_hz, duration_s,
-                                                          config.motor.max_voltage_v, control_rate_hz, seed),
-                                   guard_rad, config.motor.max_voltage_v)
-    predicted = excitation.preflight(_arm_of(config, design_file), config, law.signal, control_rate_hz, guard_rad)
+    vmax = config.motor.max_voltage_v
+    chosen = excitation.make_signal(signal, amplitude_v, band_hz, duration_s, vmax, control_rate_hz, seed)
+    predicted = excitation.preflight(_arm_of(config, design_file), config, chosen, control_rate_hz, guard_rad)
+    law = excitation.ExcitationLaw(chosen, guard_rad, vmax, excitation.still_limit_s(predicted))  # the node's
     params = controller_parameters(signal, amplitude_v, band_hz, duration_s, guard_rad, seed)
     install_dir = default_install_dir(install_dir)
     out_dir = Path(out_dir)
@@ -131,6 +131,7 @@ def run_excitation(config_path="rig", signal: str = "chirp", amplitude_v: float 
         "excitation": {
             **{k[len("excitation_"):]: v for k, v in params.items() if k.startswith("excitation_")},
             "preflight_on_nominal_model": predicted,
+            "still_limit_s": law.still_limit_s,
             "state": status.get("excitation_state"),
             "stop_reason": status.get("excitation_stop_reason"),
             "guard_tripped": status.get("excitation_guard_tripped") == "True",
@@ -161,7 +162,7 @@ def _replica_agreement(traj: dict, emulated_config, design_file, law, record_s: 
     from ..agreement import lockstep_agreement
 
     config = resolve_config(str(emulated_config))
-    fresh = excitation.ExcitationLaw(law.signal, law.guard_rad, law.max_voltage_v)
+    fresh = excitation.ExcitationLaw(law.signal, law.guard_rad, law.max_voltage_v, law.still_limit_s)
     replica = emulated_loop.simulate_excitation(_arm_of(config, design_file), config, fresh, record_s, rate_hz)
     return lockstep_agreement(traj, replica)
 
