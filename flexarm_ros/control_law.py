@@ -180,7 +180,7 @@ def safe_command(law: "ControlLaw | None", monitor, theta_rad: float, w_m: float
     ----------
     law : ControlLaw or None
         None before a law is accepted (the monitor then says "no valid gain"); or any object with its
-        ``on_sample``, ``output``, ``restart`` and ``on_safe_state`` (``excitation.ExcitationLaw``).
+        ``on_sample``, ``output``, ``restart`` and ``on_safe_state`` (``excitation_guard.ExcitationLaw``).
     monitor : safety.SafetyMonitor
     theta_rad, w_m : float
         The law's inputs (hub angle, or its error from a planned reference; tip deflection).

@@ -180,7 +180,7 @@ def simulate_excitation(model: ArmModel, config: ArmConfig, law, duration_s: flo
     ----------
     model, config : ArmModel, ArmConfig
         The emulated arm and its encoder and camera.
-    law : excitation.ExcitationLaw
+    law : excitation_guard.ExcitationLaw
         The signal under its guard, unstarted (it starts when the safety rules first let a command through).
     duration_s, rate_hz : float
         Simulated time, physics (= encoder) rate.

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexarm_ros import cli, excitation
+from flexarm_ros import cli, excitation, excitation_guard
 from flexarm_ros.rig import excitation_run
 
 DEFAULTS = {"signal": "chirp", "amplitude_v": 0.3, "band_hz": (0.1, 10.0), "duration_s": 20.0, "guard_rad": 0.5,
@@ -116,7 +116,8 @@ def test_given_a_short_chirp_when_flexarm_rig_excites_then_the_bag_holds_the_chi
     assert summary == json.loads((out_dir / "summary.json").read_text())
     ex = summary["excitation"]
     assert (summary["run"], summary["clock"], ex["signal"], ex["duration_s"]) == ("excitation", "sim", "chirp", 5.0)
-    assert (ex["state"], ex["guard_tripped"]) == ("stopped", False) and ex["stop_reason"].startswith(excitation.END)
+    assert (ex["state"], ex["guard_tripped"]) == ("stopped", False)
+    assert ex["stop_reason"].startswith(excitation_guard.END)
     assert ex["started_s"] == pytest.approx(0.2) and ex["stopped_s"] == pytest.approx(5.2)
     assert summary["agrees_with_replica"] is True
     assert summary["bag"]["complete"] is True

@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from flexarm_ros import arm_model, emulated_loop, excitation
+from flexarm_ros import arm_model, emulated_loop, excitation, excitation_guard, excitation_preflight
 from flexarm_ros.control_law import safe_command
-from flexarm_ros.excitation import ExcitationError, ExcitationLaw, guard_violation, make_signal
+from flexarm_ros.excitation import ExcitationError, make_signal
+from flexarm_ros.excitation_guard import ExcitationLaw, guard_violation
 from flexarm_ros.parameters import preset
 from flexarm_ros.safety import SafetyLimits, SafetyMonitor
 
@@ -109,7 +110,8 @@ def test_given_the_cosine_phase_chirp_then_the_hubs_angle_swings_about_where_it_
     _, y, _ = scipy.signal.lsim((ss.A, ss.B, ss.C, np.zeros((2, 1))), v, t, interp=False)
     theta = y[:, 0]
     assert abs(np.mean(theta)) <= 0.1 * np.ptp(theta)
-    np.testing.assert_allclose(excitation.predicted_outputs(MODEL, signal, RATE_HZ), y, atol=1e-9 * np.ptp(theta))
+    predicted = excitation_preflight.predicted_outputs(MODEL, signal, RATE_HZ)
+    np.testing.assert_allclose(predicted, y, atol=1e-9 * np.ptp(theta))
     # the same sweep in sine phase (written out here): the hub stays on one side of its start, over twice as far
     f0, f1, T = 0.1, 10.0, 20.0
     k = np.log(f1 / f0)
@@ -151,14 +153,15 @@ def test_given_a_negative_seed_or_guard_then_they_are_refused():
 def test_the_guard_rule_hub_beyond_the_bound_non_finite_reading_and_end_of_signal():
     assert guard_violation(0.5, 0, 0.5, 20.0) is None  # at the bound: not beyond it
     assert guard_violation(-0.5, 0, 0.5, 20.0) is None
-    assert guard_violation(0.5000001, 0, 0.5, 20.0).startswith(excitation.HUB_OUT)
-    assert guard_violation(-0.51, 0, 0.5, 20.0).startswith(excitation.HUB_OUT)
+    assert guard_violation(0.5000001, 0, 0.5, 20.0).startswith(excitation_guard.HUB_OUT)
+    assert guard_violation(-0.51, 0, 0.5, 20.0).startswith(excitation_guard.HUB_OUT)
     for reading in (math.nan, math.inf, -math.inf):
-        assert guard_violation(reading, 0, 0.5, 20.0).startswith(excitation.NONFINITE)
+        assert guard_violation(reading, 0, 0.5, 20.0).startswith(excitation_guard.NONFINITE)
     assert guard_violation(0.0, 20 * 10**9 - 1, 0.5, 20.0) is None
-    assert guard_violation(0.0, 20 * 10**9, 0.5, 20.0).startswith(excitation.END)
+    assert guard_violation(0.0, 20 * 10**9, 0.5, 20.0).startswith(excitation_guard.END)
     assert guard_violation(0.0, 0, 0.5, 20.0, still_ns=500_000_000, still_limit_s=0.5) is None
-    assert guard_violation(0.0, 0, 0.5, 20.0, still_ns=500_000_001, still_limit_s=0.5).startswith(excitation.STILL)
+    still = guard_violation(0.0, 0, 0.5, 20.0, still_ns=500_000_001, still_limit_s=0.5)
+    assert still.startswith(excitation_guard.STILL)
     assert guard_violation(0.0, 0, 0.5, 20.0, still_ns=10**12) is None  # no limit given: no such rule
 
 
@@ -202,7 +205,7 @@ def test_given_a_running_excitation_when_the_hub_leaves_its_bound_then_0_v_for_g
     assert all(loop.sample(theta) != 0.0 for theta in np.linspace(0.0, 0.2, 40))  # up to the bound: running
     assert loop.sample(0.2001) == 0.0
     assert prbs_law.state == "stopped" and prbs_law.guard_tripped
-    assert prbs_law.stop_reason.startswith(excitation.HUB_OUT) and "0.2001" in prbs_law.stop_reason
+    assert prbs_law.stop_reason.startswith(excitation_guard.HUB_OUT) and "0.2001" in prbs_law.stop_reason
     assert [loop.sample(0.0) for _ in range(400)] == [0.0] * 400  # back inside: still 0 V (latched)
 
 
@@ -210,7 +213,7 @@ def test_given_a_non_finite_reading_then_0_v_for_good(prbs_law):
     loop = Loop(prbs_law, resume_hold_s=0.0)
     assert loop.sample(0.0) != 0.0
     assert loop.sample(math.nan, fresh=False) == 0.0  # the node drops it; the law, given one, stops
-    assert prbs_law.stop_reason.startswith(excitation.NONFINITE)
+    assert prbs_law.stop_reason.startswith(excitation_guard.NONFINITE)
     assert [loop.sample(0.0) for _ in range(10)] == [0.0] * 10
 
 
@@ -222,7 +225,7 @@ def test_given_a_stale_encoder_during_the_excitation_then_0_v_and_it_never_resum
         loop.sample(0.0)
     assert prbs_law.state == "running"
     assert loop.sample(0.0, dt_ns=60_000_000, fresh=False) == 0.0  # 65 ms since the last sample
-    assert prbs_law.stop_reason == f"{excitation.SAFE_STATE}: encoder sample stale"
+    assert prbs_law.stop_reason == f"{excitation_guard.SAFE_STATE}: encoder sample stale"
     after = [loop.sample(0.0) for _ in range(100)]  # 0.5 s of fresh samples: the monitor runs again
     assert not loop.safe and after == [0.0] * 100
     assert prbs_law.guard_tripped
@@ -242,7 +245,7 @@ def test_given_a_frozen_encoder_then_the_monitors_rule_stays_blind_to_the_excita
     volts = [loop.sample(0.01) for _ in range(400)]
     first = int(0.5 * RATE_HZ) + 1  # the first sample more than 0.5 s after the reading was first seen
     assert all(v != 0.0 for v in volts[:first]) and volts[first:] == [0.0] * (400 - first)
-    assert law.stop_reason.startswith(excitation.STILL) and law.guard_tripped
+    assert law.stop_reason.startswith(excitation_guard.STILL) and law.guard_tripped
 
 
 def test_given_a_moving_reading_then_the_still_limit_counts_from_its_last_change(prbs_law):
@@ -259,7 +262,7 @@ def test_given_the_end_of_the_signal_then_0_v_and_the_guard_did_not_trip():
     volts = [loop.sample(0.0) for _ in range(200)]
     n = int(0.5 * RATE_HZ)  # samples 0 .. 0.5 s - 5 ms run, the one at 0.5 s is the end
     assert all(v != 0.0 for v in volts[:n]) and volts[n:] == [0.0] * (200 - n)
-    assert law.stop_reason.startswith(excitation.END) and not law.guard_tripped
+    assert law.stop_reason.startswith(excitation_guard.END) and not law.guard_tripped
 
 
 def test_given_a_lowered_max_voltage_then_the_signal_is_clipped_to_it(prbs_law):
@@ -274,10 +277,10 @@ def test_given_a_lowered_max_voltage_then_the_signal_is_clipped_to_it(prbs_law):
 def test_given_the_defaults_then_the_preflight_passes_on_the_rig_and_predicts_what_the_replica_does():
     signal = make_signal("chirp", excitation.DEFAULT_AMPLITUDE_V, excitation.DEFAULT_BAND_HZ,
                          excitation.DEFAULT_DURATION_S, VMAX, RATE_HZ)
-    predicted = excitation.preflight(MODEL, RIG, signal, RATE_HZ, excitation.DEFAULT_GUARD_RAD)
-    law = ExcitationLaw(signal, excitation.DEFAULT_GUARD_RAD, VMAX, excitation.still_limit_s(predicted))
+    predicted = excitation_preflight.preflight(MODEL, RIG, signal, RATE_HZ, excitation.DEFAULT_GUARD_RAD)
+    law = ExcitationLaw(signal, excitation.DEFAULT_GUARD_RAD, VMAX, excitation_preflight.still_limit_s(predicted))
     run = emulated_loop.simulate_excitation(MODEL, RIG, law, 0.2 + excitation.DEFAULT_DURATION_S + 0.5, RATE_HZ)
-    assert law.stop_reason.startswith(excitation.END)  # neither the guard nor the still limit on the nominal arm
+    assert law.stop_reason.startswith(excitation_guard.END)  # neither the guard nor the still limit on the nominal arm
     # the replica's true hub follows the open-loop prediction (the same arm, the signal from 0.2 s)
     assert np.max(np.abs(run.theta)) == pytest.approx(predicted["peak_theta_rad"], rel=1e-9)
     assert np.max(np.abs(run.voltage)) <= excitation.DEFAULT_AMPLITUDE_V
@@ -286,19 +289,19 @@ def test_given_the_defaults_then_the_preflight_passes_on_the_rig_and_predicts_wh
     changes = np.flatnonzero(np.diff(during) != 0)
     longest_s = np.max(np.diff(np.concatenate([[0], changes + 1, [len(during) - 1]]))) / RATE_HZ
     assert longest_s == pytest.approx(predicted["longest_still_s"], abs=1.5 / RATE_HZ)
-    assert excitation.still_limit_s(predicted) == max(0.5, 2 * predicted["longest_still_s"])
+    assert excitation_preflight.still_limit_s(predicted) == max(0.5, 2 * predicted["longest_still_s"])
 
 
 def test_given_an_excitation_too_strong_or_too_weak_for_the_nominal_arm_then_the_preflight_refuses_it():
     strong = make_signal("chirp", 3.0, (0.1, 10.0), 20.0, VMAX, RATE_HZ)
     with pytest.raises(ExcitationError, match=r"swing the nominal arm's hub to .* beyond 0.5 of the guard"):
-        excitation.preflight(MODEL, RIG, strong, RATE_HZ, 0.5)
+        excitation_preflight.preflight(MODEL, RIG, strong, RATE_HZ, 0.5)
     with pytest.raises(ExcitationError, match=r"deflect the nominal arm's tip by .* m, beyond 0.5 of what the "
                                               r"camera tracks"):
-        excitation.preflight(MODEL, RIG, strong, RATE_HZ, 10.0)  # a wide guard: the camera's field binds
+        excitation_preflight.preflight(MODEL, RIG, strong, RATE_HZ, 10.0)  # a wide guard: the camera's field binds
     weak = make_signal("prbs", 0.01, (0.1, 10.0), 20.0, VMAX, RATE_HZ)
     with pytest.raises(ExcitationError, match=r"would leave the hub still: .* under 20 encoder counts"):
-        excitation.preflight(MODEL, RIG, weak, RATE_HZ, 0.5)
+        excitation_preflight.preflight(MODEL, RIG, weak, RATE_HZ, 0.5)
 
 
 def test_given_a_guard_tighter_than_the_swing_then_the_replica_commands_0_v_from_the_sample_beyond_it():
@@ -316,5 +319,5 @@ def test_given_a_running_excitation_when_it_is_restarted_then_it_stops_instead_o
     prbs_law.restart(0.0, 0)
     assert prbs_law.output(0.0, 0.0, STEP_NS) == prbs_law.signal.value(STEP_NS) != 0.0
     prbs_law.restart(0.0, 2 * STEP_NS)
-    assert prbs_law.state == "stopped" and prbs_law.stop_reason == excitation.SAFE_STATE
+    assert prbs_law.state == "stopped" and prbs_law.stop_reason == excitation_guard.SAFE_STATE
     assert prbs_law.start_ns == 0 and prbs_law.output(0.0, 0.0, 3 * STEP_NS) == 0.0

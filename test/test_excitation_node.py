@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 from rclpy.lifecycle import TransitionCallbackReturn
 
-from flexarm_ros import excitation
+from flexarm_ros import excitation, excitation_guard
 from node_harness import ControllerBench, running_rig
 
 GUARD_RAD = 0.2
@@ -60,7 +60,7 @@ def test_given_an_excitation_running_when_the_hub_leaves_its_bound_then_the_cont
     report = bench.report()
     assert (report["state"], report["excitation_state"], report["excitation_guard_tripped"]) == (
         "safe", "stopped", "True")
-    assert report["reason"].startswith(f"excitation stopped: {excitation.HUB_OUT} (0.21 rad, guard +-0.2 rad)")
+    assert report["reason"].startswith(f"excitation stopped: {excitation_guard.HUB_OUT} (0.21 rad, guard +-0.2 rad)")
 
 
 def test_given_an_excitation_running_when_the_encoder_goes_stale_then_the_watchdog_stops_it_for_good(rig):
@@ -70,7 +70,7 @@ def test_given_an_excitation_running_when_the_encoder_goes_stale_then_the_watchd
     assert all(v != 0.0 for v in start(bench, [0.0] * 5))
     bench.set_clock(bench.t_ns + 200_000_000)  # 0.2 s without samples
     assert rig.spin_until(lambda: bench.node._excitation.state == "stopped", 5.0)
-    assert bench.node._excitation.stop_reason == f"{excitation.SAFE_STATE}: encoder sample stale"
+    assert bench.node._excitation.stop_reason == f"{excitation_guard.SAFE_STATE}: encoder sample stale"
     bench.t_ns += 200_000_000
     assert start(bench, [0.0] * 5) == [0.0] * 5
     assert bench.report()["excitation_guard_tripped"] == "True"
@@ -85,7 +85,7 @@ def test_given_an_excitation_running_when_the_encoder_reads_the_same_count_too_l
     n = int(round(limit_s / DT_S))
     volts = start(bench, [0.01] * (n + 3))
     assert all(v != 0.0 for v in volts[:n + 1]) and volts[n + 1:] == [0.0, 0.0]
-    assert bench.report()["reason"].startswith(f"excitation stopped: {excitation.STILL} for 0.510 s")
+    assert bench.report()["reason"].startswith(f"excitation stopped: {excitation_guard.STILL} for 0.510 s")
 
 
 def test_given_mode_excitation_then_a_gain_is_not_taken_and_the_command_is_the_signal(rig):

@@ -43,7 +43,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from .. import excitation, gain_check, safety
+from .. import excitation, excitation_guard, excitation_preflight, gain_check, safety
 from ..control_law import Compensator, ControlLaw, safe_command
 from ..shaping import Shaper, ShaperError
 from ..safety import NOT_ACTIVE, SafetyLimits, SafetyMonitor
@@ -226,8 +226,9 @@ class Controller(LifecycleNode):
         rate_hz = self.get_parameter("check_rate_hz").value
         signal = excitation.make_signal(p["signal"], p["amplitude_v"], p["band_hz"], p["duration_s"], self._vmax,
                                         rate_hz, p["seed"])
-        peak = excitation.preflight(model, self._config, signal, rate_hz, p["guard_rad"])
-        law = excitation.ExcitationLaw(signal, p["guard_rad"], self._vmax, excitation.still_limit_s(peak))
+        peak = excitation_preflight.preflight(model, self._config, signal, rate_hz, p["guard_rad"])
+        law = excitation_guard.ExcitationLaw(signal, p["guard_rad"], self._vmax,
+                                             excitation_preflight.still_limit_s(peak))
         self._law = self._excitation = law
         self._safety.has_gain, self._safety.uses_tip = True, False
         self.get_logger().info(

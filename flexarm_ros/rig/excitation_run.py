@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from .. import arm_model, design_record, excitation
+from .. import arm_model, design_record, excitation, excitation_guard, excitation_preflight
 from ..parameters import resolve_config
 from ..plotting import excitation_figure
 from ..safety import SafetyLimits
@@ -46,7 +46,7 @@ def run_excitation(config_path="rig", signal: str = "chirp", amplitude_v: float 
                    bag: bool = True, bag_images: bool = False, plant_config=None) -> dict:
     """Run the emulated rig with the controller exciting the arm open loop; summary.json, the bag in OUT/bag.
 
-    The excitation is checked first (``excitation.make_signal``, ``excitation.preflight`` on the arm the
+    The excitation is checked first (``excitation.make_signal``, ``excitation_preflight.preflight`` on the arm the
     controller assumes): a bad one raises ExcitationError before anything is written. Lockstep (``clock``
     "sim"): the signal starts ``RESUME_HOLD_S`` after the first sample and the record runs ``TAIL_S`` past its
     end; the run is compared sample by sample with the one-process replica. Wall clock: recorded from the
@@ -61,8 +61,10 @@ def run_excitation(config_path="rig", signal: str = "chirp", amplitude_v: float 
     config = resolve_config(str(config_path))
     vmax = config.motor.max_voltage_v
     chosen = excitation.make_signal(signal, amplitude_v, band_hz, duration_s, vmax, control_rate_hz, seed)
-    predicted = excitation.preflight(_arm_of(config, design_file), config, chosen, control_rate_hz, guard_rad)
-    law = excitation.ExcitationLaw(chosen, guard_rad, vmax, excitation.still_limit_s(predicted))  # the node's
+    predicted = excitation_preflight.preflight(_arm_of(config, design_file), config, chosen, control_rate_hz,
+                                               guard_rad)
+    law = excitation_guard.ExcitationLaw(chosen, guard_rad, vmax,  # as the node builds it
+                                         excitation_preflight.still_limit_s(predicted))
     params = controller_parameters(signal, amplitude_v, band_hz, duration_s, guard_rad, seed)
     install_dir = default_install_dir(install_dir)
     out_dir = Path(out_dir)
@@ -162,7 +164,7 @@ def _replica_agreement(traj: dict, emulated_config, design_file, law, record_s: 
     from ..agreement import lockstep_agreement
 
     config = resolve_config(str(emulated_config))
-    fresh = excitation.ExcitationLaw(law.signal, law.guard_rad, law.max_voltage_v, law.still_limit_s)
+    fresh = excitation_guard.ExcitationLaw(law.signal, law.guard_rad, law.max_voltage_v, law.still_limit_s)
     replica = emulated_loop.simulate_excitation(_arm_of(config, design_file), config, fresh, record_s, rate_hz)
     return lockstep_agreement(traj, replica)
 
