@@ -80,7 +80,7 @@ def run_excitation(config_path="rig", signal: str = "chirp", amplitude_v: float 
             rec.wait_for(lambda r: r.wired(BAG_WIRING), 60.0, "the bag recorder on the rig's topics",
                          alive=rig.check_alive)
         if clock == "sim":
-            data, t0 = rig.run_lockstep(record_s, None)
+            data, t0 = rig.run_lockstep(record_s, None, timeout_s=120.0 + 10.0 * record_s)  # a loaded machine
         else:
             rec.start_recording()
             t0 = time.time_ns()
