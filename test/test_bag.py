@@ -75,6 +75,28 @@ def test_given_a_latched_gain_and_joint_states_when_recorded_then_an_independent
     assert rosbag.read_counts(bag_dir) == {"/hub/joint_states": 50, "/controller/gain": 1}
 
 
+def test_given_messages_the_recorder_has_not_taken_yet_when_it_exits_then_the_bag_still_gets_every_one(rig, tmp_path):
+    """A recorder behind its publishers (a lockstep rig runs several times faster than real time): 300 reliable
+    voltages arrive while it does not spin; on SIGINT (main() calls on_exit before the bag is closed) it takes
+    them all, in order, before the bag is completed."""
+    bag_dir = tmp_path / "bag"
+    recorder = BagRecorder(context=rig.context, parameter_overrides=[Parameter("bag_dir", value=str(bag_dir))])
+    try:
+        voltage = rig.probe.create_publisher(Float64, "motor/voltage", QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE))
+        assert rig.spin_until(lambda: voltage.get_subscription_count() >= 1)
+        for k in range(300):
+            voltage.publish(Float64(data=0.01 * k))
+        assert voltage.wait_for_all_acked()  # delivered to the recorder's reader, which has not taken them
+        assert recorder.counts.get("/motor/voltage", 0) == 0
+        recorder.on_exit()
+        assert recorder.counts["/motor/voltage"] == 300
+    finally:
+        recorder.destroy_node()
+    volts = [m.data for topic, _, m, _ in read_independently(bag_dir) if topic == "/motor/voltage"]
+    assert volts == [0.01 * k for k in range(300)]
+
+
 def test_given_an_existing_directory_when_a_bag_is_to_be_written_there_then_it_is_refused_and_left_alone(tmp_path):
     (tmp_path / "bag").mkdir()
     (tmp_path / "bag" / "keep.txt").write_text("mine")

@@ -7,14 +7,18 @@ Latched topics are taken with a transient-local reader, so a recorder started la
 those published reliable with a deep reliable reader (none lost); the others, best effort at the source,
 with a deep best-effort reader (a lagging recorder can miss some, as ``ros2 bag record`` can). The bag is completed (its
 metadata written, the directory renamed from ``<bag_dir>.partial``) when the node is destroyed:
-SIGINT/SIGTERM, as for the other nodes. ``flexarm record`` runs it.
+SIGINT/SIGTERM, as for the other nodes. Before that (``on_exit``) it takes what its readers still hold:
+a recorder behind a lockstep rig that runs several times faster than real time had lost 42 of 94
+ground-truth batches at its stop. ``flexarm record`` runs it.
 """
 
 from __future__ import annotations
 
 import importlib
+import time
 from functools import partial
 
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -25,6 +29,8 @@ ANY_PUBLISHER = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT
 LATCHED_READER = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE_READER = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+DRAIN_QUIET_S = 0.3  # on exit: messages are taken until none has come for this long ...
+DRAIN_MAX_S = 4.0  # ... or for this long at most (a live rig never goes quiet); the rig's SIGINT wait is 5 s
 
 
 def message_class(msgtype: str):
@@ -58,6 +64,18 @@ class BagRecorder(Node):
     @property
     def counts(self) -> dict:
         return dict(self._bag.counts)
+
+    def on_exit(self):
+        """Called by main() on SIGINT/SIGTERM, before the bag is closed: record what the readers still hold."""
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(self)
+        start = last = time.monotonic()
+        written = sum(self._bag.counts.values())
+        while time.monotonic() - last < DRAIN_QUIET_S and time.monotonic() - start < DRAIN_MAX_S:
+            executor.spin_once(timeout_sec=0.05)
+            if sum(self._bag.counts.values()) != written:
+                written, last = sum(self._bag.counts.values()), time.monotonic()
+        executor.remove_node(self)
 
     def destroy_node(self):
         bag, self._bag = getattr(self, "_bag", None), None
