@@ -20,8 +20,8 @@ from .simulation import zoh
 PREFLIGHT_GUARD_FRACTION = 0.5  # the nominal model's hub must stay within this fraction of the guard
 PREFLIGHT_MIN_COUNTS = 20  # ... and move at least this many encoder counts
 # a reading unchanged this many times longer than on the nominal model (and at least MIN_STILL_S) stops the
-# excitation: the safety monitor's frozen-encoder rule needs a push one way for 0.5 s, which these signals never
-# make (the PRBS's longest run of bits is ~0.3 s, the chirp reverses faster than that above 1 Hz)
+# excitation: the safety monitor's frozen-encoder rule needs 0.5 s of >= 0.3 V one way, which these signals do
+# not make at the defaults (the PRBS's longest run of bits is 0.31 s, the chirp reaches 0.3 V only at its peaks)
 STILL_MARGIN = 2.0
 MIN_STILL_S = 0.5
 
