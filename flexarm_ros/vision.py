@@ -66,14 +66,16 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Optional, Union
 
-import cv2
 import numpy as np
 
+from . import marker_search
+from .marker_search import Roi
 from .parameters import Camera
 
 __all__ = [
     "CameraModel",
     "ImageError",
+    "Roi",
     "TipMeasurement",
     "image_from_buffer",
     "render_marker",
@@ -328,52 +330,27 @@ def render_marker(
 
 # --------------------------------------------------------------------------- tracking
 
-_EROSION_KERNEL = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+DEFAULT_ROW_BAND_PX = 8.0  # |v - cy| beyond this is not the marker (the plane of motion is the row v = cy)
 
 
-def _peak(image: np.ndarray, col0: int = 0) -> tuple[int, int]:
-    _, _, _, (x, y) = cv2.minMaxLoc(image)
-    return x + col0, y
-
-
-def _candidates(image: np.ndarray, previous_u_px: Optional[float], search_half_width_px: int):
-    """Brightest-pixel candidates, cheapest first: near the last position, whole frame, whole frame eroded."""
-    if previous_u_px is not None and math.isfinite(previous_u_px):
-        centre = int(round(previous_u_px))
-        a, b = max(centre - search_half_width_px, 0), min(centre + search_half_width_px + 1, image.shape[1])
-        if a < b:
-            yield _peak(image[:, a:b], a)
-    yield _peak(image)
-    # a lone hot pixel outshining the marker: a 3x3 cross erosion removes single
-    # pixels but leaves the core of a disc of radius >= 1 px (35 us at 640x480)
-    yield _peak(cv2.erode(image, _EROSION_KERNEL))
-
-
-def _measure(image: np.ndarray, camera: CameraModel, x: int, y: int, min_contrast: float, min_snr: float):
-    """The marker centred near pixel (x, y), or None (see the module docstring for when)."""
-    h = camera.tracking_margin_px
-    rows, cols = image.shape
-    if not (h <= x < cols - h and h <= y < rows - h):
-        return None  # the window, hence the disc, reaches the image edge
-    roi = image[y - h : y + h + 1, x - h : x + h + 1].astype(np.float32)
-    ring = np.concatenate((roi[0], roi[-1], roi[1:-1, 0], roi[1:-1, -1]))
-    background = float(np.median(ring))
-    contrast = float(roi[h, h]) - background
-    if contrast < min_contrast or contrast < min_snr * float(ring.std()):
-        return None
-    signal = roi - background
-    blob = signal > 0.5 * contrast
-    if blob.sum() < max(2, int(0.3 * math.pi * camera.marker_radius_px**2)):
-        return None  # a lone bright pixel, not a disc
-    if blob[0].any() or blob[-1].any() or blob[:, 0].any() or blob[:, -1].any():
-        return None  # larger than the marker: the centroid would be truncated
-    total = float(signal.sum())
-    if total <= 0:
-        return None
-    offsets = np.arange(-h, h + 1, dtype=np.float32)
-    u = x + float(signal.sum(axis=0) @ offsets) / total
-    v = y + float(signal.sum(axis=1) @ offsets) / total
-    return TipMeasurement(deflection_m=camera.pixel_to_deflection(u), u_px=u, v_px=v, contrast=contrast)
+def _region(image: np.ndarray, camera: CameraModel, image_roi: Optional[Roi], search_roi: Optional[Roi]):
+    """Check ``image`` against the camera (and its crop); the rows and columns to search, in the image's pixels."""
+    if image.ndim != 2 or image.dtype != np.uint8:
+        raise ImageError(f"track_marker needs a (H, W) uint8 mono8 image, got shape {image.shape} dtype {image.dtype}")
+    crop = image_roi or Roi(0, 0, camera.height_px, camera.width_px)
+    if image.shape != (crop.height_px, crop.width_px):
+        where = "" if image_roi is None else " (the image_roi's size)"
+        raise ImageError(f"image is {image.shape[1]}x{image.shape[0]} px but the camera model is "
+                         f"{crop.width_px}x{crop.height_px} px{where}")
+    if crop.row_offset_px + crop.height_px > camera.height_px or crop.col_offset_px + crop.width_px > camera.width_px:
+        raise ImageError(f"image_roi {crop} reaches outside the camera's {camera.width_px}x{camera.height_px} px frame")
+    rows, cols = (0, crop.height_px), (0, crop.width_px)
+    if search_roi is not None:
+        rows = (max(search_roi.row_offset_px - crop.row_offset_px, 0),
+                min(search_roi.row_offset_px + search_roi.height_px - crop.row_offset_px, crop.height_px))
+        cols = (max(search_roi.col_offset_px - crop.col_offset_px, 0),
+                min(search_roi.col_offset_px + search_roi.width_px - crop.col_offset_px, crop.width_px))
+    return crop, rows, cols
 
 
 def track_marker(
@@ -384,53 +361,70 @@ def track_marker(
     min_contrast: float = 40.0,
     min_snr: float = 6.0,
     search_half_width_px: int = 48,
+    image_roi: Optional[Roi] = None,
+    search_roi: Optional[Roi] = None,
+    row_band_px: float = DEFAULT_ROW_BAND_PX,
 ) -> Optional[TipMeasurement]:
     """The marker's sub-pixel centre and the tip deflection it means, or None if no marker is detected.
 
-    The brightest pixel (OpenCV ``minMaxLoc``; first within ``search_half_width_px``
-    columns of ``previous_u_px`` when given, then the whole frame, then the whole
-    frame after a 3x3 erosion that removes hot pixels) seeds a window of
-    ``2 * camera.tracking_margin_px + 1`` pixels square. The median of the window's
-    border ring is the background; the background-subtracted, intensity-weighted
-    centroid of the window is the marker centre. Rejections: see the module docstring.
+    Candidate blobs (``marker_search``: top-hat peaks) are measured in a window of
+    ``2 * camera.tracking_margin_px + 1`` pixels square: the median of the window's
+    border ring is the background, the background-subtracted, intensity-weighted
+    centroid is the centre. Candidates that are not a disc of the marker's radius on
+    the row band ``|v - cy| <= row_band_px`` are rejected, the rest ranked by how
+    marker-like they are; two about equally marker-like ones give None. The columns
+    within ``search_half_width_px`` of ``previous_u_px`` are searched first, then the
+    whole region. Rejections: see the module docstrings (here and ``marker_search``).
 
     Parameters
     ----------
     image : ndarray, shape (H, W), uint8
-        A mono8 frame of the camera's size.
+        A mono8 frame of the camera's size, or of ``image_roi``'s when it is a crop.
     camera : CameraModel
     previous_u_px : float, optional
-        Where the marker was last seen (searched first).
+        Where the marker was last seen (full-frame column; searched first).
     min_contrast, min_snr : float, optional
         Rejection thresholds: the marker's contrast [grey levels] and contrast over the background's noise.
     search_half_width_px : int, optional
         Half-width of the search near ``previous_u_px``.
+    image_roi : Roi, optional
+        Where ``image`` lies in the camera's full frame when it is a crop (CameraInfo.roi); None: the full frame.
+    search_roi : Roi, optional
+        The commissioned region the marker can be in (full-frame pixels); its border counts as the image's edge.
+        None: the whole image.
+    row_band_px : float, optional
+        Largest distance of the marker's row from the principal point's cy [px].
 
     Returns
     -------
     TipMeasurement or None
+        Centre in full-frame pixels.
 
     Raises
     ------
     ImageError
-        For an image that is not (H, W) uint8 of the camera's size.
+        For an image that is not (H, W) uint8 of the camera's (or image_roi's) size.
     """
-    if image.ndim != 2 or image.dtype != np.uint8:
-        raise ImageError(f"track_marker needs a (H, W) uint8 mono8 image, got shape {image.shape} dtype {image.dtype}")
-    if image.shape != (camera.height_px, camera.width_px):
-        raise ImageError(
-            f"image is {image.shape[1]}x{image.shape[0]} px but the camera model is "
-            f"{camera.width_px}x{camera.height_px} px"
-        )
-    tried = set()
-    for x, y in _candidates(image, previous_u_px, search_half_width_px):
-        if (x, y) in tried:
-            continue
-        tried.add((x, y))
-        found = _measure(image, camera, x, y, min_contrast, min_snr)
-        if found is not None:
-            return found
-    return None
+    crop, (r0, r1), (c0, c1) = _region(image, camera, image_roi, search_roi)
+    if r1 - r0 <= 0 or c1 - c0 <= 0:
+        return None
+    row0, col0 = crop.row_offset_px + r0, crop.col_offset_px + c0  # full-frame pixel of the region's (0, 0)
+    shape = marker_search.MarkerShape(radius_px=camera.marker_radius_px, margin_px=camera.tracking_margin_px,
+                                      row_px=camera.cy_px - row0, row_band_px=row_band_px)
+    region = image[r0:r1, c0:c1]
+    found = None
+    if previous_u_px is not None and math.isfinite(previous_u_px):
+        centre = int(round(previous_u_px)) - col0
+        a, b = max(centre - search_half_width_px, 0), min(centre + search_half_width_px + 1, region.shape[1])
+        if a < b:
+            found = marker_search.find_marker(region[:, a:b], shape, min_contrast, min_snr)
+            col0 += a if found is not None else 0
+    if found is None:
+        found = marker_search.find_marker(region, shape, min_contrast, min_snr)
+    if found is None:
+        return None
+    u, v = found.u_px + col0, found.v_px + row0
+    return TipMeasurement(deflection_m=camera.pixel_to_deflection(u), u_px=u, v_px=v, contrast=found.contrast)
 
 
 # --------------------------------------------------------------------------- ROS buffers
