@@ -123,7 +123,7 @@ def seeds(image: np.ndarray, shape: MarkerShape, min_contrast: float, max_count:
     Returns
     -------
     list of (int, int)
-        Column, row of the brightest pixel next to each top-hat peak.
+        Column, row of the pixel at the centre of light next to each top-hat peak.
     """
     h = shape.margin_px
     tophat = cv2.morphologyEx(image, cv2.MORPH_TOPHAT, _window_geometry(h)[5])
@@ -138,18 +138,27 @@ def seeds(image: np.ndarray, shape: MarkerShape, min_contrast: float, max_count:
     found = []
     while points.shape[0] and len(found) < max_count:
         x, y = (int(c) for c in points[0])
-        found.append(_brightest_near(image, x, y))
+        found.append(_centre_near(image, x, y))
         far = np.maximum(np.abs(points[:, 0] - x), np.abs(points[:, 1] - y)) > h
         points = points[far]
     return found
 
 
-def _brightest_near(image: np.ndarray, x: int, y: int) -> tuple[int, int]:
-    """The brightest pixel of the 3x3 around (x, y): the top-hat's peak can sit one pixel off the image's."""
-    y0, x0 = max(y - 1, 0), max(x - 1, 0)
-    patch = image[y0 : y + 2, x0 : x + 2]
-    dy, dx = np.unravel_index(int(np.argmax(patch)), patch.shape)
-    return x0 + int(dx), y0 + int(dy)
+def _centre_near(image: np.ndarray, x: int, y: int) -> tuple[int, int]:
+    """The pixel nearest the weighted centre of the 5x5 around (x, y): the disc's centre pixel, mostly.
+
+    The top-hat's strongest pixel can be any one that the disc covers wholly (the noise picks
+    it), up to r - 0.7 px from the centre; a window centred nearer needs no second measurement.
+    """
+    y0, x0 = max(y - 2, 0), max(x - 2, 0)
+    patch = image[y0 : y + 3, x0 : x + 3].astype(np.float32)
+    patch -= patch.min()
+    total = float(patch.sum())
+    if total <= 0:
+        return x, y
+    cx = x0 + float(patch.sum(axis=0) @ np.arange(patch.shape[1], dtype=np.float32)) / total
+    cy = y0 + float(patch.sum(axis=1) @ np.arange(patch.shape[0], dtype=np.float32)) / total
+    return round(cx), round(cy)
 
 
 def measure_blob(image: np.ndarray, x: int, y: int, shape: MarkerShape, min_contrast: float,
@@ -177,12 +186,13 @@ def measure_blob(image: np.ndarray, x: int, y: int, shape: MarkerShape, min_cont
     # the window when the disc's centre does not: measure in the window moved inside, then once more around the
     # centre found; the edge rule applies to that window
     x, y = min(max(x, h), cols - 1 - h), min(max(y, h), rows - 1 - h)
+    off_centre_px = h - shape.radius_px - 0.5  # >= 1: the disc then stays clear of the window's border ring
     for _ in range(3):
         blob = _measure_at(image, x, y, shape, min_contrast, min_snr)
         if blob is None:
             return None
-        if abs(blob.u_px - x) <= 1.0 and abs(blob.v_px - y) <= 1.0:
-            return blob  # the disc then clears the window's border ring by margin - r - 1 >= 0.5 px
+        if abs(blob.u_px - x) <= off_centre_px and abs(blob.v_px - y) <= off_centre_px:
+            return blob
         x, y = round(blob.u_px), round(blob.v_px)
     return None  # the centre does not settle: not a compact blob
 
@@ -195,9 +205,10 @@ def _measure_at(image, x, y, shape, min_contrast, min_snr):
     ring_mask, offsets, fit, sum_x2, ring_xy, _, moment_noise = _window_geometry(h)
     window = image[y - h : y + h + 1, x - h : x + h + 1].astype(np.float32)
     ring = window[ring_mask]
-    background = float(np.median(ring))
+    background = _median(ring)
     contrast = float(window[h, h]) - background
-    if contrast < min_contrast or contrast < min_snr * float(ring.std()):
+    deviation = ring - float(ring.mean())
+    if contrast < min_contrast or contrast < min_snr * math.sqrt(float(deviation @ deviation) / ring.size):
         return None
     signal = window - background
     blob = signal > 0.5 * contrast
@@ -229,6 +240,15 @@ def _measure_at(image, x, y, shape, min_contrast, min_snr):
                 spread_v=spread_v)
 
 
+def _median(values: np.ndarray) -> float:
+    """np.median of a 1-D array, by partial sorting (np.median's overhead is most of the window's cost)."""
+    n = values.size
+    if n % 2:
+        return float(np.partition(values, n // 2)[n // 2])
+    low, high = np.partition(values, (n // 2 - 1, n // 2))[n // 2 - 1 : n // 2 + 1]
+    return 0.5 * (float(low) + float(high))
+
+
 def _without_gradient(signal, ring, fit, ring_xy, sum_x2, offsets):
     """``signal`` less the ring's fitted plane slope when it is significant (a flat window is left as it is); and the
     ring's robust scatter about the plane [grey levels].
@@ -238,7 +258,7 @@ def _without_gradient(signal, ring, fit, ring_xy, sum_x2, offsets):
     """
     level, slope_u, slope_v = fit @ ring
     residual = ring - level - ring_xy @ np.array((slope_u, slope_v), np.float32)
-    scatter = 1.4826 * float(np.median(np.abs(residual)))  # robust: a glint on the ring does not inflate it
+    scatter = math.sqrt(float(residual @ residual) / (residual.size - 3))
     standard_error = max(scatter, 0.5) / math.sqrt(sum_x2)  # 0.5: the grey-level quantisation's own
     if math.hypot(slope_u, slope_v) <= GRADIENT_SIGMAS * standard_error:
         return signal, scatter

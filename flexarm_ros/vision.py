@@ -333,7 +333,8 @@ def render_marker(
 DEFAULT_ROW_BAND_PX = 8.0  # |v - cy| beyond this is not the marker (the plane of motion is the row v = cy)
 
 
-def _region(image: np.ndarray, camera: CameraModel, image_roi: Optional[Roi], search_roi: Optional[Roi]):
+def _region(image: np.ndarray, camera: CameraModel, image_roi: Optional[Roi], search_roi: Optional[Roi],
+            row_band_px: float):
     """Check ``image`` against the camera (and its crop); the rows and columns to search, in the image's pixels."""
     if image.ndim != 2 or image.dtype != np.uint8:
         raise ImageError(f"track_marker needs a (H, W) uint8 mono8 image, got shape {image.shape} dtype {image.dtype}")
@@ -345,11 +346,15 @@ def _region(image: np.ndarray, camera: CameraModel, image_roi: Optional[Roi], se
     if crop.row_offset_px + crop.height_px > camera.height_px or crop.col_offset_px + crop.width_px > camera.width_px:
         raise ImageError(f"image_roi {crop} reaches outside the camera's {camera.width_px}x{camera.height_px} px frame")
     rows, cols = (0, crop.height_px), (0, crop.width_px)
+    if math.isfinite(row_band_px):  # the rows a window centred in the band covers: nothing else can be the marker
+        reach = row_band_px + camera.tracking_margin_px + 1
+        rows = (max(math.floor(camera.cy_px - reach) - crop.row_offset_px, 0),
+                min(math.ceil(camera.cy_px + reach) + 1 - crop.row_offset_px, crop.height_px))
     if search_roi is not None:
-        rows = (max(search_roi.row_offset_px - crop.row_offset_px, 0),
-                min(search_roi.row_offset_px + search_roi.height_px - crop.row_offset_px, crop.height_px))
-        cols = (max(search_roi.col_offset_px - crop.col_offset_px, 0),
-                min(search_roi.col_offset_px + search_roi.width_px - crop.col_offset_px, crop.width_px))
+        rows = (max(search_roi.row_offset_px - crop.row_offset_px, rows[0]),
+                min(search_roi.row_offset_px + search_roi.height_px - crop.row_offset_px, rows[1]))
+        cols = (max(search_roi.col_offset_px - crop.col_offset_px, cols[0]),
+                min(search_roi.col_offset_px + search_roi.width_px - crop.col_offset_px, cols[1]))
     return crop, rows, cols
 
 
@@ -405,7 +410,7 @@ def track_marker(
     ImageError
         For an image that is not (H, W) uint8 of the camera's (or image_roi's) size.
     """
-    crop, (r0, r1), (c0, c1) = _region(image, camera, image_roi, search_roi)
+    crop, (r0, r1), (c0, c1) = _region(image, camera, image_roi, search_roi, row_band_px)
     if r1 - r0 <= 0 or c1 - c0 <= 0:
         return None
     row0, col0 = crop.row_offset_px + r0, crop.col_offset_px + c0  # full-frame pixel of the region's (0, 0)
