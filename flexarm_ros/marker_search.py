@@ -44,9 +44,13 @@ __all__ = ["AMBIGUITY_MARGIN", "MAX_CANDIDATES", "Blob", "MarkerShape", "Roi", "
 
 MAX_CANDIDATES = 16  # seeds measured per search (each ~30 us)
 AMBIGUITY_MARGIN = 0.5  # cost the runner-up must exceed the best by
-AREA_RATIO_LIMITS = (0.75, 1.6)  # flux / peak over pi r^2: partly covered below, larger than the marker above
+AREA_RATIO_LIMITS = (0.88, 1.3)  # flux / peak over pi r^2: partly covered below, larger than the marker above
 SPREAD_LIMITS = (0.7, 1.45)  # second moment over a disc's, each axis (motion blur widens u: upper limit)
 GRADIENT_SIGMAS = 3.0  # a border-ring slope this many standard errors from 0 is removed
+SURROUND_SHIFT_PX = 0.1  # light or shade beyond r + 0.75 px (the disc's reach) may move the centre this much
+#                         (or 5 of that shift's noise standard deviations)
+NOISE_SIGMAS = 4.0  # the area and spread limits widen by this many of their noise standard deviations
+MAX_SLACK = 0.4  # and by no more than this (a noisier image gives None rather than loose rules)
 
 
 @dataclass(frozen=True)
@@ -228,16 +232,34 @@ def _measure_at(image, x, y, shape, min_contrast, min_snr):
     spread_u = (float(col_sums @ offsets**2) / total - du**2) / disc_moment
     spread_v = (float(row_sums @ offsets**2) / total - dv**2) / disc_moment
     area_ratio = total / contrast / disc_area
-    lo, hi = AREA_RATIO_LIMITS
+    # the flux's noise: the scatter times the window's side, over the peak and the disc's area; the peak's own
+    slack = min(NOISE_SIGMAS * scatter * ((2 * h + 1) / total + 1.0 / contrast), MAX_SLACK)
+    lo, hi = AREA_RATIO_LIMITS[0] - slack, AREA_RATIO_LIMITS[1] + slack
     if not lo <= area_ratio <= hi:
         return None  # partly covered (its centroid is off), or more light than one disc
-    # a second moment's noise: the background's scatter times sqrt(sum x^4) over the flux; the limits widen by 4 of it
-    slack = 4.0 * scatter * moment_noise / total / disc_moment
+    if _surround_shift(signal, offsets, du, dv, shape.radius_px + 0.75, total, scatter):
+        return None  # something beside the disc in the window (a glint, a cable's shade) would move its centroid
+    # a second moment's noise: the background's scatter times sqrt(sum x^4) over the flux
+    slack = min(NOISE_SIGMAS * scatter * moment_noise / total / disc_moment, MAX_SLACK)
     lo, hi = SPREAD_LIMITS[0] - slack, SPREAD_LIMITS[1] + slack
     if not (lo <= spread_u <= hi and lo <= spread_v <= hi):
         return None  # not a disc of the marker's size: a streak, a cut disc, two blobs in one window
     return Blob(u_px=x + du, v_px=y + dv, contrast=contrast, area_ratio=area_ratio, spread_u=spread_u,
                 spread_v=spread_v)
+
+
+def _surround_shift(signal, offsets, du, dv, radius, total, scatter) -> bool:
+    """Whether the window's light beyond ``radius`` of the centre moves the centroid by more than it may."""
+    xu, xv = offsets - du, offsets - dv
+    outside = (xu[None, :] ** 2 + xv[:, None] ** 2) > radius**2
+    beyond = np.where(outside, signal, 0.0)
+    shift_u = float(beyond.sum(axis=0) @ xu) / total
+    shift_v = float(beyond.sum(axis=1) @ xv) / total
+    # each shift's noise: the scatter times sqrt(sum of x^2 over the pixels beyond), over the flux
+    noise_u = scatter * math.sqrt(float(outside.sum(axis=0) @ xu**2)) / total
+    noise_v = scatter * math.sqrt(float(outside.sum(axis=1) @ xv**2)) / total
+    return (abs(shift_u) > max(SURROUND_SHIFT_PX, 5.0 * noise_u)
+            or abs(shift_v) > max(SURROUND_SHIFT_PX, 5.0 * noise_v))
 
 
 def _median(values: np.ndarray) -> float:
@@ -250,15 +272,20 @@ def _median(values: np.ndarray) -> float:
 
 
 def _without_gradient(signal, ring, fit, ring_xy, sum_x2, offsets):
-    """``signal`` less the ring's fitted plane slope when it is significant (a flat window is left as it is); and the
-    ring's robust scatter about the plane [grey levels].
+    """``signal`` less the ring's fitted plane slope when it is significant; and the background's scatter.
 
     An unremoved slope b [grey/px] along u moves the centroid by b * sum(x^2) / flux; the
     slope's standard error is the ring's residual scatter over sqrt(sum of x^2 on the ring).
+    The plane is only trusted when the whole ring lies on it (no clutter on the window's
+    border: a least-squares plane through a glint would be subtracted as a gradient); the
+    scatter [grey levels] is then the residual's, else the ring's about its median, both
+    robust (median absolute deviation).
     """
     level, slope_u, slope_v = fit @ ring
-    residual = ring - level - ring_xy @ np.array((slope_u, slope_v), np.float32)
-    scatter = math.sqrt(float(residual @ residual) / (residual.size - 3))
+    residual = np.abs(ring - level - ring_xy @ np.array((slope_u, slope_v), np.float32))
+    scatter = 1.4826 * _median(residual)
+    if float(residual.max()) > max(5.0 * scatter, 3.0):  # something on the ring: no plane
+        return signal, 1.4826 * _median(np.abs(ring - _median(ring)))
     standard_error = max(scatter, 0.5) / math.sqrt(sum_x2)  # 0.5: the grey-level quantisation's own
     if math.hypot(slope_u, slope_v) <= GRADIENT_SIGMAS * standard_error:
         return signal, scatter
