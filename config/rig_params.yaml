@@ -56,6 +56,7 @@
     command_timeout_s: 0.1
     seed: 0
     initial_angle_rad: 0.0
+    camera_clutter: "none"              # none|glints|lamp|cable|all: what else the camera sees (a scene from the seed)
     encoder_dropout: false
     camera_dropout: false
     encoder_frozen: false

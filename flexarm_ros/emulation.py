@@ -17,6 +17,7 @@ from collections import deque
 import numpy as np
 
 from . import vision
+from .camera_clutter import apply_clutter, clutter_scene
 from .arm_model import ArmModel
 from .parameters import ArmConfig
 from .simulation import zoh
@@ -38,9 +39,14 @@ class EmulatedArm:
         Source of the encoder's and the camera's noise (one stream, drawn in call order).
     initial_angle_rad : float
         Hub angle of the arm at rest at the start.
+    camera_clutter : str, optional
+        What else the camera sees (``camera_clutter.CLUTTER_KINDS``; "none": the marker alone).
+    clutter_seed : int, optional
+        Seed of the clutter's scene (drawn once; the frames' noise still comes from ``rng``).
     """
 
-    def __init__(self, model: ArmModel, config: ArmConfig, rng: np.random.Generator, initial_angle_rad: float = 0.0):
+    def __init__(self, model: ArmModel, config: ArmConfig, rng: np.random.Generator, initial_angle_rad: float = 0.0,
+                 camera_clutter: str = "none", clutter_seed: int = 0):
         if config.encoder is None or config.camera is None:
             raise ValueError("the emulated arm needs the config's encoder: and camera: sections")
         ss = model.physical
@@ -50,6 +56,8 @@ class EmulatedArm:
         self.count_rad = 2 * math.pi / config.encoder.counts_per_rev
         self.camera = vision.CameraModel.from_config(config.camera, vision.marker_distance_m(config))
         self.camera_noise_std = config.camera.noise_std
+        self.clutter = clutter_scene(camera_clutter, (self.camera.height_px, self.camera.width_px),
+                                     self.camera.cy_px, self.camera.marker_radius_px, clutter_seed)
         self.rng = rng
         self._zoh_cache: dict[int, tuple] = {}
 
@@ -117,7 +125,7 @@ class EmulatedArm:
         return round(theta / self.count_rad) * self.count_rad
 
     def frame(self, w: float, added_noise: float = 0.0) -> np.ndarray:
-        """A mono8 camera frame of the marker at tip deflection ``w``, noise adding in quadrature.
+        """A mono8 camera frame of the marker at tip deflection ``w``, noise adding in quadrature, with the clutter.
 
         Parameters
         ----------
@@ -131,7 +139,7 @@ class EmulatedArm:
         ndarray, shape (H, W), uint8
         """
         noise = math.hypot(self.camera_noise_std, added_noise)
-        return vision.render_marker(self.camera, w, noise, self.rng)
+        return apply_clutter(vision.render_marker(self.camera, w, noise, self.rng), self.clutter)
 
 
 class CameraSchedule:

@@ -8,10 +8,14 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from flexarm_ros import arm_model
+from flexarm_ros.camera_clutter import apply_clutter, clutter_scene
+from flexarm_ros.emulation import EmulatedArm
 from flexarm_ros.parameters import preset
 from flexarm_ros.vision import (
     CameraModel,
     ImageError,
+    Roi,
     image_from_buffer,
     marker_distance_m,
     render_marker,
@@ -238,3 +242,215 @@ def test_given_a_camera_mounted_the_other_way_round_when_tracked_then_the_deflec
     found = track_marker(image, flipped)
     assert found is not None and found.u_px < flipped.cx_px  # the marker moved left in the image
     assert found.deflection_m == pytest.approx(0.05, abs=1e-4)
+
+
+# --------------------------------------------------------------------------- a real camera's image: clutter
+
+TOLERANCE_PX = 0.4  # a marker reported next to clutter is within this of its rendered centre (0.73 mm at the tip)
+CLEAR_TOLERANCE_PX = 0.2  # and within this where no clutter touches its centroid window
+
+
+def _disc(frame, u, v, radius, level):
+    """A bright disc of ``level`` grey levels added (anti-aliased by its area, 8x8 sub-samples) to ``frame``."""
+    yy, xx = np.mgrid[0 : frame.shape[0], 0 : frame.shape[1]]
+    sub = (np.arange(8) + 0.5) / 8 - 0.5
+    cover = np.zeros(frame.shape)
+    for dy in sub:
+        for dx in sub:
+            cover += np.hypot(xx + dx - u, yy + dy - v) <= radius
+    lit = frame + level * cover / 64.0
+    frame[...] = np.clip(np.rint(lit), 0, 255)
+    return frame
+
+
+def _blurred(camera, w_start, w_end, noise, rng, sub_frames=16):
+    """The marker moving from w_start to w_end during the exposure: the mean of noise-free frames along the way,
+    then the camera's noise."""
+    exposure = np.mean([render_marker(camera, w, 0.0, None).astype(float)
+                        for w in np.linspace(w_start, w_end, sub_frames)], axis=0)
+    return np.clip(np.rint(exposure + noise * rng.standard_normal(exposure.shape)), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("radius_px", [1.5, 3.0])
+@pytest.mark.parametrize("where", [(100, 100), (500, 400), (60, 239.5), (420, 241.0)])
+def test_given_a_bright_glint_anywhere_when_searched_cold_then_the_marker_is_found(radius_px, where):
+    """The issue's frame: the marker at w = 5 cm and a saturated 3 px reflection elsewhere, also on the marker's row."""
+    w = 0.05
+    frame = _disc(render_marker(CAMERA, w, NOISE, np.random.default_rng(11)), *where, radius_px, 255)
+    assert frame.max() == 255
+    m = track_marker(frame, CAMERA)  # cold: no previous position
+    assert m is not None and abs(_error_px(CAMERA, w, m)) < CLEAR_TOLERANCE_PX
+    warm = track_marker(frame, CAMERA, previous_u_px=where[0])  # a stale previous position on the glint
+    assert warm is not None and abs(_error_px(CAMERA, w, warm)) < CLEAR_TOLERANCE_PX
+
+
+def test_given_a_second_marker_like_blob_on_the_row_when_searched_then_there_is_no_detection():
+    """Two discs of the marker's size on its row: no rule can tell which one is the tip, so neither is reported;
+    tracking warm, the one near the last position is the tip unless the other is near it too."""
+    w = 0.05
+    u = CAMERA.deflection_to_pixel(w)
+    frame = render_marker(CAMERA, w, NOISE, np.random.default_rng(12))
+    _disc(frame, 150.3, CAMERA.cy_px + 1.0, CAMERA.marker_radius_px, 210)
+    assert track_marker(frame, CAMERA) is None
+    warm = track_marker(frame, CAMERA, previous_u_px=u + 2.0)  # the twin is 200 px off: not within the 48 px
+    assert warm is not None and abs(warm.u_px - u) < CLEAR_TOLERANCE_PX
+    _disc(frame, u + 25.0, CAMERA.cy_px, CAMERA.marker_radius_px, 210)  # a twin near it as well
+    assert track_marker(frame, CAMERA, previous_u_px=u + 2.0) is None
+
+
+def test_given_a_marker_like_blob_off_the_row_band_then_it_is_not_the_marker_with_or_without_the_marker():
+    w = -0.1
+    frame = render_marker(CAMERA, w, NOISE, np.random.default_rng(13))
+    _disc(frame, 400.2, CAMERA.cy_px + 20.0, CAMERA.marker_radius_px, 210)  # 20 rows off: outside the 8 px band
+    m = track_marker(frame, CAMERA)
+    assert m is not None and abs(_error_px(CAMERA, w, m)) < CLEAR_TOLERANCE_PX
+    alone = _disc(render_marker(CAMERA, 10.0, NOISE, np.random.default_rng(13)), 400.2, CAMERA.cy_px + 20.0,
+                  CAMERA.marker_radius_px, 210)
+    assert track_marker(alone, CAMERA) is None
+    assert track_marker(alone, CAMERA, row_band_px=30.0) is not None  # a wider band (commissioned) takes it
+
+
+@pytest.mark.parametrize("slope_grey_per_px", [(0.3, 0.0), (1.0, 0.0), (-1.0, 0.6), (0.0, 1.5)])
+def test_given_a_brightness_gradient_when_tracked_then_the_marker_is_found_without_bias(slope_grey_per_px):
+    """A lamp's glow: a linear ramp of up to 1.5 grey levels per pixel across the frame. Left in the window it would
+    move the centroid by slope * sum(x^2) / flux (0.17 px per grey level per pixel here)."""
+    gu, gv = slope_grey_per_px
+    rng = np.random.default_rng(14)
+    errors = []
+    for w in np.linspace(-0.3, 0.3, 25):
+        frame = render_marker(CAMERA, w, NOISE, rng).astype(float)
+        yy, xx = np.mgrid[0:480, 0:640]
+        ramp = gu * (xx - CAMERA.deflection_to_pixel(w)) + gv * (yy - CAMERA.cy_px)  # level at the marker unchanged
+        frame = np.clip(frame + ramp + 100.0, 0, 255).astype(np.uint8)
+        m = track_marker(frame, CAMERA)
+        assert m is not None, f"w={w}: marker on a gradient not found"
+        errors.append(_error_px(CAMERA, w, m))
+    assert abs(np.mean(errors)) < 0.03 and np.max(np.abs(errors)) < 0.1
+
+
+@pytest.mark.parametrize("side", [-1, 1])
+def test_given_a_cable_covering_part_of_the_marker_then_it_is_found_or_none_never_off_beyond_tolerance(side):
+    """A dark vertical cable 4 px wide slides across the marker: the centre is found, or None, but never more than
+    TOLERANCE_PX off; with the cable clear of the window, found; half covered, None."""
+    w = 0.0
+    u = CAMERA.deflection_to_pixel(w)
+    rng = np.random.default_rng(15)
+    outcomes = {}
+    for edge in np.arange(0.0, 8.01, 0.25):  # distance of the cable's near edge from the marker's centre
+        frame = render_marker(CAMERA, w, NOISE, rng)
+        near = u + side * edge
+        cols = np.arange(640)
+        covered = (cols + 0.5 > min(near, near + side * 4)) & (cols - 0.5 < max(near, near + side * 4))
+        frame[:, covered] = 5
+        m = track_marker(frame, CAMERA)
+        outcomes[edge] = None if m is None else _error_px(CAMERA, w, m)
+        if m is not None:
+            assert abs(outcomes[edge]) <= TOLERANCE_PX, f"edge {edge} px: off by {outcomes[edge]:.2f} px"
+    assert outcomes[0.0] is None and outcomes[0.5] is None  # half (or more) of the disc covered
+    assert all(outcomes[e] is not None and abs(outcomes[e]) < CLEAR_TOLERANCE_PX for e in outcomes if e >= 6.0)
+
+
+def test_given_motion_blur_when_tracked_then_short_smears_are_found_at_the_mid_exposure_position_long_ones_none():
+    """The marker moves L px during the exposure: its centroid is the mid-exposure position. Up to 2 px of smear it
+    is found within 0.1 px of it; longer smears are found within TOLERANCE_PX, or give None."""
+    rng = np.random.default_rng(16)
+    px = CAMERA.metres_per_px
+    for length_px in (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 10.0):
+        for w_mid in (-0.2, 0.0137, 0.31):
+            frame = _blurred(CAMERA, w_mid - 0.5 * length_px * px, w_mid + 0.5 * length_px * px, NOISE, rng)
+            m = track_marker(frame, CAMERA)
+            if length_px <= 2.0:
+                assert m is not None, f"{length_px} px of blur: not found"
+                assert abs(_error_px(CAMERA, w_mid, m)) < 0.1
+            elif m is not None:
+                assert abs(_error_px(CAMERA, w_mid, m)) < TOLERANCE_PX
+    long_smear = _blurred(CAMERA, -10 * px, 10 * px, NOISE, rng)
+    assert track_marker(long_smear, CAMERA) is None  # a 20 px streak is not a disc
+
+
+@pytest.mark.parametrize("kind", ["glints", "lamp", "cable", "all"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_given_a_frame_of_clutter_only_when_tracked_then_there_is_no_detection(kind, seed):
+    scene = clutter_scene(kind, (480, 640), CAMERA.cy_px, CAMERA.marker_radius_px, seed)
+    frame = apply_clutter(render_marker(CAMERA, 10.0, NOISE, np.random.default_rng(seed)), scene)
+    assert frame.max() >= 100  # there is bright clutter to be fooled by
+    assert track_marker(frame, CAMERA) is None
+    assert track_marker(frame, CAMERA, previous_u_px=320.0) is None
+
+
+@pytest.mark.parametrize("kind", ["glints", "lamp", "cable", "all"])
+def test_given_the_plant_s_cluttered_frames_when_tracked_then_the_marker_is_found_within_tolerance(kind):
+    """EmulatedArm(camera_clutter=kind) frames over the trackable field, tracked as the tracker node does (warm from
+    the last detection): where no clutter touches the marker's window it is found within CLEAR_TOLERANCE_PX; next to
+    clutter, within TOLERANCE_PX or None; at least 85 % of the frames give the tip."""
+    model = arm_model.build(RIG, n=4)
+    arm = EmulatedArm(model, RIG, np.random.default_rng(17), camera_clutter=kind, clutter_seed=3)
+    touched = arm.clutter.touched()
+    h = CAMERA.tracking_margin_px + 1
+    lo, hi = CAMERA.trackable_deflection_m
+    found, previous = 0, None
+    deflections = np.linspace(lo, hi, 300)
+    for w in deflections:
+        m = track_marker(arm.frame(w), arm.camera, previous)
+        previous = None if m is None else m.u_px
+        u, v = round(CAMERA.deflection_to_pixel(w)), round(CAMERA.cy_px)
+        clear = not touched[v - h : v + h + 1, u - h : u + h + 1].any()
+        if clear:
+            assert m is not None and abs(_error_px(CAMERA, w, m)) < CLEAR_TOLERANCE_PX, f"w={w:.4f}"
+        elif m is not None:
+            assert abs(_error_px(CAMERA, w, m)) < TOLERANCE_PX, f"w={w:.4f}, next to clutter"
+        found += m is not None
+    assert found >= 0.85 * len(deflections)
+
+
+def test_given_no_clutter_then_the_emulator_s_frames_are_the_marker_alone():
+    model = arm_model.build(RIG, n=4)
+    a = EmulatedArm(model, RIG, np.random.default_rng(18)).frame(0.01)
+    b = render_marker(CAMERA, 0.01, NOISE, np.random.default_rng(18))
+    assert np.array_equal(a, b)
+
+
+def test_given_an_unknown_clutter_kind_then_it_is_refused_naming_the_kinds():
+    with pytest.raises(ValueError, match=r"none, glints, lamp, cable, all; got 'fog'"):
+        clutter_scene("fog", (480, 640), CAMERA.cy_px, CAMERA.marker_radius_px, 0)
+
+
+# --------------------------------------------------------------------------- regions of interest
+
+
+def test_given_a_crop_of_the_frame_with_its_offset_then_the_marker_is_measured_in_full_frame_pixels():
+    """A camera ROI (CameraInfo.roi): rows 200-279, columns 100-599 of the frame; the same centre as from the frame."""
+    w = 0.08
+    frame = render_marker(CAMERA, w, NOISE, np.random.default_rng(19))
+    roi = Roi(row_offset_px=200, col_offset_px=100, height_px=80, width_px=500)
+    crop = frame[roi.slices()]
+    full = track_marker(frame, CAMERA)
+    cropped = track_marker(np.ascontiguousarray(crop), CAMERA, image_roi=roi)
+    assert cropped is not None and cropped.u_px == pytest.approx(full.u_px, abs=1e-9)
+    assert cropped.v_px == pytest.approx(full.v_px, abs=1e-9)
+    assert cropped.deflection_m == pytest.approx(w, abs=0.2 * CAMERA.metres_per_px)
+    warm = track_marker(np.ascontiguousarray(crop), CAMERA, full.u_px, image_roi=roi)
+    assert warm is not None and warm.u_px == pytest.approx(full.u_px, abs=1e-9)
+
+
+def test_given_a_commissioned_search_region_then_blobs_outside_it_are_not_considered():
+    w = 0.05
+    frame = render_marker(CAMERA, w, NOISE, np.random.default_rng(20))
+    _disc(frame, 150.3, CAMERA.cy_px, CAMERA.marker_radius_px, 210)  # a twin on the row: ambiguous
+    assert track_marker(frame, CAMERA) is None
+    u = CAMERA.deflection_to_pixel(w)
+    region = Roi(row_offset_px=220, col_offset_px=250, height_px=40, width_px=340)  # excludes the twin
+    m = track_marker(frame, CAMERA, search_roi=region)
+    assert m is not None and abs(m.u_px - u) < CLEAR_TOLERANCE_PX
+    assert track_marker(frame, CAMERA, search_roi=Roi(220, 400, 40, 200)) is None  # excludes the marker too
+
+
+def test_given_a_crop_of_the_wrong_size_or_reaching_outside_the_frame_then_it_is_refused():
+    with pytest.raises(ImageError, match="image_roi"):
+        track_marker(np.zeros((40, 640), np.uint8), CAMERA, image_roi=Roi(0, 0, 80, 640))
+    with pytest.raises(ImageError, match="outside"):
+        track_marker(np.zeros((80, 640), np.uint8), CAMERA, image_roi=Roi(420, 0, 80, 640))
+    with pytest.raises(ValueError, match="row_offset_px"):
+        Roi(-1, 0, 10, 10)
+    with pytest.raises(ValueError, match="width_px"):
+        Roi(0, 0, 10, 0)

@@ -20,7 +20,8 @@ every step (encoder counts, stamp = the step's time), ``plant/ground_truth`` eve
 step and the same rows in batches on ``plant/ground_truth_series`` (``flexarm_ros.truth_series``),
 and at the camera rate a frame of the marker at the true tip deflection of
 that instant, published ``latency_s`` (+ ``added_latency_s``) later with the capture
-stamp, with its ``camera/camera_info``. Fault injection: see the parameters.
+stamp, with its ``camera/camera_info``; ``camera_clutter`` adds what a real camera also sees (glints, a
+lamp, a cable: ``flexarm_ros.camera_clutter``). Fault injection: see the parameters.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
 
+from ..camera_clutter import CLUTTER_KINDS
 from ..emulation import STEP_GRID_NS, CameraSchedule, EmulatedArm
 from ..lockstep import CONTROLLER, TRACKER, Command, LockstepGate
 from ..truth_series import TruthBatcher, layout_of
@@ -94,6 +96,12 @@ class Plant(Node):
         seed = common.declare(self, "seed", 0, "seed of the noise generator", read_only=True, range=(0, 2**31 - 1))
         angle = common.declare(self, "initial_angle_rad", 0.0, "hub angle of the arm at rest at start, rad",
                                read_only=True, range=(-10.0, 10.0))
+        clutter = common.declare(self, "camera_clutter", "none", "what else the camera sees: "
+                                 f"{'|'.join(CLUTTER_KINDS)} (glints, a lamp and its glow, a cable; a scene drawn "
+                                 "once from the seed)", read_only=True)
+        if clutter not in CLUTTER_KINDS:
+            raise common.ConfigError(f"plant parameter camera_clutter must be one of {', '.join(CLUTTER_KINDS)}; "
+                                     f"got {clutter!r}")
         self._faults = {
             "encoder_dropout": common.declare(self, "encoder_dropout", False, "fault: publish no encoder samples"),
             "camera_dropout": common.declare(self, "camera_dropout", False, "fault: publish no camera frames"),
@@ -110,7 +118,8 @@ class Plant(Node):
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         model = common.arm_model_for(self, config, n, discretization, design_file)
-        self._arm = EmulatedArm(model, config, np.random.default_rng(seed), angle)
+        self._arm = EmulatedArm(model, config, np.random.default_rng(seed), angle, camera_clutter=clutter,
+                                clutter_seed=seed)
         self._camera_latency_s = config.camera.latency_s
         self._info = self._camera_info()
         self._step_ticks = max(1, int(round(1e9 / rate)) // STEP_GRID_NS)  # the lockstep step, on the grid
