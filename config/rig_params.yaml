@@ -68,3 +68,8 @@
   ros__parameters:
     config_file: ""
     marker_distance_m: 0.0              # 0 = derive from the config: the beam length (marker on the end face)
+    search_roi_row_offset_px: 0         # commissioned region of the marker (height or width 0 = the whole image)
+    search_roi_col_offset_px: 0
+    search_roi_height_px: 0
+    search_roi_width_px: 0
+    row_band_px: 8.0                    # the marker's row is within this of cy

@@ -110,7 +110,8 @@ def _window_geometry(h: int):
     sum_x2 = float(np.sum((xs - h) ** 2.0))
     moment_noise = math.sqrt(n * float(np.sum(offsets.astype(float) ** 4)))  # sqrt(sum of x^4 over the window)
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (n, n))
-    return ring, offsets, fit, sum_x2, design[:, 1:].astype(np.float32), kernel, moment_noise
+    grid_v, grid_u = (g.astype(np.float32) for g in np.mgrid[-h : h + 1, -h : h + 1])
+    return ring, offsets, fit, sum_x2, design[:, 1:].astype(np.float32), kernel, moment_noise, grid_u, grid_v
 
 
 def seeds(image: np.ndarray, shape: MarkerShape, min_contrast: float, max_count: int = MAX_CANDIDATES):
@@ -142,27 +143,23 @@ def seeds(image: np.ndarray, shape: MarkerShape, min_contrast: float, max_count:
     found = []
     while points.shape[0] and len(found) < max_count:
         x, y = (int(c) for c in points[0])
-        found.append(_centre_near(image, x, y))
+        found.append(_centre_near(tophat, x, y))
         far = np.maximum(np.abs(points[:, 0] - x), np.abs(points[:, 1] - y)) > h
         points = points[far]
     return found
 
 
-def _centre_near(image: np.ndarray, x: int, y: int) -> tuple[int, int]:
-    """The pixel nearest the weighted centre of the 5x5 around (x, y): the disc's centre pixel, mostly.
+def _centre_near(tophat: np.ndarray, x: int, y: int) -> tuple[int, int]:
+    """The pixel nearest the weighted centre of the top-hat's 5x5 around (x, y): the disc's centre pixel, mostly.
 
     The top-hat's strongest pixel can be any one that the disc covers wholly (the noise picks
     it), up to r - 0.7 px from the centre; a window centred nearer needs no second measurement.
     """
     y0, x0 = max(y - 2, 0), max(x - 2, 0)
-    patch = image[y0 : y + 3, x0 : x + 3].astype(np.float32)
-    patch -= patch.min()
-    total = float(patch.sum())
-    if total <= 0:
+    m = cv2.moments(tophat[y0 : y + 3, x0 : x + 3])  # of the top-hat: the background is already 0
+    if m["m00"] <= 0:
         return x, y
-    cx = x0 + float(patch.sum(axis=0) @ np.arange(patch.shape[1], dtype=np.float32)) / total
-    cy = y0 + float(patch.sum(axis=1) @ np.arange(patch.shape[0], dtype=np.float32)) / total
-    return round(cx), round(cy)
+    return round(x0 + m["m10"] / m["m00"]), round(y0 + m["m01"] / m["m00"])
 
 
 def measure_blob(image: np.ndarray, x: int, y: int, shape: MarkerShape, min_contrast: float,
@@ -206,38 +203,35 @@ def _measure_at(image, x, y, shape, min_contrast, min_snr):
     rows, cols = image.shape
     if not (h <= x < cols - h and h <= y < rows - h):
         return None  # the window, hence the disc, reaches the edge
-    ring_mask, offsets, fit, sum_x2, ring_xy, _, moment_noise = _window_geometry(h)
+    ring_mask, offsets, fit, sum_x2, ring_xy, _, moment_noise, grid_u, grid_v = _window_geometry(h)
     window = image[y - h : y + h + 1, x - h : x + h + 1].astype(np.float32)
     ring = window[ring_mask]
     background = _median(ring)
     contrast = float(window[h, h]) - background
-    deviation = ring - float(ring.mean())
-    if contrast < min_contrast or contrast < min_snr * math.sqrt(float(deviation @ deviation) / ring.size):
+    if contrast < min_contrast or contrast < min_snr * float(cv2.meanStdDev(ring)[1][0, 0]):
         return None
     signal = window - background
     blob = signal > 0.5 * contrast
     disc_area = math.pi * shape.radius_px**2
-    if blob.sum() < max(2, int(0.3 * disc_area)):
+    if np.count_nonzero(blob) < max(2, int(0.3 * disc_area)):
         return None  # a lone bright pixel, not a disc
-    if blob[0].any() or blob[-1].any() or blob[:, 0].any() or blob[:, -1].any():
+    if np.count_nonzero(blob[ring_mask]):
         return None  # larger than the marker: the centroid would be truncated
     signal, scatter = _without_gradient(signal, ring, fit, ring_xy, sum_x2, offsets)
-    col_sums, row_sums = signal.sum(axis=0), signal.sum(axis=1)
-    total = float(col_sums.sum())
+    m = cv2.moments(signal)  # about the window's first pixel; mu: central
+    total = m["m00"]
     if total <= 0:
         return None
-    du = float(col_sums @ offsets) / total
-    dv = float(row_sums @ offsets) / total
+    du, dv = m["m10"] / total - h, m["m01"] / total - h
     disc_moment = shape.radius_px**2 / 4.0 + 1.0 / 12.0  # a uniform disc's, plus a pixel's own
-    spread_u = (float(col_sums @ offsets**2) / total - du**2) / disc_moment
-    spread_v = (float(row_sums @ offsets**2) / total - dv**2) / disc_moment
+    spread_u, spread_v = m["mu20"] / total / disc_moment, m["mu02"] / total / disc_moment
     area_ratio = total / contrast / disc_area
     # the flux's noise: the scatter times the window's side, over the peak and the disc's area; the peak's own
     slack = min(NOISE_SIGMAS * scatter * ((2 * h + 1) / total + 1.0 / contrast), MAX_SLACK)
     lo, hi = AREA_RATIO_LIMITS[0] - slack, AREA_RATIO_LIMITS[1] + slack
     if not lo <= area_ratio <= hi:
         return None  # partly covered (its centroid is off), or more light than one disc
-    if _surround_shift(signal, offsets, du, dv, shape.radius_px + 0.75, total, scatter):
+    if _surround_shift(signal, grid_u - du, grid_v - dv, shape.radius_px + 0.75, total, scatter):
         return None  # something beside the disc in the window (a glint, a cable's shade) would move its centroid
     # a second moment's noise: the background's scatter times sqrt(sum x^4) over the flux
     slack = min(NOISE_SIGMAS * scatter * moment_noise / total / disc_moment, MAX_SLACK)
@@ -248,16 +242,18 @@ def _measure_at(image, x, y, shape, min_contrast, min_snr):
                 spread_v=spread_v)
 
 
-def _surround_shift(signal, offsets, du, dv, radius, total, scatter) -> bool:
-    """Whether the window's light beyond ``radius`` of the centre moves the centroid by more than it may."""
-    xu, xv = offsets - du, offsets - dv
-    outside = (xu[None, :] ** 2 + xv[:, None] ** 2) > radius**2
-    beyond = np.where(outside, signal, 0.0)
-    shift_u = float(beyond.sum(axis=0) @ xu) / total
-    shift_v = float(beyond.sum(axis=1) @ xv) / total
+def _surround_shift(signal, xu, xv, radius, total, scatter) -> bool:
+    """Whether the window's light beyond ``radius`` of the centre moves the centroid by more than it may.
+
+    ``xu``, ``xv``: each pixel's offset from the centre (window-sized grids).
+    """
+    outside = (xu * xu + xv * xv) > radius**2
+    beyond = np.where(outside, signal, np.float32(0.0))
+    shift_u = float(np.vdot(beyond, xu)) / total
+    shift_v = float(np.vdot(beyond, xv)) / total
     # each shift's noise: the scatter times sqrt(sum of x^2 over the pixels beyond), over the flux
-    noise_u = scatter * math.sqrt(float(outside.sum(axis=0) @ xu**2)) / total
-    noise_v = scatter * math.sqrt(float(outside.sum(axis=1) @ xv**2)) / total
+    noise_u = scatter * math.sqrt(float(np.vdot(outside, xu * xu))) / total
+    noise_v = scatter * math.sqrt(float(np.vdot(outside, xv * xv))) / total
     return (abs(shift_u) > max(SURROUND_SHIFT_PX, 5.0 * noise_u)
             or abs(shift_v) > max(SURROUND_SHIFT_PX, 5.0 * noise_v))
 

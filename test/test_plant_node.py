@@ -344,3 +344,25 @@ def test_given_an_added_latency_fault_in_lockstep_then_each_frame_is_delivered_t
     # never before t_c + 60 ms; the step whose sample was answered last before the frame arrived is its own, or a
     # later one (a sample on another topic may overtake the frame): a few steps of slack above, none below
     assert all(0.060 - 1e-9 <= d < 0.060 + 4 * 0.005 for d in delays), delays
+
+
+def test_given_camera_clutter_then_the_frames_show_it_and_the_marker_is_still_tracked(rig):
+    """camera_clutter 'all': a dark cable (pixels at the cable's grey level, 6, below the background's 20 and its
+    noise), saturated glints, a lamp; the marker is still found at the true tip deflection (here at rest, w = 0,
+    where this seed's clutter is clear of it)."""
+    lockstep_plant(rig, namespace="cluttered", camera_clutter="all", seed=4)
+    frames = rig.listen(Image, "/cluttered/camera/image_raw", DEEP_SENSOR)
+    assert rig.spin_until(lambda: frames, 30.0)
+    image = np.frombuffer(frames[0][1].data, dtype=np.uint8).reshape(480, 640)
+    assert np.count_nonzero(image == 6) >= 5 * 480  # a cable 5 px wide, top to bottom
+    assert np.count_nonzero(image == 255) > 50  # glints and the lamp
+    camera = vision.CameraModel(640, 480, RIG.camera.focal_length_px, RIG.beam.length_m, RIG.camera.marker_radius_m)
+    seen = vision.track_marker(image.copy(), camera)
+    assert seen is not None and seen.deflection_m == pytest.approx(0.0, abs=2e-4)
+
+
+def test_given_an_unknown_camera_clutter_then_the_plant_refuses_to_start_naming_the_kinds(rig):
+    from flexarm_ros.nodes.common import ConfigError
+
+    with pytest.raises(ConfigError, match=r"camera_clutter must be one of none, glints, lamp, cable, all; got 'fog'"):
+        lockstep_plant(rig, namespace="foggy", camera_clutter="fog")

@@ -155,3 +155,18 @@ def test_given_a_marker_distance_override_then_point_x_is_it_and_the_deflection_
     assert tip.point.x == 1.5
     assert tip.point.y == pytest.approx(10 * 1.5 / f, abs=2e-5)  # 25 mm, not 10 L / f = 18.3 mm (the default's)
     assert seconds(tip) == pytest.approx(bench.stamp_ns * 1e-9)
+
+
+def test_given_a_commissioned_search_region_then_the_tracker_ignores_a_marker_like_blob_outside_it(rig):
+    """A glint of the marker's size on its row, 200 px off: alone in view the frames are ambiguous (no detection);
+    with the commissioned region search_roi_* excluding it, the marker's deflection is published."""
+    camera = vision.CameraModel.from_config(RIG.camera, L)
+    w = 0.05
+    twin = vision.render_marker(camera, camera.pixel_to_deflection(150.3), 0.0, None)  # a second marker's image
+    frame = np.maximum(vision.render_marker(camera, w, 0.0, None), twin)
+    assert vision.track_marker(frame, camera) is None  # ambiguous in the whole image
+    commissioned = TrackerBench(rig, search_roi_row_offset_px=200, search_roi_col_offset_px=250,
+                                search_roi_height_px=80, search_roi_width_px=390)
+    assert commissioned.send(frame) == "detected"
+    tip = commissioned.tip_of(commissioned.stamp_ns)
+    assert tip is not None and tip.point.y == pytest.approx(w, abs=0.2 * camera.metres_per_px)

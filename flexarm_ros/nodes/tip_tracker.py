@@ -6,7 +6,9 @@ encoding, a truncated buffer or an image of another size gives no output, a
 diagnostic and a throttled log line naming the problem; so does no detection.
 Never a made-up value. Every frame is answered on ``tip_tracker/frame_done`` (stamp =
 the frame's, frame_id = ``detected`` or why not), after its deflection when there is
-one: the lockstep plant waits for it before advancing simulated time.
+one: the lockstep plant waits for it before advancing simulated time. A commissioned
+region (``search_roi_*``) and the marker's row band (``row_band_px``) bound where the
+marker is looked for (vision.track_marker).
 """
 
 from __future__ import annotations
@@ -39,6 +41,14 @@ class TipTracker(Node):
                                   range=(0.0, 100.0))
         self._distance_m = distance or vision.marker_distance_m(config)
         self._camera = vision.CameraModel.from_config(config.camera, self._distance_m)
+        self._search = {"search_roi": _search_roi(*(common.declare(
+            self, f"search_roi_{name}", 0, f"commissioned region the marker can be in: {text}, px (height or width "
+            "0 = the whole image)", read_only=True, range=(0, 100000))
+            for name, text in (("row_offset_px", "first row"), ("col_offset_px", "first column"),
+                               ("height_px", "rows"), ("width_px", "columns")))),
+            "row_band_px": common.declare(self, "row_band_px", vision.DEFAULT_ROW_BAND_PX, "largest distance of the "
+                                          "marker's row from cy, px (blobs off this band are not the marker)",
+                                          read_only=True, range=(0.5, 10000.0))}
         self._info_key = None
         self._previous_u = None
         self._counts = {"frames": 0, "published": 0, "no_detection": 0, "bad_images": 0}
@@ -84,7 +94,7 @@ class TipTracker(Node):
         self._counts["frames"] += 1
         try:
             image = vision.image_from_buffer(msg.encoding, msg.height, msg.width, msg.step, msg.data)
-            found = vision.track_marker(image, self._camera, self._previous_u)
+            found = vision.track_marker(image, self._camera, self._previous_u, **self._search)
         except vision.ImageError as err:
             self._last_frame_ok = False
             self._fail("bad_images", f"image refused: {err}")
@@ -115,6 +125,13 @@ class TipTracker(Node):
         if not self._last_frame_ok:
             return common.WARN, self._problem or "no image yet", values
         return common.OK, "tracking", values
+
+
+def _search_roi(row_offset_px: int, col_offset_px: int, height_px: int, width_px: int):
+    """The commissioned region as a vision.Roi, or None (the whole image) when its height or width is 0."""
+    if height_px == 0 or width_px == 0:
+        return None
+    return vision.Roi(row_offset_px, col_offset_px, height_px, width_px)
 
 
 main = partial(common.run, TipTracker)  # console script entry point: main(args=None) -> exit code
