@@ -33,28 +33,42 @@ is coarse next to the deflections the controller damps. The marker (4 mm radius,
 about 2.1 px in the image) covers a dozen pixels whose grey levels, through the
 area each pixel sees of the disc, encode where the disc edge falls inside each
 pixel. The background-subtracted, intensity-weighted centroid of a small window
-around the brightest pixel recovers the centre to a few hundredths of a pixel
+around the marker recovers the centre to a few hundredths of a pixel
 (tens of micrometres at the tip) at the rig's noise level; see
 ``bench/bench_tracker.py`` for the measured figures.
+
+Finding the marker
+------------------
+A real camera sees more than the marker (glints, lamps, cables), so the search does not
+trust the brightest pixel: ``marker_search`` proposes candidate blobs (white top-hat
+peaks), measures each in its centroid window and ranks those that pass by how
+marker-like they are; see that module for the rules. The marker moves along the
+image row ``v = cy`` (above), so only the rows within ``row_band_px`` of cy are
+searched; a commissioned region (``search_roi``) narrows the search further, and a
+cropped image (``image_roi``, as a camera ROI delivers it) is measured in full-frame
+pixels.
 
 No detection
 ------------
 :func:`track_marker` returns ``None`` rather than a number whenever it cannot
 stand behind one:
 
-* the brightest candidate does not rise at least ``min_contrast`` grey levels
-  (and ``min_snr`` background noise standard deviations) above the local
-  background: there is no marker in view (covered, unlit, out of the frame);
+* no candidate rises at least ``min_contrast`` grey levels (and ``min_snr``
+  background noise standard deviations) above its local background: there is no
+  marker in view (covered, unlit, out of the frame);
 * the candidate is a lone bright pixel (a hot pixel, a glint) rather than a blob
-  of about the marker's size;
-* the marker touches the image edge, or comes so close to it that the centroid
-  window does not fit: part of the disc would be cut off and the centroid biased
-  towards the inside of the image;
-* the bright blob spills over the centroid window (something larger than the
-  marker), so the centroid would be truncated.
+  of about the marker's size, or larger than the marker (it spills over the
+  centroid window, or carries more light than one disc);
+* the marker touches the edge of the image (or of the searched region), or comes
+  so close to it that the centroid window does not fit: part of the disc would be
+  cut off and the centroid biased towards the inside;
+* part of the disc is covered (too little light for its peak, or too narrow), or
+  something beside it in the window (a glint, a cable's shade) would move its
+  centroid: the centre would be off;
+* two candidates are about equally marker-like: no telling which one is the tip.
 
-This module is pure Python (numpy for the arithmetic, OpenCV for the full-frame
-peak search); it does not import ROS. :func:`image_from_buffer` checks the fields
+This module is pure Python (numpy for the arithmetic, OpenCV for the morphology and
+moments); it does not import ROS. :func:`image_from_buffer` checks the fields
 of a ``sensor_msgs/Image``-like message so that a node can hand its buffer over.
 """
 
