@@ -308,6 +308,33 @@ def test_given_a_marker_like_blob_off_the_row_band_then_it_is_not_the_marker_wit
                   CAMERA.marker_radius_px, 210)
     assert track_marker(alone, CAMERA) is None
     assert track_marker(alone, CAMERA, row_band_px=30.0) is not None  # a wider band (commissioned) takes it
+    for rows_off in (9.0, 10.0, -9.5):  # just outside the band, where the searched rows still reach
+        near = _disc(render_marker(CAMERA, 10.0, NOISE, np.random.default_rng(21)), 300.2, CAMERA.cy_px + rows_off,
+                     CAMERA.marker_radius_px, 210)
+        assert track_marker(near, CAMERA) is None, f"a blob {rows_off} rows off the marker's row"
+
+
+def test_given_a_bright_bar_of_the_marker_s_area_on_its_row_then_it_is_not_the_marker():
+    """5 x 3 px at the marker's grey level: as much light as the disc, but not round (second moments 1.6 and 0.5 of
+    the disc's)."""
+    frame = render_marker(CAMERA, 10.0, NOISE, np.random.default_rng(22))
+    frame[239:242, 200:205] = 230
+    assert track_marker(frame, CAMERA) is None
+
+
+@pytest.mark.parametrize("offset_px", [3.0, 3.5, -3.6])
+@pytest.mark.parametrize("level", [90, 110, 130])
+def test_given_a_glint_just_beside_the_marker_then_it_is_found_unmoved_or_none(offset_px, level):
+    """Two pixels of `level` grey levels 3-3.6 px beside the centre, beyond the disc's reach (r + 0.7 px) but inside
+    its window: left in, they would move the centroid by level * offset * 2 / flux, 0.15-0.3 px here."""
+    w = 0.05
+    u = CAMERA.deflection_to_pixel(w)
+    rng = np.random.default_rng(23)
+    for _ in range(3):
+        frame = render_marker(CAMERA, w, NOISE, rng).astype(float)
+        frame[239:241, int(round(u + offset_px))] += level
+        m = track_marker(np.clip(frame, 0, 255).astype(np.uint8), CAMERA)
+        assert m is None or abs(m.u_px - u) < 0.1
 
 
 @pytest.mark.parametrize("slope_grey_per_px", [(0.3, 0.0), (1.0, 0.0), (-1.0, 0.6), (0.0, 1.5)])
