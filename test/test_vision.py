@@ -252,14 +252,15 @@ CLEAR_TOLERANCE_PX = 0.2  # and within this where no clutter touches its centroi
 
 def _disc(frame, u, v, radius, level):
     """A bright disc of ``level`` grey levels added (anti-aliased by its area, 8x8 sub-samples) to ``frame``."""
-    yy, xx = np.mgrid[0 : frame.shape[0], 0 : frame.shape[1]]
+    y0, x0 = max(int(v - radius) - 2, 0), max(int(u - radius) - 2, 0)
+    box = frame[y0 : int(v + radius) + 3, x0 : int(u + radius) + 3]
+    yy, xx = np.mgrid[y0 : y0 + box.shape[0], x0 : x0 + box.shape[1]]
     sub = (np.arange(8) + 0.5) / 8 - 0.5
-    cover = np.zeros(frame.shape)
+    cover = np.zeros(box.shape)
     for dy in sub:
         for dx in sub:
             cover += np.hypot(xx + dx - u, yy + dy - v) <= radius
-    lit = frame + level * cover / 64.0
-    frame[...] = np.clip(np.rint(lit), 0, 255)
+    box[...] = np.clip(np.rint(box + level * cover / 64.0), 0, 255)
     return frame
 
 
