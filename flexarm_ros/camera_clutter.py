@@ -25,6 +25,8 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from .vision import _disc_coverage
+
 __all__ = ["CLUTTER_KINDS", "ClutterScene", "apply_clutter", "clutter_scene"]
 
 CLUTTER_KINDS = ("none", "glints", "lamp", "cable", "all")
@@ -58,15 +60,12 @@ class ClutterScene:
 
 
 def _disc(light: np.ndarray, u: float, v: float, radius: float, level: float) -> None:
-    """Add a disc of ``level`` (anti-aliased edge one pixel wide) to ``light`` in place."""
+    """Add a disc of ``level`` grey levels, anti-aliased by its area as the marker is, to ``light`` in place."""
     h, w = light.shape
-    x0, x1 = max(int(u - radius) - 2, 0), min(int(u + radius) + 3, w)
-    y0, y1 = max(int(v - radius) - 2, 0), min(int(v + radius) + 3, h)
-    if x0 >= x1 or y0 >= y1:
-        return
-    yy, xx = np.mgrid[y0:y1, x0:x1]
-    cover = np.clip(radius + 0.5 - np.hypot(xx - u, yy - v), 0.0, 1.0)
-    light[y0:y1, x0:x1] += level * cover
+    x0, x1 = max(math.floor(u - radius) - 1, 0), min(math.ceil(u + radius) + 2, w)
+    y0, y1 = max(math.floor(v - radius) - 1, 0), min(math.ceil(v + radius) + 2, h)
+    if x0 < x1 and y0 < y1:
+        light[y0:y1, x0:x1] += level * _disc_coverage(x0, x1, y0, y1, u, v, radius)
 
 
 def _glints(light: np.ndarray, rng: np.random.Generator, row: float, radius_px: float) -> None:
