@@ -41,14 +41,14 @@ class TipTracker(Node):
                                   range=(0.0, 100.0))
         self._distance_m = distance or vision.marker_distance_m(config)
         self._camera = vision.CameraModel.from_config(config.camera, self._distance_m)
-        self._search = {"search_roi": _search_roi(*(common.declare(
-            self, f"search_roi_{name}", 0, f"commissioned region the marker can be in: {text}, px (height or width "
-            "0 = the whole image)", read_only=True, range=(0, 100000))
-            for name, text in (("row_offset_px", "first row"), ("col_offset_px", "first column"),
-                               ("height_px", "rows"), ("width_px", "columns")))),
-            "row_band_px": common.declare(self, "row_band_px", vision.DEFAULT_ROW_BAND_PX, "largest distance of the "
-                                          "marker's row from cy, px (blobs off this band are not the marker)",
-                                          read_only=True, range=(0.5, 10000.0))}
+        roi = [common.declare(self, f"search_roi_{name}", 0, f"commissioned region the marker can be in: {text}, "
+                              "full-frame px (height or width 0 = the whole image)", read_only=True, range=(0, 100000))
+               for name, text in (("row_offset_px", "first row"), ("col_offset_px", "first column"),
+                                  ("height_px", "rows"), ("width_px", "columns"))]
+        row_band = common.declare(self, "row_band_px", vision.DEFAULT_ROW_BAND_PX, "largest distance of the marker's "
+                                  "row from cy, px (blobs off this band are not the marker)", read_only=True,
+                                  range=(0.5, 10000.0))
+        self._search = {"search_roi": _search_roi(*roi), "row_band_px": row_band}
         self._info_key = None
         self._previous_u = None
         self._counts = {"frames": 0, "published": 0, "no_detection": 0, "bad_images": 0}
