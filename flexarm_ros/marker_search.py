@@ -17,8 +17,14 @@ glow, cables in front of the beam. The search is the usual one of blob trackers:
    units of the disc's area pi r^2; partly covered, or larger than the marker), or
    is too narrow or too wide for a disc of the marker's radius (``spread_u``,
    ``spread_v``: second moments over a uniform disc's r^2/4 + 1/12; a streak, two
-   blobs in one window). A background gradient across the window (fitted to the
-   window's border ring) is removed when it is significant.
+   blobs in one window, motion blur beyond 2-3 px), or when the window's light (or
+   shade) beyond the disc's reach would move the centre by more than
+   ``SURROUND_SHIFT_PX`` (a glint or a cable beside it). The flux and spread limits
+   widen with the window's noise (``NOISE_SIGMAS``, at most ``MAX_SLACK``), taken
+   robustly so that clutter cannot loosen them. A background gradient across the
+   window (fitted to the window's border ring) is removed when it is significant and
+   the ring lies on a plane. The lone-pixel and spill-over rules are cheap early
+   exits: the flux and spread limits reject those blobs too.
 3. **Decision** (:func:`choose`): the survivors inside the expected row band (the
    marker moves along the image rows, ``v = cy``) are ranked by a cost, 0 for a
    perfect disc on the expected row, 1 at any one rejection limit. The cheapest wins
@@ -40,9 +46,9 @@ import cv2
 import numpy as np
 
 __all__ = ["AMBIGUITY_MARGIN", "MAX_CANDIDATES", "Blob", "MarkerShape", "Roi", "choose", "find_marker",
-           "measure_blob", "seeds"]
+           "marker_cost", "measure_blob", "seeds"]
 
-MAX_CANDIDATES = 16  # seeds measured per search (each ~30 us)
+MAX_CANDIDATES = 16  # seeds measured per search (each ~35 us); more clutter than that gives None
 AMBIGUITY_MARGIN = 0.5  # cost the runner-up must exceed the best by
 AREA_RATIO_LIMITS = (0.88, 1.3)  # flux / peak over pi r^2: partly covered below, larger than the marker above
 SPREAD_LIMITS = (0.7, 1.45)  # second moment over a disc's, each axis (motion blur widens u: upper limit)
