@@ -48,7 +48,7 @@ import numpy as np
 __all__ = ["AMBIGUITY_MARGIN", "MAX_CANDIDATES", "Blob", "MarkerShape", "Roi", "choose", "find_marker",
            "marker_cost", "measure_blob", "seeds"]
 
-MAX_CANDIDATES = 16  # seeds measured per search (each ~35 us); more clutter than that gives None
+MAX_CANDIDATES = 16  # seeds measured per search (each ~35 us); a marker not among them is not found
 AMBIGUITY_MARGIN = 0.5  # cost the runner-up must exceed the best by
 AREA_RATIO_LIMITS = (0.88, 1.3)  # flux / peak over pi r^2: partly covered below, larger than the marker above
 SPREAD_LIMITS = (0.7, 1.45)  # second moment over a disc's, each axis (motion blur widens u: upper limit)
