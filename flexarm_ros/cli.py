@@ -15,6 +15,7 @@ import numpy as np
 
 from . import arm_model, codesign, design, design_record, excitation
 from .discretization import ModelError
+from .camera_clutter import CLUTTER_KINDS
 from .parameters import ConfigError, resolve_config
 from .rig.errors import RigError
 
@@ -161,6 +162,7 @@ def cmd_rig(args) -> int:
                   design_file=args.design_file, clock=args.clock, bag=not args.no_bag, bag_images=args.bag_images,
                   plant_config=args.plant_config, container=args.container)
     if args.excitation is None:
+        common["camera_clutter"] = args.camera_clutter
         for option in ("amplitude_v", "band_hz", "guard_rad", "seed"):
             if getattr(args, option) is not None:
                 raise UsageError(f"--{option.replace('_', '-')} is an option of --excitation")
@@ -171,6 +173,8 @@ def cmd_rig(args) -> int:
 
         if args.step is not None:
             raise UsageError("--step and --excitation exclude each other (an excitation run has no hub step)")
+        if args.camera_clutter != "none":
+            raise UsageError("--camera-clutter is an option of hub steps, not of --excitation")
         summary = run_excitation(
             args.config, signal=args.excitation,
             amplitude_v=excitation.DEFAULT_AMPLITUDE_V if args.amplitude_v is None else args.amplitude_v,
@@ -263,6 +267,8 @@ def parser() -> argparse.ArgumentParser:
                    "the designer and the controller assume): a mismatch run")
     g.add_argument("--container", action=argparse.BooleanOptionalAction, default=None,
                    help="plant, tracker and controller in one process (default: with --clock sim), or a process each")
+    g.add_argument("--camera-clutter", choices=CLUTTER_KINDS, default="none", dest="camera_clutter",
+                   help="what else the emulated camera sees besides the marker (glints, a lamp, a cable)")
     g.add_argument("--no-bag", action="store_true", dest="no_bag", help="do not record OUT/bag (rosbag2, MCAP)")
     g.add_argument("--bag-images", action="store_true", dest="bag_images", help="record the camera's images too")
     clock_option(g)

@@ -132,7 +132,8 @@ class ControllerNode:
 
 def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad: float, duration_s: float,
                       rate_hz: float, seed: int = 0, limits: SafetyLimits | None = None,
-                      max_voltage_v: float | None = None, shaper: Shaper = Shaper()) -> LoopRecord:
+                      max_voltage_v: float | None = None, shaper: Shaper = Shaper(),
+                      camera_clutter: str = "none") -> LoopRecord:
     """The lockstep loop from rest at 0 rad, the setpoint in force from t = 0.
 
     Parameters
@@ -151,6 +152,8 @@ def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad:
         Saturation (default: the motor's).
     shaper : Shaper, optional
         The controller's reference shaper (default: none).
+    camera_clutter : str, optional
+        What else the camera sees, as the plant's parameter of that name (its scene drawn from ``seed``).
 
     Returns
     -------
@@ -160,13 +163,13 @@ def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad:
     vmax = config.motor.max_voltage_v if max_voltage_v is None else max_voltage_v
     law = ControlLaw(compensator, shaper, vmax)
     law.setpoint_rad = setpoint_rad
-    return _record(model, config, ControllerNode(law, limits, vmax), duration_s, rate_hz, seed)
+    return _record(model, config, ControllerNode(law, limits, vmax), duration_s, rate_hz, seed, camera_clutter)
 
 
 def _record(model: ArmModel, config: ArmConfig, side: ControllerNode, duration_s: float, rate_hz: float,
-            seed: int) -> LoopRecord:
+            seed: int, camera_clutter: str = "none") -> LoopRecord:
     """``run_loop`` from rest at 0 rad for ``duration_s`` (one more step: the end included), as a LoopRecord."""
-    arm = EmulatedArm(model, config, np.random.default_rng(seed))
+    arm = EmulatedArm(model, config, np.random.default_rng(seed), camera_clutter=camera_clutter, clutter_seed=seed)
     rows = run_loop(arm, config, rate_hz, int(round(duration_s * rate_hz)) + 1, side)
     rows[:, 0] *= 1e-9
     return LoopRecord(*(rows[:, i].copy() for i in range(6)))

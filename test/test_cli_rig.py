@@ -67,7 +67,7 @@ def test_given_no_rig_options_when_parsed_then_rig_run_gets_the_documented_defau
     assert spy.calls == [(("rig",), {"step_rad": 0.5, "duration_s": 12.0, "out_dir": "results/rig",
                                      "install_dir": None, "control_rate_hz": 200.0, "design_file": None,
                                      "clock": "sim", "bag": True, "bag_images": False, "plant_config": None,
-                                     "container": None})]
+                                     "container": None, "camera_clutter": "none"})]
 
 
 def test_given_every_rig_option_when_parsed_then_each_reaches_rig_run_and_json_prints_the_summary(monkeypatch):
@@ -75,12 +75,13 @@ def test_given_every_rig_option_when_parsed_then_each_reaches_rig_run_and_json_p
     monkeypatch.setattr(rig, "run", spy)
     code, out, err = run_cli("rig", "--config", "paper", "--step", "0.25", "--duration", "3", "--rate", "150",
                              "--out", "o", "--design-file", "d.json", "--install-dir", "inst", "--clock", "wall",
-                             "--json", "--no-bag", "--bag-images", "--plant-config", "heavy.yaml", "--no-container")
+                             "--json", "--no-bag", "--bag-images", "--plant-config", "heavy.yaml", "--no-container",
+                             "--camera-clutter", "glints")
     assert code == 0, err
     assert spy.calls == [(("paper",), {"step_rad": 0.25, "duration_s": 3.0, "out_dir": "o", "install_dir": "inst",
                                        "control_rate_hz": 150.0, "design_file": "d.json", "clock": "wall",
                                        "bag": False, "bag_images": True, "plant_config": "heavy.yaml",
-                                       "container": False})]
+                                       "container": False, "camera_clutter": "glints"})]
     assert json.loads(out) == FAKE_SUMMARY
 
 

@@ -246,6 +246,29 @@ def test_given_a_compensator_and_a_shaper_then_the_lockstep_rig_runs_them_as_the
 
 
 @pytest.mark.e2e
+def test_given_a_cluttered_camera_then_the_lockstep_rig_runs_as_the_one_process_loop_with_that_camera(
+        design, tmp_path):
+    """Glints, a lamp and a cable in view (--camera-clutter all): the tracker on the rig sees the frames the
+    replica's does, so the run agrees sample by sample with the one-process loop whose camera has that clutter,
+    and not with the clean-camera loop (the clutter changes what the tracker reports)."""
+    from flexarm_ros import emulated_loop
+
+    path, record = design
+    summary = rig.run(CONFIG, step_rad=STEP_RAD, duration_s=4.0, out_dir=tmp_path / "run", install_dir=INSTALL_DIR,
+                      control_rate_hz=RATE_HZ, design_file=path, clock="sim", camera_clutter="all", bag=False)
+    assert summary["camera_clutter"] == "all"
+    samples = summary["samples_agreement"]
+    assert samples["steps_missing"] == 0 and all(r["max_abs_difference"] <= 1e-12 for r in samples["samples"].values())
+    config = preset(CONFIG)
+    model = arm_model.build(config, n=config.design.n_segments, widths=record["widths"])
+    clean = emulated_loop.simulate_lockstep(model, config, record["gain_si"], STEP_RAD, 4.0, RATE_HZ)
+    with np.load(summary["files"]["npz"]) as f:
+        voltage = f["ground_truth"][:, 6]
+    n = min(len(voltage), len(clean.voltage))
+    assert np.max(np.abs(voltage[:n] - clean.voltage[:n])) > 0.0
+
+
+@pytest.mark.e2e
 def test_given_a_heavier_payload_than_designed_for_then_the_rig_is_compared_with_the_loop_on_the_emulated_arm(
         design, tmp_path):
     """A mismatch run: the designer and the controller assume the rig's 0.2 kg tip, the plant emulates 0.3 kg

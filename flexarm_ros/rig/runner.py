@@ -12,6 +12,7 @@ import os
 import shutil
 import signal
 import time
+from functools import partial
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -84,10 +85,15 @@ class RigSettings:
     bag: bool = True  # record the rig's topics into OUT/bag (rosbag2, MCAP) with the bag_recorder node
     bag_images: bool = False  # ... the camera's images too
     container: bool = False  # plant, tracker and controller in one process (nodes/container.py), not three
+    camera_clutter: str = "none"  # what else the emulated camera sees (the plant's camera_clutter)
 
     def __post_init__(self):
         if self.clock not in CLOCKS:
             raise RigError(f"clock must be one of {CLOCKS}, got {self.clock!r}")
+        from ..camera_clutter import CLUTTER_KINDS
+
+        if self.camera_clutter not in CLUTTER_KINDS:
+            raise RigError(f"camera_clutter must be one of {', '.join(CLUTTER_KINDS)}, got {self.camera_clutter!r}")
 
 
 def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
@@ -118,6 +124,8 @@ def node_parameters(settings: RigSettings, out_dir=".") -> dict[str, dict]:
         params["plant"].update(lockstep=True, paused=True)
         for name in ("designer", "tip_tracker", "controller", "bag_recorder"):
             params[name]["use_sim_time"] = True
+    if settings.camera_clutter != "none":
+        params["plant"]["camera_clutter"] = settings.camera_clutter
     for name, extra in settings.node_params.items():
         params.setdefault(name, {}).update(extra)
     return params
@@ -353,7 +361,8 @@ def design_from(config_name: str, out_path: Path):
 
 def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_dir="results/rig", install_dir=None,
         control_rate_hz: float = 200.0, design_file=None, clock: str = "sim", bag: bool = True,
-        bag_images: bool = False, plant_config=None, container: bool | None = None) -> dict:
+        bag_images: bool = False, plant_config=None, container: bool | None = None,
+        camera_clutter: str = "none") -> dict:
     """Design (unless ``design_file``), run the emulated rig, apply the step, compare with offline; summary.json.
 
     ``bag``: record the rig's topics into ``out_dir/bag`` (rosbag2, MCAP; ``bag_images``: the camera's too).
@@ -361,7 +370,8 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
     controller assume (a mismatch run); the offline loop compared with is then the one on the emulated arm.
     ``container``: plant, tracker and controller in one process (nodes/container.py), by default in lockstep:
     the same recording, two to three times sooner (docs/benchmarks.md, Lockstep); on the wall clock each node
-    is a process of its own by default, as on a rig whose drivers run apart.
+    is a process of its own by default, as on a rig whose drivers run apart. ``camera_clutter``: what else the
+    emulated camera sees (glints, a lamp, a cable: ``camera_clutter.CLUTTER_KINDS``), the replica's camera alike.
 
     ``clock``: "sim" (lockstep: deterministic, compared sample by sample with the one-process replica of the
     same loop) or "wall" (real time, as on hardware: compared with the ideal sampled loop within a bound for
@@ -381,7 +391,8 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
     design = design_record.load(design_file)
     settings = RigSettings(config=str(config_path), design_file=str(design_file), control_rate_hz=control_rate_hz,
                            install_dir=install_dir, clock=clock, bag=bag, bag_images=bag_images,
-                           plant_config=None if plant_config is None else str(plant_config), container=container)
+                           plant_config=None if plant_config is None else str(plant_config), container=container,
+                           camera_clutter=camera_clutter)
     with Rig(settings, out_dir) as rig:
         if bag:
             rig.recorder.wait_for(lambda r: r.wired(BAG_WIRING), 60.0, "the bag recorder on the rig's topics",
@@ -403,7 +414,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         domain = rig.domain_id
         lockstep_wall_s = rig.lockstep_wall_s
     emulated_arm = resolve_config(str(plant_config or config_path))  # the offline loop runs on the emulated arm
-    compared = (_compare_lockstep if clock == "sim" else _compare_wall)(
+    compared = (partial(_compare_lockstep, camera_clutter=camera_clutter) if clock == "sim" else _compare_wall)(
         emulated_arm, design, data, t0, step_rad, duration_s, control_rate_hz, status)
     traj, offline_traj, rows = compared["traj"], compared["offline_traj"], compared["rows"]
     files = save_recording(out_dir, data, traj, t0)
@@ -424,6 +435,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         "plant_config": str(plant_config or config_path),
         "clock": clock,
         "container": container,
+        "camera_clutter": camera_clutter,
         "step_rad": step_rad,
         "duration_s": duration_s,
         "control_rate_hz_nominal": control_rate_hz,
@@ -481,14 +493,16 @@ def _model_of(config, design):
     return arm_model.build(config, n=d.n_segments, discretization=d.discretization, widths=design["widths"])
 
 
-def _compare_lockstep(config, design, data, t0, step_rad, duration_s, rate_hz, status) -> dict:
+def _compare_lockstep(config, design, data, t0, step_rad, duration_s, rate_hz, status, camera_clutter="none"
+                      ) -> dict:
     """Lockstep: against the one-process replica of the same loop, sample by sample and per metric."""
     from .. import emulated_loop, simulation
 
     traj = lockstep_trajectory(data)
     compensator, _, shaper = design_record.law_of(design)
     replica = emulated_loop.simulate_lockstep(_model_of(config, design), config, compensator, step_rad,
-                                              duration_s, rate_hz, **({"shaper": shaper} if shaper else {}))
+                                              duration_s, rate_hz, **({"shaper": shaper} if shaper else {}),
+                                              camera_clutter=camera_clutter)
     samples = lockstep_agreement(traj, replica)
     emu = simulation.step_metrics(trajectory_of(traj), step_rad).as_dict()
     off = simulation.step_metrics(replica, step_rad).as_dict()
