@@ -138,6 +138,26 @@ def cmd_record(args) -> int:
                               "-p", f"images:={'true' if args.images else 'false'}"])
 
 
+def cmd_identify(args) -> int:
+    from pathlib import Path
+
+    from . import identification, identification_report, recording
+
+    if Path(args.out).suffix not in (".yaml", ".yml"):
+        raise UsageError(f"--out must name a .yaml file (the identified config), got {args.out!r}")
+    base = resolve_config(args.config)
+    rec = recording.read_recording(args.bag)
+    result = identification.identify(base, rec)
+    report = identification_report.summary(result, rec, args.bag)
+    config_file, figure = identification_report.write_outputs(args.out, result, rec, args.bag, args.config)
+    report.update(config_file=str(config_file), figure=str(figure))
+    if args.json:
+        print(json.dumps(design_record.plain(report, nonfinite_as_null=True)))
+    else:
+        print("\n".join(identification_report.text_lines(report) + [f"wrote {config_file} and {figure}"]))
+    return 0
+
+
 def cmd_reproduce(args) -> int:
     from . import reproduction
 
@@ -210,6 +230,16 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--out", required=True, help="the bag directory to create")
     b.add_argument("--images", action="store_true", help="also the camera's images (about 300 kB a frame)")
     b.set_defaults(run=cmd_record)
+
+    i = sub.add_parser("identify", help="fit the arm's identifiable parameters to an excitation recording")
+    i.add_argument("bag", help="the recording: a rosbag2 directory with hub/joint_states, motor/voltage and "
+                               "(for the beam) tip/deflection")
+    i.add_argument("--config", default="rig", help="the base config the fit starts from (file or preset name)")
+    i.add_argument("--out", required=True, help="the identified config to write (.yaml, a complete arm config); "
+                                                "the fit's figure goes beside it as <stem>_fit.png")
+    i.add_argument("--json", action="store_true", help="print the identified values and intervals as one JSON "
+                                                       "object")
+    i.set_defaults(run=cmd_identify)
 
     g = sub.add_parser("rig", help="run the emulated rig as separate processes and report a hub step")
     g.add_argument("--config", default="rig")

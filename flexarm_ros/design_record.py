@@ -46,12 +46,16 @@ def plain(value, nonfinite_as_null: bool = False):
 
 def _write_temporary(path: Path, data) -> str:
     """``data`` as JSON in a synced temporary file next to ``path``; its name."""
+    return _write_temporary_text(path, json.dumps(plain(data), indent=2, allow_nan=False) + "\n")
+
+
+def _write_temporary_text(path: Path, text: str) -> str:
+    """``text`` in a synced temporary file next to ``path``; its name."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(plain(data), f, indent=2, allow_nan=False)
-            f.write("\n")
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
     except BaseException:
@@ -75,6 +79,22 @@ def _install(tmp: str, path: Path, previous: Path | None = None) -> Path:
 def write_json_atomic(path: str | Path, data) -> Path:
     path = Path(path)
     return _install(_write_temporary(path, data), path)
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (a synced temporary file in the same directory, then a rename).
+
+    Parameters
+    ----------
+    path : str or Path
+    text : str
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    return _install(_write_temporary_text(path, text), path)
 
 
 def previous_path(path: str | Path) -> Path:

@@ -206,3 +206,52 @@ def rig_step_figure(path: Path, traj: dict, offline, step_rad: float, title: str
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def identification_figure(path: Path, recording, theta_pred: np.ndarray, tip_pred, title: str) -> Path:
+    """An identification's fit: hub angle and tip deflection, measured against predicted, their residuals, voltage.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG to write.
+    recording : recording.Recording
+        The record (``t_s``, ``theta_rad``, ``voltage_v``, ``tip_t_s``/``tip_m`` or None).
+    theta_pred : ndarray
+        The identified model's hub angle at ``recording.t_s`` [rad].
+    tip_pred : ndarray or None
+        Its tip deflection at ``recording.tip_t_s`` [m].
+    title : str
+        Title of the figure.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(5, 1, figsize=(9, 10), sharex=True,
+                             gridspec_kw={"height_ratios": [3, 1.2, 3, 1.2, 1.5]})
+    rows = [("theta [rad]", recording.t_s, recording.theta_rad, theta_pred, 1.0)]
+    if tip_pred is not None:
+        rows.append(("tip w [mm]", recording.tip_t_s, recording.tip_m, tip_pred, 1e3))
+    for k, (label, t, measured, predicted, scale) in enumerate(rows):
+        ax, res = axes[2 * k], axes[2 * k + 1]
+        ax.plot(t, measured * scale, "C0", lw=0.8, label="measured")
+        ax.plot(t, predicted * scale, "k--", lw=0.8, label="identified model")
+        ax.set_ylabel(label)
+        ax.legend(loc="upper right", fontsize=7)
+        res.plot(t, (measured - predicted) * scale, "C3", lw=0.5)
+        res.set_ylabel("residual", fontsize=8)
+        for a in (ax, res):
+            a.grid(alpha=0.3)
+    if tip_pred is None:
+        axes[2].text(0.5, 0.5, "no tip/deflection in the record", ha="center", va="center",
+                     transform=axes[2].transAxes)
+    axes[4].step(recording.t_s, recording.voltage_v, "C1", where="post", lw=0.6)
+    axes[4].set_ylabel("voltage [V]")
+    axes[4].set_xlabel("time [s]")
+    axes[4].grid(alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -104,3 +104,54 @@ def read_counts(path) -> dict[str, int]:
     except ReaderError as err:
         raise BagError(f"{path}: unreadable bag ({err})") from None
     return dict(counts)
+
+
+def _recorded_name(topics, relative: str, path: Path):
+    """The one recorded topic that is ``relative`` (absolute, under any namespace), or None; BagError if several."""
+    names = [name for name in topics if name == "/" + relative or name.endswith("/" + relative)]
+    if len(names) > 1:
+        raise BagError(f"{path}: several topics are {relative!r} ({', '.join(sorted(names))}); which one is meant?")
+    return names[0] if names else None
+
+
+def read_messages(path, topics) -> dict[str, list[tuple[int, object]]]:
+    """The decoded messages of some topics of a bag, read by ``rosbags`` (``AnyReader``, Jazzy's type store).
+
+    Parameters
+    ----------
+    path : str or Path
+        A rosbag2 directory.
+    topics : iterable of str
+        Relative topic names (``hub/joint_states``); a recorded topic matches under any namespace.
+
+    Returns
+    -------
+    dict
+        Relative name -> [(log time ns, message), ...] in log-time order; topics the bag lacks are absent.
+
+    Raises
+    ------
+    BagError
+        For a path that is not a rosbag2 directory, an unreadable or truncated bag, or an ambiguous topic.
+    """
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag2 import ReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    if not (path / "metadata.yaml").is_file():
+        raise BagError(f"{path}: not a rosbag2 directory (no metadata.yaml)")
+    out: dict[str, list[tuple[int, object]]] = {}
+    try:
+        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            wanted = {}
+            for relative in topics:
+                name = _recorded_name(reader.topics, relative, path)
+                if name is not None:
+                    wanted[name] = relative
+            connections = [c for c in reader.connections if c.topic in wanted]
+            for conn, log_ns, raw in reader.messages(connections=connections):
+                out.setdefault(wanted[conn.topic], []).append((log_ns, reader.deserialize(raw, conn.msgtype)))
+    except (AnyReaderError, ReaderError) as err:
+        raise BagError(f"{path}: unreadable bag ({err})") from None
+    return out

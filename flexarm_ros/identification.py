@@ -1,0 +1,334 @@
+"""The arm's parameters from an excitation record: output-error least squares on the project's model (no ROS).
+
+What a record of voltage, hub angle and tip deflection determines (docs/identification.md): the hub equation
+(eq 24 reflected to the hub) sees the motor only through
+
+    torque per volt  g = K_m / (R r)                      [N m / V]
+    hub damping      b = (B_m + K_m K_b / R) / r^2        [N m s / rad]
+    hub inertia      J = J_h + J_m / r^2                  [kg m^2]
+
+and the beam through its modal damping ratio and the tip mass (the beam's own EI, density and length, the tip's
+inertia and offset are taken as known). Those five, in log form (positive, scale-free), are fitted by
+``scipy.optimize.least_squares`` on the output error: the model built by ``arm_model.build`` from the base config
+with the candidate values, simulated with the recorded voltage from rest at the first hub reading, against the
+encoder and camera samples, each channel weighted by its noise. The noise of each channel is estimated from the
+residuals of a first fit, then the fit is repeated with those weights; the intervals are the Gauss-Newton
+covariance s^2 (J^T J)^-1 of that fit (white noise assumed), 95 %, mapped through exp so they stay positive.
+
+Back onto the config (``with_values``): K_m = g R r (R, r kept); K_b = (b r^2 - B_m) R / K_m (B_m kept; all
+the damping not explained by the base's friction is back-emf); J_h = J - J_m / r^2 (the rotor kept); the beam's
+``structural_damping_ratio``; ``tip.mass_kg``. Everything else stays at the base config's value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .parameters import ArmConfig, ConfigError, parse_config
+
+
+class IdentificationError(ValueError):
+    """A record or a base config that the fit cannot use; the message says what is wrong."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    name: str
+    unit: str
+    meaning: str
+
+
+PARAMETERS = (
+    Parameter("torque_per_volt_n_m_per_v", "N m/V", "K_m / (R r)"),
+    Parameter("hub_damping_n_m_s_per_rad", "N m s/rad", "(B_m + K_m K_b / R) / r^2"),
+    Parameter("hub_inertia_kg_m2", "kg m^2", "J_h + J_m / r^2"),
+    Parameter("modal_damping_ratio", "1", "beam.structural_damping_ratio"),
+    Parameter("tip_mass_kg", "kg", "tip.mass_kg"),
+)
+NAMES = tuple(p.name for p in PARAMETERS)
+# config fields that the fit changes, and those the record cannot separate from them (kept at the base's values)
+CHANGED_FIELDS = ("motor.torque_constant_n_m_per_a", "motor.back_emf_v_s_per_rad", "hub.inertia_kg_m2",
+                  "beam.structural_damping_ratio", "tip.mass_kg")
+KEPT_FIELDS = ("motor.resistance_ohm", "motor.gear_ratio", "motor.friction_n_m_s_per_rad",
+               "motor.rotor_inertia_kg_m2", "beam.*", "tip.inertia_kg_m2", "tip.offset_m")
+
+
+def identifiable_values(config: ArmConfig) -> dict[str, float]:
+    """The five identifiable combinations of a config.
+
+    Parameters
+    ----------
+    config : ArmConfig
+
+    Returns
+    -------
+    dict
+        ``NAMES`` -> value (SI).
+    """
+    m, r = config.motor, config.motor.gear_ratio
+    return {
+        "torque_per_volt_n_m_per_v": m.torque_constant_n_m_per_a / (m.resistance_ohm * r),
+        "hub_damping_n_m_s_per_rad": m.viscous_n_m_s_per_rad / r**2,
+        "hub_inertia_kg_m2": config.hub.inertia_kg_m2 + m.rotor_inertia_kg_m2 / r**2,
+        "modal_damping_ratio": config.beam.structural_damping_ratio,
+        "tip_mass_kg": config.tip.mass_kg,
+    }
+
+
+def with_values(config: ArmConfig, values: dict) -> ArmConfig:
+    """The config with some identifiable combinations set, through the raw fields the module docstring names.
+
+    Parameters
+    ----------
+    config : ArmConfig
+        The base; it must state physical constants (no ``dimensionless:`` section).
+    values : dict
+        Some of ``NAMES`` -> value.
+
+    Returns
+    -------
+    ArmConfig
+        Validated; its ``identifiable_values`` are ``values`` (where given).
+
+    Raises
+    ------
+    IdentificationError
+        If a value cannot be represented with the kept fields (damping below the base's friction, inertia below
+        the base's reflected rotor inertia) or the result does not validate.
+    """
+    data = config.model_dump(mode="json")
+    motor, r = data["motor"], config.motor.gear_ratio
+    if "torque_per_volt_n_m_per_v" in values:
+        motor["torque_constant_n_m_per_a"] = values["torque_per_volt_n_m_per_v"] * motor["resistance_ohm"] * r
+    damping = values.get("hub_damping_n_m_s_per_rad", config.motor.viscous_n_m_s_per_rad / r**2)
+    electrical = damping * r**2 - motor["friction_n_m_s_per_rad"]
+    if electrical < 0:
+        raise IdentificationError(f"hub damping {damping:.4g} N m s/rad is below the base config's friction alone "
+                                  f"(B_m / r^2 = {motor['friction_n_m_s_per_rad'] / r**2:.4g})")
+    motor["back_emf_v_s_per_rad"] = electrical * motor["resistance_ohm"] / motor["torque_constant_n_m_per_a"]
+    if "hub_inertia_kg_m2" in values:
+        data["hub"]["inertia_kg_m2"] = values["hub_inertia_kg_m2"] - motor["rotor_inertia_kg_m2"] / r**2
+    if "modal_damping_ratio" in values:
+        data["beam"]["structural_damping_ratio"] = values["modal_damping_ratio"]
+    if "tip_mass_kg" in values:
+        data["tip"]["mass_kg"] = values["tip_mass_kg"]
+    try:
+        return parse_config(data, "identified config")
+    except ConfigError as err:
+        raise IdentificationError(str(err)) from None
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One identifiable parameter: fitted (with its 95 % interval) or kept at the base's value (and why)."""
+
+    name: str
+    value: float
+    base: float
+    low: float
+    high: float
+    fitted: bool
+    reason: str = ""  # why it was not fitted
+
+    def as_dict(self) -> dict:
+        unit = next(p.unit for p in PARAMETERS if p.name == self.name)
+        return {"value": self.value, "low": self.low, "high": self.high, "base": self.base, "unit": unit,
+                "fitted": self.fitted, "reason": self.reason}
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The fit: estimates, the identified config, the noise and residual figures, the prediction."""
+
+    estimates: dict[str, Estimate]
+    config: ArmConfig
+    noise: dict[str, float]  # per channel: residual RMS of the fit (the noise estimate the intervals use)
+    noise_floor: dict[str, float]  # per channel: RMS of the residual's sample-to-sample part / sqrt 2 (white part)
+    predicted_theta_rad: np.ndarray = field(repr=False)
+    predicted_tip_m: np.ndarray | None = field(repr=False)
+    evaluations: int = 0
+    notes: tuple[str, ...] = ()  # what the record could not show
+
+    @property
+    def fit_ratio(self) -> dict[str, float]:
+        """Residual RMS / its white part, per channel: about 1 when what is left is noise, larger for misfit."""
+        return {k: self.noise[k] / self.noise_floor[k] for k in self.noise}
+
+
+Z95 = 1.959964  # two-sided 95 % quantile of the normal distribution
+UNDETERMINED_RATIO = 1.5  # a parameter whose 95 % interval spans more than this factor either way: not determined
+
+
+def _start(base: ArmConfig) -> dict[str, float]:
+    """Starting values: the base's, with a zero damping ratio or tip mass (no log form) replaced by a small one."""
+    start = identifiable_values(base)
+    start["modal_damping_ratio"] = start["modal_damping_ratio"] or 0.01
+    start["tip_mass_kg"] = start["tip_mass_kg"] or 0.1 * base.beam.mass_kg
+    return start
+
+
+def _log_bounds(base: ArmConfig, start: dict, names) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds on log(value / start): a factor of 20 either way, within what ``with_values`` can represent."""
+    m, r = base.motor, base.motor.gear_ratio
+    floor = {"hub_damping_n_m_s_per_rad": 1.001 * m.friction_n_m_s_per_rad / r**2,
+             "hub_inertia_kg_m2": 1.001 * m.rotor_inertia_kg_m2 / r**2}
+    ceiling = {"modal_damping_ratio": 0.9}
+    low = [max(np.log(1 / 20), np.log(max(floor.get(n, 0.0), 1e-300) / start[n])) for n in names]
+    high = [min(np.log(20), np.log(ceiling.get(n, np.inf) / start[n])) for n in names]
+    return np.array(low), np.array(high)
+
+
+class _OutputError:
+    """Residuals of the model with candidate values against the record, each channel over its noise."""
+
+    def __init__(self, base: ArmConfig, recording, names, start: dict, sigma: dict):
+        from . import arm_model
+
+        self.base, self.rec, self.names, self.start, self.sigma = base, recording, tuple(names), start, sigma
+        self.build = arm_model.build
+        self.evaluations = 0
+
+    def values(self, p: np.ndarray) -> dict:
+        return {n: self.start[n] * float(np.exp(v)) for n, v in zip(self.names, p)}
+
+    def predict(self, config: ArmConfig) -> tuple[np.ndarray, np.ndarray | None]:
+        from .simulation import simulate_held_voltage
+
+        model = self.build(config)
+        x0 = self.rec.theta_rad[0] * model.state_scale * model.rigid_rotation_state()  # at rest, turned
+        y = simulate_held_voltage(model, self.rec.t_s, self.rec.voltage_v, x0)
+        tip = np.interp(self.rec.tip_t_s, self.rec.t_s, y[:, 1]) if self.rec.has_tip else None
+        return y[:, 0], tip
+
+    def __call__(self, p: np.ndarray) -> np.ndarray:
+        self.evaluations += 1
+        theta, tip = self.predict(with_values(self.base, self.values(p)))
+        parts = [(theta - self.rec.theta_rad) / self.sigma["theta_rad"]]
+        if tip is not None:
+            parts.append((tip - self.rec.tip_m) / self.sigma["tip_m"])
+        return np.concatenate(parts)
+
+
+def _initial_sigma(base: ArmConfig) -> dict[str, float]:
+    """First-pass weights: the encoder's quantisation (a count / sqrt 12) and a camera of 0.1 mm."""
+    count = 2 * np.pi / base.encoder.counts_per_rev if base.encoder is not None else 1e-3
+    return {"theta_rad": count / np.sqrt(12), "tip_m": 1e-4}
+
+
+def _channels(residual: np.ndarray, n_theta: int, sigma: dict) -> dict[str, np.ndarray]:
+    parts = {"theta_rad": residual[:n_theta] * sigma["theta_rad"]}
+    if residual.size > n_theta:
+        parts["tip_m"] = residual[n_theta:] * sigma["tip_m"]
+    return parts
+
+
+def _fit(base: ArmConfig, recording, names, start: dict):
+    """Two weighted fits (the second with each channel's residual RMS as its noise); solution, Jacobian, noise."""
+    from scipy.optimize import least_squares
+
+    sigma = _initial_sigma(base)
+    p = np.zeros(len(names))
+    low, high = _log_bounds(base, start, names)
+    evaluations = 0
+    for _ in range(2):
+        problem = _OutputError(base, recording, names, start, sigma)
+        sol = least_squares(problem, np.clip(p, low, high), bounds=(low, high), x_scale=1.0, diff_step=1e-6,
+                            xtol=1e-10, ftol=1e-12, max_nfev=200)
+        p, evaluations = sol.x, evaluations + problem.evaluations
+        errors = _channels(sol.fun, recording.t_s.size, sigma)
+        sigma = {k: float(np.sqrt(np.mean(e**2))) for k, e in errors.items()}
+    return problem, sol, sigma, evaluations
+
+
+def _log_std(jacobian: np.ndarray, residual: np.ndarray) -> np.ndarray:
+    """Standard deviations of the log parameters: s^2 (J^T J)^-1 by the SVD (inf along a direction J misses)."""
+    dof = max(residual.size - jacobian.shape[1], 1)
+    s2 = float(residual @ residual) / dof
+    _, sv, vt = np.linalg.svd(jacobian, full_matrices=False)
+    inv_sv2 = np.where(sv > 1e-10 * sv[0], 1.0 / np.maximum(sv, 1e-300) ** 2, np.inf)
+    return np.sqrt(s2 * (vt.T**2 @ inv_sv2))
+
+
+def check_record(base: ArmConfig, recording) -> None:
+    """Refuse a record that excites nothing: 0 V throughout, or a hub that stays within two encoder counts.
+
+    Parameters
+    ----------
+    base : ArmConfig
+    recording : recording.Recording
+
+    Raises
+    ------
+    IdentificationError
+    """
+    if base.dimensionless is not None:
+        raise IdentificationError("the base config states dimensionless: constants; identification needs the "
+                                  "physical ones (hub, tip, motor), which it changes")
+    if not np.any(recording.voltage_v[:-1]):
+        raise IdentificationError(f"{recording.voltage_source} is 0 V throughout: nothing excites the arm")
+    count = 2 * np.pi / base.encoder.counts_per_rev if base.encoder is not None else 1e-3
+    span = float(np.ptp(recording.theta_rad))
+    if span <= 2 * count:
+        raise IdentificationError(f"the excitation leaves the hub still: the hub angle spans {span:.3g} rad "
+                                  f"({span / count:.0f} encoder counts) over the record")
+
+
+def identify(base: ArmConfig, recording) -> Identification:
+    """Fit what the record determines; keep the rest at the base's values, saying why.
+
+    Parameters
+    ----------
+    base : ArmConfig
+        The arm as configured; the fit starts from it, and what is not fitted keeps its value.
+    recording : recording.Recording
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    IdentificationError
+        For a record that excites nothing, a base without physical constants, or one that determines nothing.
+    """
+    check_record(base, recording)
+    start = _start(base)
+    reasons: dict[str, str] = {}
+    free = list(NAMES)
+    evaluations = 0
+    while True:
+        problem, sol, sigma, used = _fit(base, recording, free, start)
+        evaluations += used
+        spread = np.exp(Z95 * _log_std(sol.jac, sol.fun))
+        loose = [n for n, f in zip(free, spread) if not f < UNDETERMINED_RATIO]
+        if not loose:
+            break
+        for n in loose:
+            f = spread[free.index(n)]
+            reasons[n] = f"not determined by this record (95 % interval x/÷ {f:.3g})"
+        free = [n for n in free if n not in loose]
+        if not free:
+            raise IdentificationError("the record determines none of the parameters: " + "; ".join(
+                f"{n}: {reasons[n]}" for n in NAMES))
+    fitted = problem.values(sol.x)
+    config = with_values(base, fitted)
+    base_values = identifiable_values(base)
+    estimates = {}
+    for n in NAMES:
+        if n in fitted:
+            f = spread[free.index(n)]
+            estimates[n] = Estimate(n, fitted[n], base_values[n], fitted[n] / f, fitted[n] * f, True)
+        else:
+            estimates[n] = Estimate(n, base_values[n], base_values[n], np.nan, np.nan, False, reasons[n])
+    theta, tip = problem.predict(config)
+    errors = {"theta_rad": theta - recording.theta_rad}
+    if tip is not None:
+        errors["tip_m"] = tip - recording.tip_m
+    floor = {k: float(np.sqrt(np.mean(np.diff(e) ** 2) / 2)) for k, e in errors.items()}
+    notes = () if recording.has_tip else (
+        "no tip/deflection in the record (camera topic missing): the beam's parameters rest on its modes as the "
+        "hub angle shows them, and the tip's response could not be compared with a measurement",)
+    return Identification(estimates=estimates, config=config, noise=sigma, noise_floor=floor,
+                          predicted_theta_rad=theta, predicted_tip_m=tip, evaluations=evaluations, notes=notes)
