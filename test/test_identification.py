@@ -1,0 +1,141 @@
+"""Identification from a recording (issue 9 items 3 and 8): given an excitation record of an emulated arm whose
+parameters differ from the base config, the fit recovers them; without the camera topic it fits what the hub
+angle shows and says what it could not; bad input gets one line, a non-zero exit and nothing written.
+
+The records are made offline by ``synthetic_recording``: the emulator's own arm (exact physics, encoder counts,
+rendered camera frames tracked by ``vision.track_marker``) under a bounded chirp, written as the rig's bag. The
+truth is the config the record was made with, and the noise is the emulator's sensors' against its true outputs,
+both independent of the fit."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flexarm_ros import identification, recording, synthetic_recording
+from flexarm_ros.parameters import load_config, preset
+
+BASE = preset("rig")
+FACTORS = {"torque_per_volt_n_m_per_v": 1.5, "hub_damping_n_m_s_per_rad": 0.6, "tip_mass_kg": 1.8,
+           "modal_damping_ratio": 2.0}  # 20-100 % off the base, as the issue's target asks
+TOLERANCE = {"modal_damping_ratio": 0.20}  # the others: 5 %
+
+
+def flexarm(*args):
+    return subprocess.run([sys.executable, "-m", "flexarm_ros.cli", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def truth():
+    base = identification.identifiable_values(BASE)
+    return identification.with_values(BASE, {n: base[n] * f for n, f in FACTORS.items()})
+
+
+@pytest.fixture(scope="module")
+def record(truth):
+    return synthetic_recording.emulate_excitation(truth, duration_s=20.0, seed=7)
+
+
+def test_given_a_recording_of_a_known_arm_when_identified_then_every_parameter_is_recovered(truth, record,
+                                                                                           tmp_path):
+    """Given 20 s of chirp on an arm 20-100 % off the base, when identified from its bag, then each identifiable
+    combination is within 5 % (modal damping 20 %) and inside its 95 % interval, the identified config predicts
+    the record within the sensors' own noise, and the written config keeps every field the record cannot
+    separate at the base's value."""
+    rec = recording.read_recording(synthetic_recording.write_bag(tmp_path / "bag", record))
+    result = identification.identify(BASE, rec)
+    expected = identification.identifiable_values(truth)
+    for name, estimate in result.estimates.items():
+        assert estimate.fitted, (name, estimate.reason)
+        assert estimate.value == pytest.approx(expected[name], rel=TOLERANCE.get(name, 0.05)), name
+        assert estimate.low <= expected[name] <= estimate.high, (name, estimate, expected[name])
+    # predicted vs measured within the sensor noise: the emulator's measured-minus-true RMS, per channel
+    theta_noise = np.sqrt(np.mean((record.theta_rad - record.theta_true_rad) ** 2))
+    seen = np.isfinite(record.tip_m)
+    tip_noise = np.sqrt(np.mean((record.tip_m[seen] - record.tip_true_m[seen]) ** 2))
+    assert np.sqrt(np.mean((result.predicted_theta_rad - rec.theta_rad) ** 2)) <= 1.05 * theta_noise
+    assert np.sqrt(np.mean((result.predicted_tip_m - rec.tip_m) ** 2)) <= 1.05 * tip_noise
+    assert all(0.8 < r < 1.25 for r in result.fit_ratio.values()), result.fit_ratio
+    config = result.config
+    assert identification.identifiable_values(config) == pytest.approx(
+        {n: e.value for n, e in result.estimates.items()}, rel=1e-12)
+    for section, name in (("motor", "resistance_ohm"), ("motor", "gear_ratio"), ("motor", "rotor_inertia_kg_m2"),
+                          ("motor", "friction_n_m_s_per_rad"), ("tip", "inertia_kg_m2"), ("tip", "offset_m")):
+        assert getattr(getattr(config, section), name) == getattr(getattr(BASE, section), name)
+    assert config.beam.model_dump(exclude={"structural_damping_ratio"}) == BASE.beam.model_dump(
+        exclude={"structural_damping_ratio"})
+
+
+def test_given_a_recording_without_the_camera_topic_when_identified_then_it_fits_from_the_hub_and_says_so(
+        truth, record, tmp_path):
+    """Given the same run with no tip/deflection, when ``flexarm identify --json`` runs, then it exits 0, fits
+    the hub's parameters from the hub angle alone within 5 %, says that the tip's response could not be
+    compared, and writes a config (and its figure) that the other commands accept."""
+    bag = synthetic_recording.write_bag(tmp_path / "bag", record, with_tip=False)
+    out = tmp_path / "arm.yaml"
+    run = flexarm("identify", str(bag), "--config", "rig", "--out", str(out), "--json")
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout)
+    assert report["samples"]["tip"] == 0 and "tip_m" not in report["noise"]
+    assert any("no tip/deflection" in note and "could not be compared" in note for note in report["notes"])
+    expected = identification.identifiable_values(truth)
+    for name in ("torque_per_volt_n_m_per_v", "hub_damping_n_m_s_per_rad", "hub_inertia_kg_m2"):
+        p = report["parameters"][name]
+        assert p["fitted"] and p["value"] == pytest.approx(expected[name], rel=0.05), name
+        assert p["low"] < p["value"] < p["high"]
+    assert load_config(out).tip.mass_kg == pytest.approx(report["parameters"]["tip_mass_kg"]["value"])
+    assert (tmp_path / "arm_fit.png").stat().st_size > 10_000
+    model = flexarm("model", "--config", str(out), "--n", "6", "--json")
+    assert model.returncode == 0, model.stderr
+
+
+def test_given_a_record_that_cannot_show_a_parameter_when_identified_then_it_stays_at_the_base_value_and_why():
+    """Given 4 s of a 0.1 V chirp seen by the encoder only (a few counts of motion: the beam's modes are below
+    one count), when identified, then the modal damping is reported as not determined, with its reason, and
+    the identified config keeps the base's ratio."""
+    rec_data = synthetic_recording.emulate_excitation(BASE, duration_s=4.0, amplitude_v=0.1, seed=1)
+    rec = recording.Recording(t_s=rec_data.sample_ns * 1e-9, theta_rad=rec_data.theta_rad,
+                              voltage_v=rec_data.voltage_v, tip_t_s=None, tip_m=None, voltage_source="test")
+    result = identification.identify(BASE, rec)
+    damping = result.estimates["modal_damping_ratio"]
+    assert not damping.fitted and "not determined by this record" in damping.reason
+    assert result.config.beam.structural_damping_ratio == BASE.beam.structural_damping_ratio
+    assert result.estimates["torque_per_volt_n_m_per_v"].fitted
+
+
+def _writes_nothing(run, tmp_path, message):
+    assert run.returncode == 1, run.stdout
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], run.stderr
+    assert not (tmp_path / "arm.yaml").exists() and not (tmp_path / "arm_fit.png").exists()
+    assert not list(tmp_path.glob(".arm*")), "no temporary file left"
+
+
+def test_given_a_path_that_is_not_a_bag_or_a_truncated_one_then_one_line_and_nothing_written(record, tmp_path):
+    (tmp_path / "notabag").mkdir()
+    _writes_nothing(flexarm("identify", str(tmp_path / "notabag"), "--out", str(tmp_path / "arm.yaml")),
+                    tmp_path, "not a rosbag2 directory")
+    bag = synthetic_recording.write_bag(tmp_path / "bag", record)
+    [mcap] = bag.glob("*.mcap")
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    _writes_nothing(flexarm("identify", str(bag), "--out", str(tmp_path / "arm.yaml")), tmp_path, "unreadable bag")
+
+
+@pytest.mark.parametrize("topics, message", [({"motor/voltage", "tip/deflection"}, "no hub/joint_states"),
+                                             ({"hub/joint_states", "tip/deflection"}, "no motor/voltage")])
+def test_given_a_bag_without_a_topic_the_fit_needs_then_one_line_names_it(record, tmp_path, topics, message):
+    bag = synthetic_recording.write_bag(tmp_path / "bag", record, only=topics)
+    _writes_nothing(flexarm("identify", str(bag), "--out", str(tmp_path / "arm.yaml")), tmp_path, message)
+
+
+def test_given_an_excitation_that_leaves_the_hub_still_then_one_line_says_so(tmp_path):
+    """Given 0.02 V of chirp (two encoder counts of motion), the record is refused before any fit."""
+    still = synthetic_recording.emulate_excitation(BASE, duration_s=4.0, amplitude_v=0.02, seed=1)
+    bag = synthetic_recording.write_bag(tmp_path / "bag", still)
+    _writes_nothing(flexarm("identify", str(bag), "--out", str(tmp_path / "arm.yaml")), tmp_path,
+                    "leaves the hub still")
