@@ -21,6 +21,7 @@ import numpy as np
 from .rosbag import BagError, read_messages
 
 HUB, TIP, VOLTAGE, ECHO = "hub/joint_states", "tip/deflection", "motor/voltage", "controller/command"
+DUPLICATE_TIMES_ALLOWED = 0.05  # fraction of motor/voltage messages that may share a log time (re-commands)
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,11 @@ def _voltage_events(found: dict, path) -> tuple[np.ndarray, np.ndarray, str]:
     order = np.argsort(times, kind="stable")
     if not np.all(np.isfinite(volts)):
         raise BagError(f"{path}: {source} has non-finite voltages")
+    shared = volts.size - np.unique(times).size
+    if source == VOLTAGE and shared > DUPLICATE_TIMES_ALLOWED * volts.size:
+        raise BagError(f"{path}: {shared} of {volts.size} {VOLTAGE} messages share their log time with another (the "
+                       "recorder's clock is coarser than the commands, as /clock at 50 Hz in lockstep), so the fit "
+                       f"cannot place them in time; record the {ECHO} echoes, stamped with their encoder sample")
     return times[order], volts[order], source
 
 

@@ -100,7 +100,7 @@ def simulate_step(model: ArmModel, gain_si, reference_rad: float, duration_s: fl
     return Trajectory(t=t, theta=y_log[:, 0], tip=y_log[:, 1], voltage=v_log)
 
 
-def simulate_held_voltage(model: ArmModel, t_s, voltage_v, x0=None) -> np.ndarray:
+def simulate_held_voltage(model: ArmModel, t_s, voltage_v, x0=None, grid_s: float = 1e-5) -> np.ndarray:
     """The open-loop response to a voltage held from each sample time to the next (exact ZOH), in physical units.
 
     Parameters
@@ -108,11 +108,14 @@ def simulate_held_voltage(model: ArmModel, t_s, voltage_v, x0=None) -> np.ndarra
     model : ArmModel
         The arm; its ``physical`` state space is simulated.
     t_s : array_like, shape (N,)
-        Increasing sample times [s]; the steps may differ (each distinct step, to 1 us, is discretised once).
+        Increasing sample times [s]; the steps may differ (each is rounded to ``grid_s``, and each distinct
+        step discretised once).
     voltage_v : array_like, shape (N,)
         ``voltage_v[k]`` is held from ``t_s[k]`` to ``t_s[k + 1]`` (the last one is not used).
     x0 : array_like, optional
         The physical state at ``t_s[0]`` (default: at rest, zero).
+    grid_s : float, optional
+        The steps' resolution (default 10 us, the emulator's step grid).
 
     Returns
     -------
@@ -121,18 +124,18 @@ def simulate_held_voltage(model: ArmModel, t_s, voltage_v, x0=None) -> np.ndarra
     """
     ss = model.physical
     t_s, voltage_v = np.asarray(t_s, dtype=float), np.asarray(voltage_v, dtype=float)
-    ticks_us = np.rint(np.diff(t_s) * 1e6).astype(np.int64)
-    if np.any(ticks_us <= 0):
-        raise ValueError("sample times must increase by at least 1 us")
+    ticks = np.rint(np.diff(t_s) / grid_s).astype(np.int64)
+    if np.any(ticks <= 0):
+        raise ValueError(f"sample times must increase by at least {grid_s} s")
     cache = {}
     x = np.zeros(ss.A.shape[0]) if x0 is None else np.asarray(x0, dtype=float).copy()
     states = np.empty((t_s.size, x.size))
     states[0] = x
-    for k, ticks in enumerate(ticks_us):
-        if ticks not in cache:
-            ad, bd = zoh(ss.A, ss.B, ticks * 1e-6)
-            cache[ticks] = (ad, bd[:, 0])
-        ad, bd = cache[ticks]
+    for k, step in enumerate(ticks):
+        if step not in cache:
+            ad, bd = zoh(ss.A, ss.B, step * grid_s)
+            cache[step] = (ad, bd[:, 0])
+        ad, bd = cache[step]
         x = ad @ x + bd * voltage_v[k]
         states[k + 1] = x
     return states @ ss.C.T

@@ -139,3 +139,45 @@ def test_given_an_excitation_that_leaves_the_hub_still_then_one_line_says_so(tmp
     bag = synthetic_recording.write_bag(tmp_path / "bag", still)
     _writes_nothing(flexarm("identify", str(bag), "--out", str(tmp_path / "arm.yaml")), tmp_path,
                     "leaves the hub still")
+
+
+def _bag_of(path, record, voltage_log_ns, echoes: bool):
+    """The record's encoder samples, and its voltages logged at ``voltage_log_ns`` (plus echoes if asked)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from flexarm_ros import rosbag
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {"/hub/joint_states": "sensor_msgs/msg/JointState", "/motor/voltage": "std_msgs/msg/Float64",
+             "/controller/command": "sensor_msgs/msg/JointState"}
+    writer = rosbag.BagWriter(path, types)
+    t_cls, h_cls, js = (store.types[k] for k in ("builtin_interfaces/msg/Time", "std_msgs/msg/Header",
+                                                  "sensor_msgs/msg/JointState"))
+    for t, th, v, log in zip(record.sample_ns, record.theta_rad, record.voltage_v, voltage_log_ns):
+        header = h_cls(stamp=t_cls(sec=int(t // 10**9), nanosec=int(t % 10**9)), frame_id="")
+        writer.write("/hub/joint_states", int(t), store.serialize_cdr(
+            js(header=header, name=["hub"], position=np.array([th]), velocity=np.array([]), effort=np.array([])),
+            types["/hub/joint_states"]))
+        writer.write("/motor/voltage", int(log), store.serialize_cdr(store.types["std_msgs/msg/Float64"](data=v),
+                                                                     types["/motor/voltage"]))
+        if echoes:
+            writer.write("/controller/command", int(t), store.serialize_cdr(
+                js(header=header, name=["hub", "tip"], position=np.array([th, 0.0]), velocity=np.array([]),
+                   effort=np.array([v, 0.0])), types["/controller/command"]))
+    return writer.close()
+
+
+def test_given_voltages_logged_on_a_coarse_clock_then_echoes_place_them_and_without_echoes_it_is_refused(
+        record, tmp_path):
+    """Given commands logged on a 50 Hz clock (lockstep's /clock) while the encoder runs at 200 Hz: with the
+    controller/command echoes (stamped with their encoder sample) the held voltage is exactly the one applied;
+    without them the reader refuses to guess, naming the problem."""
+    coarse = (record.sample_ns // 20_000_000) * 20_000_000
+    rec = recording.read_recording(_bag_of(tmp_path / "echoes", record, coarse, echoes=True))
+    assert rec.voltage_source == "controller/command"
+    np.testing.assert_array_equal(rec.voltage_v, record.voltage_v)
+    with pytest.raises(recording.BagError, match="share their log time"):
+        recording.read_recording(_bag_of(tmp_path / "coarse", record, coarse, echoes=False))
+    fine = recording.read_recording(_bag_of(tmp_path / "fine", record, record.sample_ns, echoes=False))
+    assert fine.voltage_source == "motor/voltage"
+    np.testing.assert_array_equal(fine.voltage_v, record.voltage_v)

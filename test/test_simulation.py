@@ -107,3 +107,22 @@ def test_given_a_tiny_voltage_limit_when_stepped_then_the_command_never_exceeds_
     model = arm_model.build(preset("rig"), n=4)
     run = simulation.simulate_step(model, [5.0, 0.0], reference_rad=1.0, duration_s=2.0, rate_hz=100, max_voltage_v=0.2)
     assert np.max(np.abs(run.voltage)) == pytest.approx(0.2)
+
+
+def test_given_a_voltage_held_over_uneven_steps_when_simulated_then_it_matches_the_integrated_ode():
+    """Given the rig's arm, a random held voltage and steps of 3-7 ms, when simulated from a turned arm at rest,
+    then the outputs are those of the ODE integrated step by step (solve_ivp, the voltage constant over each)."""
+    model = arm_model.build(preset("rig"), n=6)
+    ss = model.physical
+    rng = np.random.default_rng(3)
+    t = np.concatenate(([0.0], np.cumsum(rng.integers(300, 701, 60) * 1e-5)))
+    v = rng.uniform(-2.0, 2.0, t.size)
+    x = x0 = 0.2 * model.state_scale * model.rigid_rotation_state()
+    expected = [ss.C @ x]
+    for k in range(t.size - 1):
+        x = solve_ivp(lambda _, x, u=v[k]: ss.A @ x + ss.B[:, 0] * u, (t[k], t[k + 1]), x, method="DOP853",
+                      rtol=1e-11, atol=1e-13).y[:, -1]
+        expected.append(ss.C @ x)
+    ours = simulation.simulate_held_voltage(model, t, v, x0)
+    np.testing.assert_allclose(ours, np.array(expected), rtol=1e-6, atol=1e-9)
+    assert ours[0, 0] == pytest.approx(0.2) and ours[0, 1] == pytest.approx(0.0, abs=1e-12)
