@@ -255,3 +255,40 @@ def identification_figure(path: Path, recording, theta_pred: np.ndarray, tip_pre
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def recovery_figure(path: Path, panels: dict, tolerance_percent: dict, default_tolerance_percent: float,
+                    title: str) -> Path:
+    """Identification errors per parameter, one dot per case, with the target band.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG to write.
+    panels : dict
+        Panel title -> {parameter label -> errors [%], one per case}.
+    tolerance_percent : dict
+        Parameter label -> its target [%] where it is not ``default_tolerance_percent``.
+    default_tolerance_percent : float
+    title : str
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.8), squeeze=False)
+    for ax, (panel, errors) in zip(axes[0], panels.items()):
+        for k, (label, values) in enumerate(errors.items()):
+            tol = tolerance_percent.get(label, default_tolerance_percent)
+            ax.add_patch(plt.Rectangle((k - 0.3, -tol), 0.6, 2 * tol, color="0.9", zorder=0))
+            ax.plot(np.full(len(values), k), values, "o", color="C0", ms=4)
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_xticks(range(len(errors)), list(errors))
+        ax.set_ylabel("error against the truth [%]")
+        ax.set_title(f"{panel} (grey: target)", fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(textwrap.fill(title, 120), fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
