@@ -45,3 +45,20 @@ def test_a_step_figure_without_the_optimal_shape_fails_before_writing(tmp_path):
     with pytest.raises(KeyError):
         plotting.step_figure(tmp_path / "bad.png", [("case", {"uniform": _trajectory()})], "steps")
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("with_tip", [True, False])
+def test_identification_figure_draws_measured_against_predicted_with_or_without_the_tip(tmp_path, with_tip):
+    from flexarm_ros.recording import Recording
+
+    t = np.linspace(0, 2, 401)
+    tip_t = t[::7] if with_tip else None
+    rec = Recording(t_s=t, theta_rad=np.sin(t), voltage_v=np.cos(t), tip_t_s=tip_t,
+                    tip_m=1e-2 * np.sin(3 * tip_t) if with_tip else None, voltage_source="motor/voltage")
+    tip_pred = 1e-2 * np.sin(3 * tip_t) + 1e-4 if with_tip else None
+    _written(plotting.identification_figure(tmp_path / "fit.png", rec, np.sin(t) + 1e-4, tip_pred, "fit"))
+
+
+def test_recovery_figure_draws_one_panel_per_record_kind(tmp_path):
+    panels = {kind: {"g": [0.1, -0.2], "zeta": [3.0, -8.0]} for kind in ("camera", "no camera")}
+    _written(plotting.recovery_figure(tmp_path / "recovery.png", panels, {"zeta": 20.0}, 5.0, "recovery"))
