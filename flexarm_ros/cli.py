@@ -146,9 +146,11 @@ def cmd_identify(args) -> int:
     if Path(args.out).suffix not in (".yaml", ".yml"):
         raise UsageError(f"--out must name a .yaml file (the identified config), got {args.out!r}")
     base = resolve_config(args.config)
+    widths = design_record.load(args.design_file)["widths"] if args.design_file else None
     rec = recording.read_recording(args.bag)
-    result = identification.identify(base, rec)
+    result = identification.identify(base, rec, widths=widths)
     report = identification_report.summary(result, rec, args.bag)
+    report["beam"] = f"widths of {args.design_file}" if args.design_file else "uniform"
     config_file, figure = identification_report.write_outputs(args.out, result, rec, args.bag, args.config)
     report.update(config_file=str(config_file), figure=str(figure))
     if args.json:
@@ -237,6 +239,8 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--config", default="rig", help="the base config the fit starts from (file or preset name)")
     i.add_argument("--out", required=True, help="the identified config to write (.yaml, a complete arm config); "
                                                 "the fit's figure goes beside it as <stem>_fit.png")
+    i.add_argument("--design-file", dest="design_file", help="the design record whose beam (widths) the recorded "
+                   "arm has, as flexarm rig --design-file (a rig run's OUT/design.json); default: the uniform beam")
     i.add_argument("--json", action="store_true", help="print the identified values and intervals as one JSON "
                                                        "object")
     i.set_defaults(run=cmd_identify)

@@ -183,11 +183,14 @@ def _log_bounds(base: ArmConfig, start: dict, names) -> tuple[np.ndarray, np.nda
 class _OutputError:
     """Residuals of the model with candidate values against the record, each channel over its noise."""
 
-    def __init__(self, base: ArmConfig, recording, names, start: dict, sigma: dict):
+    def __init__(self, base: ArmConfig, recording, names, start: dict, sigma: dict, widths=None):
+        from functools import partial
+
         from . import arm_model
 
         self.base, self.rec, self.names, self.start, self.sigma = base, recording, tuple(names), start, sigma
-        self.build = arm_model.build
+        n = None if widths is None else len(widths)
+        self.build = partial(arm_model.build, n=n, widths=widths)  # the base's discretisation, this beam
         self.evaluations = 0
 
     def values(self, p: np.ndarray) -> dict:
@@ -224,7 +227,7 @@ def _channels(residual: np.ndarray, n_theta: int, sigma: dict) -> dict[str, np.n
     return parts
 
 
-def _fit(base: ArmConfig, recording, names, start: dict):
+def _fit(base: ArmConfig, recording, names, start: dict, widths):
     """Two weighted fits (the second with each channel's residual RMS as its noise); solution, Jacobian, noise."""
     from scipy.optimize import least_squares
 
@@ -233,7 +236,7 @@ def _fit(base: ArmConfig, recording, names, start: dict):
     low, high = _log_bounds(base, start, names)
     evaluations = 0
     for _ in range(2):
-        problem = _OutputError(base, recording, names, start, sigma)
+        problem = _OutputError(base, recording, names, start, sigma, widths)
         sol = least_squares(problem, np.clip(p, low, high), bounds=(low, high), x_scale=1.0, diff_step=1e-6,
                             xtol=1e-10, ftol=1e-12, max_nfev=200)
         p, evaluations = sol.x, evaluations + problem.evaluations
@@ -275,7 +278,7 @@ def check_record(base: ArmConfig, recording) -> None:
                                   f"({span / count:.0f} encoder counts) over the record")
 
 
-def identify(base: ArmConfig, recording) -> Identification:
+def identify(base: ArmConfig, recording, widths=None) -> Identification:
     """Fit what the record determines; keep the rest at the base's values, saying why.
 
     Parameters
@@ -283,6 +286,9 @@ def identify(base: ArmConfig, recording) -> Identification:
     base : ArmConfig
         The arm as configured; the fit starts from it, and what is not fitted keeps its value.
     recording : recording.Recording
+    widths : array_like, optional
+        The beam's relative segment widths, hub first, when it is not uniform (a design record's ``widths``: the
+        beam the rig emulates or the real arm has); the config does not hold them.
 
     Returns
     -------
@@ -299,7 +305,7 @@ def identify(base: ArmConfig, recording) -> Identification:
     free = list(NAMES)
     evaluations = 0
     while True:
-        problem, sol, sigma, used = _fit(base, recording, free, start)
+        problem, sol, sigma, used = _fit(base, recording, free, start, widths)
         evaluations += used
         spread = np.exp(Z95 * _log_std(sol.jac, sol.fun))
         loose = [n for n, f in zip(free, spread) if not f < UNDETERMINED_RATIO]

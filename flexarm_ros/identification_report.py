@@ -59,7 +59,7 @@ def text_lines(report: dict) -> list[str]:
     """
     s = report["samples"]
     lines = [f"identified from {report['bag']}: {s['theta']} hub samples, {s['tip']} tip samples, voltage from "
-             f"{report['voltage_source']}, {report['model_runs']} model runs",
+             f"{report['voltage_source']}, beam {report.get('beam', 'uniform')}, {report['model_runs']} model runs",
              f"{'parameter':28s} {'value':>11s}  {'95 % interval':25s} {'base':>11s}  change"]
     for name, p in report["parameters"].items():
         if p["fitted"]:
@@ -99,6 +99,7 @@ def write_outputs(path, result: Identification, recording, bag: str, base_source
     """
     path = Path(path)
     figure = path.with_name(path.stem + "_fit.png")
+    path.parent.mkdir(parents=True, exist_ok=True)
     plotting.identification_figure(figure, recording, result.predicted_theta_rad, result.predicted_tip_m,
                                    f"identified from {bag}: measured vs predicted")
     fitted = ", ".join(n for n in NAMES if result.estimates[n].fitted)

@@ -56,7 +56,7 @@ class EmulatedRecord:
 
 def emulate_excitation(config: ArmConfig, duration_s: float = 20.0, rate_hz: float = 200.0,
                        amplitude_v: float = 1.0, band_hz: tuple[float, float] = (0.3, 12.0),
-                       seed: int = 0) -> EmulatedRecord:
+                       seed: int = 0, widths=None) -> EmulatedRecord:
     """The emulated arm of ``config`` driven open loop by a chirp, from rest at 0 rad.
 
     Parameters
@@ -71,12 +71,15 @@ def emulate_excitation(config: ArmConfig, duration_s: float = 20.0, rate_hz: flo
         Start and end frequency.
     seed : int
         Of the encoder's and the camera's noise.
+    widths : array_like, optional
+        The beam's relative segment widths (default: uniform, ``config.design.n_segments`` of them).
 
     Returns
     -------
     EmulatedRecord
     """
-    arm = EmulatedArm(arm_model.build(config), config, np.random.default_rng(seed))
+    model = arm_model.build(config, n=None if widths is None else len(widths), widths=widths)
+    arm = EmulatedArm(model, config, np.random.default_rng(seed))
     step_ns = int(round(1e9 / rate_hz / STEP_GRID_NS)) * STEP_GRID_NS
     sample_ns = np.arange(int(round(duration_s * rate_hz)) + 1, dtype=np.int64) * step_ns
     volts = chirp_v(sample_ns * 1e-9, amplitude_v, *band_hz, duration_s)

@@ -181,3 +181,22 @@ def test_given_voltages_logged_on_a_coarse_clock_then_echoes_place_them_and_with
     fine = recording.read_recording(_bag_of(tmp_path / "fine", record, record.sample_ns, echoes=False))
     assert fine.voltage_source == "motor/voltage"
     np.testing.assert_array_equal(fine.voltage_v, record.voltage_v)
+
+
+def test_given_a_tapered_beam_when_identified_with_its_widths_then_recovered_and_without_them_the_misfit_is_said(
+        truth, tmp_path):
+    """Given a record of the arm with a co-designed (tapered) beam, as the rig emulates it: with the design's
+    widths the fit recovers the arm; on the uniform beam it cannot, and the report says the model does not
+    explain the record (its tip residual is above the misfit bound)."""
+    from flexarm_ros import identification_report
+
+    widths = np.linspace(1.8, 0.4, 12)
+    rec = recording.read_recording(synthetic_recording.write_bag(
+        tmp_path / "bag", synthetic_recording.emulate_excitation(truth, seed=5, widths=widths)))
+    result = identification.identify(BASE, rec, widths=widths)
+    expected = identification.identifiable_values(truth)
+    for name, estimate in result.estimates.items():
+        assert estimate.value == pytest.approx(expected[name], rel=TOLERANCE.get(name, 0.05)), name
+    assert identification_report.summary(result, rec, "bag")["explains_record"]
+    uniform = identification_report.summary(identification.identify(BASE, rec), rec, "bag")
+    assert not uniform["explains_record"] and uniform["fit_ratio"]["tip_m"] > identification_report.MISFIT_RATIO
