@@ -191,6 +191,7 @@ class _OutputError:
         self.base, self.rec, self.names, self.start, self.sigma = base, recording, tuple(names), start, sigma
         n = None if widths is None else len(widths)
         self.build = partial(arm_model.build, n=n, widths=widths)  # the base's discretisation, this beam
+        self.encoder_index = np.searchsorted(recording.grid_t_s, recording.t_s)  # the grid holds every sample
         self.evaluations = 0
 
     def values(self, p: np.ndarray) -> dict:
@@ -201,9 +202,9 @@ class _OutputError:
 
         model = self.build(config)
         x0 = self.rec.theta_rad[0] * model.state_scale * model.rigid_rotation_state()  # at rest, turned
-        y = simulate_held_voltage(model, self.rec.t_s, self.rec.voltage_v, x0)
-        tip = np.interp(self.rec.tip_t_s, self.rec.t_s, y[:, 1]) if self.rec.has_tip else None
-        return y[:, 0], tip
+        y = simulate_held_voltage(model, self.rec.grid_t_s, self.rec.voltage_v, x0)
+        tip = np.interp(self.rec.tip_t_s, self.rec.grid_t_s, y[:, 1]) if self.rec.has_tip else None
+        return y[self.encoder_index, 0], tip
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
         self.evaluations += 1
@@ -333,8 +334,26 @@ def identify(base: ArmConfig, recording, widths=None) -> Identification:
     if tip is not None:
         errors["tip_m"] = tip - recording.tip_m
     floor = {k: float(np.sqrt(np.mean(np.diff(e) ** 2) / 2)) for k, e in errors.items()}
-    notes = () if recording.has_tip else (
-        "no tip/deflection in the record (camera topic missing): the beam's parameters rest on its modes as the "
-        "hub angle shows them, and the tip's response could not be compared with a measurement",)
+    notes = _notes(recording)
     return Identification(estimates=estimates, config=config, noise=sigma, noise_floor=floor,
                           predicted_theta_rad=theta, predicted_tip_m=tip, evaluations=evaluations, notes=notes)
+
+
+def _notes(recording) -> tuple[str, ...]:
+    """What the record could not show, or had to be filled in."""
+    notes = []
+    if not recording.has_tip:
+        notes.append("no tip/deflection in the record (camera topic missing): the beam's parameters rest on its "
+                     "modes as the hub angle shows them, and the tip's response could not be compared with a "
+                     "measurement")
+    if recording.missing_samples:
+        notes.append(f"{recording.missing_samples} encoder samples missing from the bag (longest gap "
+                     f"{recording.longest_gap_s:.3g} s): the model runs through the gaps on the recorded commands")
+    if recording.cut_s > 0:
+        notes.append(f"the last {recording.cut_s:.3g} s of the record are left out: commands are missing from the "
+                     f"bag from {recording.t_s[-1]:.3g} s on (controller/command is best effort), so the voltage "
+                     "that drove the arm there is unknown")
+    if recording.commands_filled:
+        notes.append(f"{recording.commands_filled} commands in gaps of controller/command taken from motor/voltage "
+                     "at their log times")
+    return tuple(notes)

@@ -216,7 +216,7 @@ def identification_figure(path: Path, recording, theta_pred: np.ndarray, tip_pre
     path : Path
         The PNG to write.
     recording : recording.Recording
-        The record (``t_s``, ``theta_rad``, ``voltage_v``, ``tip_t_s``/``tip_m`` or None).
+        The record (``t_s``, ``theta_rad``, ``grid_t_s``, ``voltage_v``, ``tip_t_s``/``tip_m`` or None).
     theta_pred : ndarray
         The identified model's hub angle at ``recording.t_s`` [rad].
     tip_pred : ndarray or None
@@ -248,7 +248,7 @@ def identification_figure(path: Path, recording, theta_pred: np.ndarray, tip_pre
     if tip_pred is None:
         axes[2].text(0.5, 0.5, "no tip/deflection in the record", ha="center", va="center",
                      transform=axes[2].transAxes)
-    axes[4].step(recording.t_s, recording.voltage_v, "C1", where="post", lw=0.6)
+    axes[4].step(recording.grid_t_s, recording.voltage_v, "C1", where="post", lw=0.6)
     axes[4].set_ylabel("voltage [V]")
     axes[4].set_xlabel("time [s]")
     axes[4].grid(alpha=0.3)

@@ -2,12 +2,15 @@
 
 From a rosbag2 (``rosbag.read_messages``) of the rig's topics:
 
-* ``hub/joint_states``: the encoder's hub angle [rad] (joint ``hub``), at its header stamps; these samples are
-  the time grid (a lockstep plant's resends, same stamp, count once);
+* ``hub/joint_states``: the encoder's hub angle [rad] (joint ``hub``), at its header stamps (a lockstep plant's
+  resends, same stamp, count once). The simulation grid is these stamps, with the samples a recorder missed
+  (best-effort topic; gaps over 1.5 median steps) filled in at the median step;
 * the voltage held over each grid interval: ``controller/command`` echoes when the bag has them (stamp = the
   encoder sample the command answers, ``effort[0]`` = volts: exactly what a lockstep plant applies from that
-  sample on), else ``motor/voltage`` at its log times (a plant holds a command from its next step on);
-  before the first command the voltage is 0;
+  sample on; in a gap of the echoes, best effort too, the ``motor/voltage`` commands logged inside it), else
+  ``motor/voltage`` at its log times (a plant holds a command from its next step on); before the first command
+  the voltage is 0. Where the echoes have a gap that nothing fills, the voltage is unknown: the record ends
+  before it (``cut_s`` says how much is left out);
 * ``tip/deflection``: ``point.y`` [m] at its header stamps (the camera's capture instants), optional.
 """
 
@@ -30,10 +33,15 @@ class Recording:
 
     t_s: np.ndarray  # encoder sample times
     theta_rad: np.ndarray  # encoder readings
-    voltage_v: np.ndarray  # voltage_v[k] held from t_s[k] to t_s[k + 1]
+    grid_t_s: np.ndarray  # the simulation grid: the encoder's times, its gaps filled in
+    voltage_v: np.ndarray  # voltage_v[k] held from grid_t_s[k] to grid_t_s[k + 1]
     tip_t_s: Optional[np.ndarray]  # tip deflection capture times, None without the camera topic
     tip_m: Optional[np.ndarray]
     voltage_source: str  # the topic the voltage was taken from
+    missing_samples: int = 0  # grid points without an encoder sample
+    longest_gap_s: float = 0.0  # the longest interval without one
+    commands_filled: int = 0  # commands taken from motor/voltage in gaps of the echoes
+    cut_s: float = 0.0  # record left out at the end: from the first gap in the commands that nothing fills
 
     @property
     def has_tip(self) -> bool:
@@ -103,6 +111,31 @@ def held_voltage(sample_ns: np.ndarray, command_ns: np.ndarray, command_v: np.nd
     return np.where(index >= 0, command_v[np.clip(index, 0, None)], 0.0)
 
 
+GAP_STEPS = 1.5  # an interval over this many median steps is a gap (samples missed)
+
+
+def _fill_gaps(stamps_ns: np.ndarray, step_ns: int) -> np.ndarray:
+    """``stamps_ns`` with points every ``step_ns`` inside each gap."""
+    parts = [stamps_ns]
+    for a, b in zip(stamps_ns[:-1], stamps_ns[1:]):
+        if b - a > GAP_STEPS * step_ns:
+            parts.append(np.arange(a + step_ns, b - step_ns // 2, step_ns, dtype=np.int64))
+    return np.unique(np.concatenate(parts))
+
+
+def _fill_echo_gaps(echo_ns, echo_v, voltage_messages, step_ns: int):
+    """The echoes, plus the motor/voltage commands logged inside a gap between two echoes; and how many."""
+    log_ns = np.array([t for t, _ in voltage_messages], dtype=np.int64)
+    volts = np.array([float(m.data) for _, m in voltage_messages])
+    gap = np.flatnonzero(np.diff(echo_ns) > GAP_STEPS * step_ns)
+    inside = np.zeros(log_ns.size, dtype=bool)
+    for k in gap:
+        inside |= (log_ns > echo_ns[k]) & (log_ns < echo_ns[k + 1])
+    times = np.concatenate((echo_ns, log_ns[inside]))
+    order = np.argsort(times, kind="stable")
+    return times[order], np.concatenate((echo_v, volts[inside]))[order], int(inside.sum())
+
+
 def read_recording(path) -> Recording:
     """The excitation record of a rig bag.
 
@@ -124,7 +157,22 @@ def read_recording(path) -> Recording:
     if not found.get(HUB):
         raise BagError(f"{path}: no {HUB} messages; the fit needs the hub angle")
     sample_ns, theta = _hub_samples(found[HUB], path)
+    step_ns = int(np.median(np.diff(sample_ns)))
     command_ns, command_v, source = _voltage_events(found, path)
+    filled, end_ns = 0, sample_ns[-1]
+    if source == ECHO:
+        if found.get(VOLTAGE):
+            command_ns, command_v, filled = _fill_echo_gaps(command_ns, command_v, found[VOLTAGE], step_ns)
+        unknown = np.flatnonzero(np.diff(command_ns) > GAP_STEPS * step_ns)
+        if unknown.size:  # commands lost (recorder lagging on the best-effort echoes): the record ends there
+            end_ns = command_ns[unknown[0]]
+    keep = sample_ns <= end_ns
+    if keep.sum() < 10:
+        raise BagError(f"{path}: the commands are missing from {(end_ns - sample_ns[0]) * 1e-9:.3g} s on; too "
+                       "little record before that")
+    cut_s = (sample_ns[-1] - end_ns) * 1e-9
+    sample_ns, theta = sample_ns[keep], theta[keep]
+    grid_ns = _fill_gaps(sample_ns, step_ns)
     tip_t = tip = None
     if found.get(TIP):
         tip_ns = np.array([_stamp_ns(m.header) for _, m in found[TIP]], dtype=np.int64)
@@ -133,5 +181,8 @@ def read_recording(path) -> Recording:
         if inside.any():
             tip_t, tip = (tip_ns[inside] - sample_ns[0]) * 1e-9, tip_w[inside]
     return Recording(t_s=(sample_ns - sample_ns[0]) * 1e-9, theta_rad=theta,
-                     voltage_v=held_voltage(sample_ns, command_ns, command_v), tip_t_s=tip_t, tip_m=tip,
-                     voltage_source=source)
+                     grid_t_s=(grid_ns - sample_ns[0]) * 1e-9,
+                     voltage_v=held_voltage(grid_ns, command_ns, command_v), tip_t_s=tip_t, tip_m=tip,
+                     voltage_source=source, missing_samples=int(grid_ns.size - sample_ns.size),
+                     longest_gap_s=float(np.max(np.diff(sample_ns))) * 1e-9, commands_filled=filled,
+                     cut_s=cut_s)

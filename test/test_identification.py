@@ -99,8 +99,9 @@ def test_given_a_record_that_cannot_show_a_parameter_when_identified_then_it_sta
     one count), when identified, then the modal damping is reported as not determined, with its reason, and
     the identified config keeps the base's ratio."""
     rec_data = synthetic_recording.emulate_excitation(BASE, duration_s=4.0, amplitude_v=0.1, seed=1)
-    rec = recording.Recording(t_s=rec_data.sample_ns * 1e-9, theta_rad=rec_data.theta_rad,
-                              voltage_v=rec_data.voltage_v, tip_t_s=None, tip_m=None, voltage_source="test")
+    t_s = rec_data.sample_ns * 1e-9
+    rec = recording.Recording(t_s=t_s, theta_rad=rec_data.theta_rad, grid_t_s=t_s, voltage_v=rec_data.voltage_v,
+                              tip_t_s=None, tip_m=None, voltage_source="test")
     result = identification.identify(BASE, rec)
     damping = result.estimates["modal_damping_ratio"]
     assert not damping.fitted and "not determined by this record" in damping.reason
@@ -141,8 +142,9 @@ def test_given_an_excitation_that_leaves_the_hub_still_then_one_line_says_so(tmp
                     "leaves the hub still")
 
 
-def _bag_of(path, record, voltage_log_ns, echoes: bool):
-    """The record's encoder samples, and its voltages logged at ``voltage_log_ns`` (plus echoes if asked)."""
+def _bag_of(path, record, voltage_log_ns, echoes: bool, lost_hub=(), lost_echoes=()):
+    """The record's encoder samples, and its voltages logged at ``voltage_log_ns`` (plus echoes if asked); the
+    samples indexed by ``lost_hub`` and ``lost_echoes`` are left out, as a lagging recorder loses them."""
     from rosbags.typesys import Stores, get_typestore
 
     from flexarm_ros import rosbag
@@ -153,14 +155,15 @@ def _bag_of(path, record, voltage_log_ns, echoes: bool):
     writer = rosbag.BagWriter(path, types)
     t_cls, h_cls, js = (store.types[k] for k in ("builtin_interfaces/msg/Time", "std_msgs/msg/Header",
                                                   "sensor_msgs/msg/JointState"))
-    for t, th, v, log in zip(record.sample_ns, record.theta_rad, record.voltage_v, voltage_log_ns):
+    for k, (t, th, v, log) in enumerate(zip(record.sample_ns, record.theta_rad, record.voltage_v, voltage_log_ns)):
         header = h_cls(stamp=t_cls(sec=int(t // 10**9), nanosec=int(t % 10**9)), frame_id="")
-        writer.write("/hub/joint_states", int(t), store.serialize_cdr(
-            js(header=header, name=["hub"], position=np.array([th]), velocity=np.array([]), effort=np.array([])),
-            types["/hub/joint_states"]))
+        if k not in lost_hub:
+            writer.write("/hub/joint_states", int(t), store.serialize_cdr(
+                js(header=header, name=["hub"], position=np.array([th]), velocity=np.array([]), effort=np.array([])),
+                types["/hub/joint_states"]))
         writer.write("/motor/voltage", int(log), store.serialize_cdr(store.types["std_msgs/msg/Float64"](data=v),
                                                                      types["/motor/voltage"]))
-        if echoes:
+        if echoes and k not in lost_echoes:
             writer.write("/controller/command", int(t), store.serialize_cdr(
                 js(header=header, name=["hub", "tip"], position=np.array([th, 0.0]), velocity=np.array([]),
                    effort=np.array([v, 0.0])), types["/controller/command"]))
@@ -200,3 +203,22 @@ def test_given_a_tapered_beam_when_identified_with_its_widths_then_recovered_and
     assert identification_report.summary(result, rec, "bag")["explains_record"]
     uniform = identification_report.summary(identification.identify(BASE, rec), rec, "bag")
     assert not uniform["explains_record"] and uniform["fit_ratio"]["tip_m"] > identification_report.MISFIT_RATIO
+
+
+def test_given_samples_lost_by_the_recorder_then_gaps_with_known_commands_are_run_through_and_others_end_the_record(
+        record, tmp_path):
+    """Given 50 encoder samples lost (the echoes kept), the simulation grid fills the gap at the encoder's step and
+    holds the commands the echoes give, exactly; given 50 echoes lost as well, on a recorder whose clock stalled
+    (the voltages logged at the gap's start), the voltage there is unknown and the record ends before the gap."""
+    gap = set(range(1000, 1050))
+    rec = recording.read_recording(_bag_of(tmp_path / "hub", record, record.sample_ns, echoes=True, lost_hub=gap))
+    assert rec.t_s.size == record.sample_ns.size - 50 and rec.missing_samples == 50 and rec.cut_s == 0
+    np.testing.assert_allclose(rec.grid_t_s, record.sample_ns * 1e-9, atol=1e-12)
+    np.testing.assert_array_equal(rec.voltage_v, record.voltage_v)
+    stalled = np.where(np.isin(np.arange(record.sample_ns.size), list(gap)), record.sample_ns[999], record.sample_ns)
+    rec = recording.read_recording(_bag_of(tmp_path / "both", record, stalled, echoes=True, lost_hub=gap,
+                                           lost_echoes=gap))
+    assert rec.t_s[-1] == pytest.approx(record.sample_ns[999] * 1e-9) and rec.missing_samples == 0
+    assert rec.cut_s == pytest.approx((record.sample_ns[-1] - record.sample_ns[999]) * 1e-9)
+    assert rec.tip_t_s is None or rec.tip_t_s[-1] <= rec.t_s[-1]
+    assert any("left out" in note for note in identification._notes(rec))

@@ -53,7 +53,7 @@ def test_identification_figure_draws_measured_against_predicted_with_or_without_
 
     t = np.linspace(0, 2, 401)
     tip_t = t[::7] if with_tip else None
-    rec = Recording(t_s=t, theta_rad=np.sin(t), voltage_v=np.cos(t), tip_t_s=tip_t,
+    rec = Recording(t_s=t, theta_rad=np.sin(t), grid_t_s=t, voltage_v=np.cos(t), tip_t_s=tip_t,
                     tip_m=1e-2 * np.sin(3 * tip_t) if with_tip else None, voltage_source="motor/voltage")
     tip_pred = 1e-2 * np.sin(3 * tip_t) + 1e-4 if with_tip else None
     _written(plotting.identification_figure(tmp_path / "fit.png", rec, np.sin(t) + 1e-4, tip_pred, "fit"))
