@@ -222,3 +222,24 @@ def test_given_samples_lost_by_the_recorder_then_gaps_with_known_commands_are_ru
     assert rec.cut_s == pytest.approx((record.sample_ns[-1] - record.sample_ns[999]) * 1e-9)
     assert rec.tip_t_s is None or rec.tip_t_s[-1] <= rec.t_s[-1]
     assert any("left out" in note for note in identification._notes(rec))
+
+
+@pytest.mark.parametrize("args, code, message", [
+    (("--config", "paper"), 1, "dimensionless"),  # its constants would override the fields the fit changes
+    (("--out", "ARM.txt"), 2, "--out must name a .yaml file"),
+])
+def test_given_a_base_or_an_output_the_fit_cannot_use_then_one_line_and_nothing_written(record, tmp_path, args,
+                                                                                          code, message):
+    bag = synthetic_recording.write_bag(tmp_path / "bag", record)
+    argv = ["identify", str(bag), "--out", str(tmp_path / "arm.yaml"), *args]
+    run = flexarm(*[a.replace("ARM", str(tmp_path / "arm")) for a in argv])
+    assert run.returncode == code and message in run.stderr and len(run.stderr.strip().splitlines()) == 1
+    assert not list(tmp_path.glob("arm*")) and not list(tmp_path.glob(".arm*"))
+
+
+def test_given_a_record_at_zero_volts_then_it_is_refused_before_any_fit():
+    t_s = np.arange(200) * 0.005
+    rec = recording.Recording(t_s=t_s, theta_rad=np.linspace(0, 0.1, 200), grid_t_s=t_s, voltage_v=np.zeros(200),
+                              tip_t_s=None, tip_m=None, voltage_source="motor/voltage")
+    with pytest.raises(identification.IdentificationError, match="0 V throughout"):
+        identification.identify(BASE, rec)
