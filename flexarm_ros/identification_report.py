@@ -10,7 +10,8 @@ import yaml
 
 from . import plotting
 from .design_record import write_text_atomic
-from .identification import CHANGED_FIELDS, KEPT_FIELDS, NAMES, Identification
+from .identifiable import CHANGED_FIELDS, KEPT_FIELDS, NAMES
+from .identification import Identification
 
 MISFIT_RATIO = 1.5  # residual RMS over its white part above which the fit is reported as not explaining the record
 
