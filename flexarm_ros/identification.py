@@ -59,6 +59,7 @@ class Identification:
 
 
 Z95 = 1.959964  # two-sided 95 % quantile of the normal distribution
+MAX_RUNS = 200  # evaluations a least-squares pass may take (scipy max_nfev, the Jacobian's not counted)
 UNDETERMINED_RATIO = 1.5  # a parameter whose 95 % interval spans more than this factor either way: not determined
 
 
@@ -116,10 +117,14 @@ class _OutputError:
         return np.concatenate(parts)
 
 
+def _count_rad(base: ArmConfig) -> float:
+    """One encoder count (1 mrad for a config without an encoder section)."""
+    return 2 * np.pi / base.encoder.counts_per_rev if base.encoder is not None else 1e-3
+
+
 def _initial_sigma(base: ArmConfig) -> dict[str, float]:
     """First-pass weights: the encoder's quantisation (a count / sqrt 12) and a camera of 0.1 mm."""
-    count = 2 * np.pi / base.encoder.counts_per_rev if base.encoder is not None else 1e-3
-    return {"theta_rad": count / np.sqrt(12), "tip_m": 1e-4}
+    return {"theta_rad": _count_rad(base) / np.sqrt(12), "tip_m": 1e-4}
 
 
 def _channels(residual: np.ndarray, n_theta: int, sigma: dict) -> dict[str, np.ndarray]:
@@ -140,7 +145,7 @@ def _fit(base: ArmConfig, recording, names, start: dict, widths):
     for _ in range(2):
         problem = _OutputError(base, recording, names, start, sigma, widths)
         sol = least_squares(problem, np.clip(p, low, high), bounds=(low, high), x_scale=1.0, diff_step=1e-6,
-                            xtol=1e-10, ftol=1e-12, max_nfev=200)
+                            xtol=1e-10, ftol=1e-12, max_nfev=MAX_RUNS)
         p, evaluations = sol.x, evaluations + problem.evaluations
         errors = _channels(sol.fun, recording.t_s.size, sigma)
         sigma = {k: float(np.sqrt(np.mean(e**2))) for k, e in errors.items()}
@@ -173,7 +178,7 @@ def check_record(base: ArmConfig, recording) -> None:
                                   "physical ones (hub, tip, motor), which it changes")
     if not np.any(recording.voltage_v[:-1]):
         raise IdentificationError(f"{recording.voltage_source} is 0 V throughout: nothing excites the arm")
-    count = 2 * np.pi / base.encoder.counts_per_rev if base.encoder is not None else 1e-3
+    count = _count_rad(base)
     span = float(np.ptp(recording.theta_rad))
     if span <= 2 * count:
         raise IdentificationError(f"the excitation leaves the hub still: the hub angle spans {span:.3g} rad "
@@ -235,7 +240,8 @@ def identify(base: ArmConfig, recording, widths=None) -> Identification:
     if tip is not None:
         errors["tip_m"] = tip - recording.tip_m
     floor = {k: float(np.sqrt(np.mean(np.diff(e) ** 2) / 2)) for k, e in errors.items()}
-    notes = _notes(recording)
+    notes = _notes(recording) + (() if sol.status > 0 else (
+        f"the fit stopped at its limit of {MAX_RUNS} evaluations before converging",))
     return Identification(estimates=estimates, config=config, noise=sigma, noise_floor=floor,
                           predicted_theta_rad=theta, predicted_tip_m=tip, evaluations=evaluations, notes=notes)
 
