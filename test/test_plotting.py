@@ -51,3 +51,18 @@ def test_excitation_figure_draws_voltage_hub_and_tip_with_the_guard(tmp_path):
     off = _trajectory()
     traj = {"t": off.t, "theta": off.theta, "tip": off.tip, "voltage_t": off.t, "voltage_v": off.voltage}
     _written(plotting.excitation_figure(tmp_path / "excitation.png", traj, 0.5, (0.2, None), "excitation"))
+@pytest.mark.parametrize("with_tip", [True, False])
+def test_identification_figure_draws_measured_against_predicted_with_or_without_the_tip(tmp_path, with_tip):
+    from flexarm_ros.recording import Recording
+
+    t = np.linspace(0, 2, 401)
+    tip_t = t[::7] if with_tip else None
+    rec = Recording(t_s=t, theta_rad=np.sin(t), grid_t_s=t, voltage_v=np.cos(t), tip_t_s=tip_t,
+                    tip_m=1e-2 * np.sin(3 * tip_t) if with_tip else None, voltage_source="motor/voltage")
+    tip_pred = 1e-2 * np.sin(3 * tip_t) + 1e-4 if with_tip else None
+    _written(plotting.identification_figure(tmp_path / "fit.png", rec, np.sin(t) + 1e-4, tip_pred, "fit"))
+
+
+def test_recovery_figure_draws_one_panel_per_record_kind(tmp_path):
+    panels = {kind: {"g": [0.1, -0.2], "zeta": [3.0, -8.0]} for kind in ("camera", "no camera")}
+    _written(plotting.recovery_figure(tmp_path / "recovery.png", panels, {"zeta": 20.0}, 5.0, "recovery"))
