@@ -11,7 +11,8 @@ SIGINT/SIGTERM, as for the other nodes. Before that (``on_exit``) it takes what 
 a recorder behind a lockstep rig that runs several times faster than real time had lost 42 of 94
 ground-truth batches at its stop. ``flexarm record`` runs it. Its diagnostics (``flexarm/bag_recorder``,
 twice a second of wall-clock time, also while simulated time is paused) count the messages recorded per topic,
-so that whoever stops it can first wait for it to catch up (the rig does).
+so that whoever stops it can first wait for it to catch up (the rig does), and the publishers each of its
+readers is matched with, so that whoever starts a run can first wait for it to hear the run from its start.
 """
 
 from __future__ import annotations
@@ -54,17 +55,22 @@ class BagRecorder(Node):
         names = {relative: self.resolve_topic_name(relative) for relative in topics}
         self._bag = rosbag.BagWriter(bag_dir, {names[t]: msgtype for t, msgtype in topics.items()},
                                      latched={names[t] for t in rosbag.LATCHED})
+        self._readers = {}
         for relative, msgtype in topics.items():
             qos = (LATCHED_READER if relative in rosbag.LATCHED
                    else RELIABLE_READER if relative in rosbag.RELIABLE else ANY_PUBLISHER)
-            self.create_subscription(message_class(msgtype), relative, partial(self._on_message, names[relative]),
-                                     qos, raw=True)
+            self._readers[names[relative]] = self.create_subscription(
+                message_class(msgtype), relative, partial(self._on_message, names[relative]), qos, raw=True)
         self._diagnostics = common.Diagnostics(self, self._report, period_s=0.5,
                                                clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {len(topics)} topics into {bag_dir}")
 
     def _report(self):
-        return 0, "recording", {f"messages {topic}": n for topic, n in self.counts.items()}
+        """Messages recorded per topic, and the publishers each reader is matched with (what it can record)."""
+        counts = self.counts
+        values = {f"messages {topic}": counts.get(topic, 0) for topic in self._readers}
+        values.update({f"publishers {topic}": sub.get_publisher_count() for topic, sub in self._readers.items()})
+        return 0, "recording", values
 
     def _on_message(self, topic: str, cdr: bytes):
         self._bag.write(topic, self.get_clock().now().nanoseconds, cdr)

@@ -16,7 +16,7 @@ from ..plotting import excitation_figure
 from ..safety import SafetyLimits
 from .analysis import emulated_trajectory, lockstep_trajectory, safe_episodes, save_recording
 from .processes import default_install_dir
-from .runner import BAG_DIR, BAG_WIRING, Rig, RigSettings, _bag_summary, _float
+from .runner import BAG_DIR, Rig, RigSettings, _bag_summary, _float
 
 NODES = ("plant", "tip_tracker", "controller")
 TAIL_S = 1.0  # recorded after the signal's end: the arm coasting at 0 V (a ring-down the fit can use)
@@ -79,8 +79,7 @@ def run_excitation(config_path="rig", signal: str = "chirp", amplitude_v: float 
     with Rig(settings, out_dir, nodes=NODES, start_controller=clock == "sim") as rig:
         rec = rig.recorder
         if bag:
-            rec.wait_for(lambda r: r.wired(BAG_WIRING), 60.0, "the bag recorder on the rig's topics",
-                         alive=rig.check_alive)
+            rig.wait_for_bag_wiring()
         if clock == "sim":
             data, t0 = rig.run_lockstep(record_s, None, timeout_s=120.0 + 10.0 * record_s)  # a loaded machine
         else:

@@ -270,6 +270,16 @@ class Rig:
     def set_plant(self, **values):
         return self.recorder.set_parameters("plant", **values)
 
+    def wait_for_bag_wiring(self, timeout_s: float = 60.0):
+        """Until the bag recorder is on the rig's topics and its reader of the ground truth is matched with the
+        plant's writer: the graph showing both ends is not enough, a batch published before the two have
+        discovered each other is not recorded (seen: the first 3.4 s of a lockstep run missing from a bag)."""
+        self.recorder.wait_for(lambda r: r.wired(BAG_WIRING), timeout_s, "the bag recorder on the rig's topics",
+                               alive=self.check_alive)
+        self.recorder.wait_for(
+            lambda r: int((r.bag_recorder or {}).get("publishers /plant/ground_truth_series", 0)) >= 1, timeout_s,
+            "the bag recorder matched with the plant's ground truth", alive=self.check_alive)
+
     def wait_for_bag(self, timeout_s: float = 60.0) -> bool:
         """Until the bag recorder has recorded every message of the reliable topics this process received.
 
@@ -395,8 +405,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
                            camera_clutter=camera_clutter)
     with Rig(settings, out_dir) as rig:
         if bag:
-            rig.recorder.wait_for(lambda r: r.wired(BAG_WIRING), 60.0, "the bag recorder on the rig's topics",
-                                  alive=rig.check_alive)
+            rig.wait_for_bag_wiring()
         if clock == "sim":
             data, t0 = rig.run_lockstep(duration_s, step_rad)
         else:
