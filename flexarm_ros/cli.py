@@ -1,4 +1,4 @@
-"""The ``flexarm`` command: model, design, reproduce, rig, demo.
+"""The ``flexarm`` command: model, design, compare, reproduce, rig, demo.
 
 ``model --json`` and ``design --json`` print one JSON object each: a contract
 other tools script against (see README). Bad arguments or configs exit
@@ -130,6 +130,42 @@ def _with_compensator(rec: dict, config, result, args) -> dict:
     return compensator.record_with_compensator(rec, config, result.solution.model, args.order, limits, args.rate)
 
 
+def _fractions(text: str) -> tuple[float, float]:
+    try:
+        low, high = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two comma-separated fractions, got {text!r}") from None
+    return low, high
+
+
+def _structure_keys(text: str) -> tuple[str, ...]:
+    from .structures import parse_keys
+
+    try:
+        return parse_keys(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def cmd_compare(args) -> int:
+    """Every structure on the uniform and the co-designed beam (``comparison``): the tables, files and figure."""
+    from . import comparison, structures
+
+    config = _config(args)
+    thresholds = comparison.Thresholds(args.settling_threshold, args.tip_band_m, args.rise_limits)
+    result = comparison.compare(config, step_rad=args.step, duration_s=args.duration, rate_hz=args.rate,
+                                keys=args.structures or structures.KEYS, seed=args.seed, thresholds=thresholds,
+                                shape=args.shape,
+                                progress=lambda line: print(line, file=sys.stderr, flush=True))
+    paths = comparison.write(result, args.out, settings={"config": args.config, "n": config.design.n_segments,
+                                                          "discretization": config.design.discretization,
+                                                          "shape": args.shape})
+    print(comparison.markdown(result))
+    print(f"co-design of the beam {result.codesign_seconds:.1f} s; written: "
+          + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
 def cmd_record(args) -> int:
     """The bag_recorder node on the live rig's graph (the caller's ROS environment, as ``ros2 bag record``)."""
     from .nodes import bag_recorder
@@ -200,6 +236,25 @@ def parser() -> argparse.ArgumentParser:
                    help="compensator's Bryson limit on the voltage [V]")
     d.add_argument("--rate", type=float, default=200.0, help="control rate the compensator is discrete at [Hz]")
     d.set_defaults(run=cmd_design)
+
+    c = sub.add_parser("compare", help="every controller structure on the uniform and the co-designed beam: "
+                                       "step figures, J, what the shape buys (table, CSV/JSON, figure)")
+    common(c, design_options=False)
+    c.add_argument("--out", default="results/compare", help="directory for comparison.csv, .json, step_responses.png")
+    c.add_argument("--step", type=float, default=0.5, help="hub step [rad]")
+    c.add_argument("--duration", type=float, default=12.0, help="run length from the step [s]")
+    c.add_argument("--rate", type=float, default=200.0, help="control rate [Hz]")
+    c.add_argument("--seed", type=int, default=0, help="noise seed of the emulated sensors")
+    c.add_argument("--structures", type=_structure_keys, default=None,
+                   help="comma-separated: static-paper,static-bryson,k2,k4,observer,lqr (default: all)")
+    c.add_argument("--shape", choices=("gradient", "ihr"), default="gradient", help="the co-design's optimiser")
+    c.add_argument("--settling-threshold", type=float, default=0.02, dest="settling_threshold",
+                   help="hub settling band, fraction of the step (step_info's SettlingTimeThreshold)")
+    c.add_argument("--tip-band-m", type=float, default=0.002, dest="tip_band_m",
+                   help="tip settling band [m]")
+    c.add_argument("--rise-limits", type=_fractions, default=(0.1, 0.9), dest="rise_limits",
+                   help="low,high fractions of the step for the rise time (step_info's RiseTimeLimits)")
+    c.set_defaults(run=cmd_compare)
 
     r = sub.add_parser("reproduce", help="regenerate docs/reproduction.md and its figures")
     r.add_argument("--out", default="docs")

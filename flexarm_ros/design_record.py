@@ -44,14 +44,17 @@ def plain(value, nonfinite_as_null: bool = False):
     return value
 
 
-def _write_temporary(path: Path, data) -> str:
-    """``data`` as JSON in a synced temporary file next to ``path``; its name."""
+def _write_temporary(path: Path, data=None, text: str | None = None) -> str:
+    """``data`` as JSON (or ``text`` as it is) in a synced temporary file next to ``path``; its name."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(plain(data), f, indent=2, allow_nan=False)
-            f.write("\n")
+            if text is None:
+                json.dump(plain(data), f, indent=2, allow_nan=False)
+                f.write("\n")
+            else:
+                f.write(text)
             f.flush()
             os.fsync(f.fileno())
     except BaseException:
@@ -75,6 +78,12 @@ def _install(tmp: str, path: Path, previous: Path | None = None) -> Path:
 def write_json_atomic(path: str | Path, data) -> Path:
     path = Path(path)
     return _install(_write_temporary(path, data), path)
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """``text`` to ``path`` as ``write_json_atomic`` writes JSON (temporary file, fsync, rename)."""
+    path = Path(path)
+    return _install(_write_temporary(path, text=text), path)
 
 
 def previous_path(path: str | Path) -> Path:

@@ -174,10 +174,28 @@ def settled_since(t, theta, tip, target_rad: float, hub_band: float = 0.02, tip_
     return float(t[bad[-1] + 1])
 
 
-def move_metrics(record: LoopRecord, target_rad: float, hub_band: float = 0.02, tip_band_m: float = 0.002
-                 ) -> MoveMetrics:
-    """``MoveMetrics`` of a record from the move's start (true hub angle and tip deflection)."""
-    base = step_metrics(record, target_rad)
+def move_metrics(record: LoopRecord, target_rad: float, hub_band: float = 0.02, tip_band_m: float = 0.002,
+                 rise_limits: tuple[float, float] = (0.1, 0.9)) -> MoveMetrics:
+    """``MoveMetrics`` of a record from the move's start (true hub angle and tip deflection).
+
+    Parameters
+    ----------
+    record : LoopRecord
+        From the move's start.
+    target_rad : float
+        The step's hub angle (from 0 rad).
+    hub_band : float
+        Settling band of the hub, a fraction of the step (python-control's ``SettlingTimeThreshold``).
+    tip_band_m : float
+        Settling band of the tip deflection [m].
+    rise_limits : tuple of float
+        Fractions of the step the rise time runs between (python-control's ``RiseTimeLimits``).
+
+    Returns
+    -------
+    MoveMetrics
+    """
+    base = step_metrics(record, target_rad, settling_threshold=hub_band, rise_limits=rise_limits)
     settle = settled_since(record.t, record.theta, record.tip, target_rad, hub_band, tip_band_m)
     return MoveMetrics(
         settling_time_s=settle - float(record.t[0]),

@@ -206,3 +206,47 @@ def rig_step_figure(path: Path, traj: dict, offline, step_rad: float, title: str
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def comparison_figure(path: Path, columns: list[tuple[str, list[tuple[str, object]]]], step_rad: float,
+                      suptitle: str, dashed=()) -> Path:
+    """Step responses of several controllers per beam: hub angle, tip deflection and voltage, one column a beam.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG to write.
+    columns : list of (str, list of (str, record))
+        (column title, [(controller label, record with arrays ``t``, ``theta``, ``tip``, ``voltage``)]); a label
+        is drawn in the same colour in every column.
+    step_rad : float
+        The hub reference (a grey line).
+    suptitle : str
+        Title of the figure (wrapped at 110 characters).
+    dashed : collection of str, optional
+        Labels drawn dashed (a bound, drawn over the curve it nearly equals).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, len(columns), figsize=(6.0 * len(columns), 8.5), sharex=True, squeeze=False)
+    colours = {}
+    for col, (title, runs) in enumerate(columns):
+        for label, rec in runs:
+            style = {"color": colours.setdefault(label, f"C{len(colours)}"), "ls": "--" if label in dashed else "-"}
+            axes[0, col].plot(rec.t, rec.theta, lw=1.1, label=label, **style)
+            axes[1, col].plot(rec.t, rec.tip * 1e3, lw=1.0, **style)
+            axes[2, col].step(rec.t, rec.voltage, where="post", lw=0.9, **style)
+        axes[0, col].axhline(step_rad, color="grey", lw=0.6)
+        axes[0, col].set_title(title, fontsize=10)
+        for row, label in enumerate(("hub angle θ [rad]", "tip deflection w(L) [mm]", "voltage [V]")):
+            axes[row, col].set_ylabel(label)
+            axes[row, col].grid(alpha=0.3)
+        axes[2, col].set_xlabel("time since the step [s]")
+    axes[0, 0].legend(fontsize=7, loc="lower right")
+    fig.suptitle(textwrap.fill(suptitle, 110), fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
