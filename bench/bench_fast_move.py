@@ -4,16 +4,9 @@
 Rig preset, uniform beam (n = 12, FD). Every run is ``move_evaluation.simulate_move``:
 control at 200 Hz with ZOH and the motor's +-12 V, the encoder's quantised reading every
 step, the camera's tracked deflection at 30 Hz delivered 10 ms after capture (the rig
-config's figures), the safety monitor, the same noise seed. Structures:
-
-* static: today's design (``codesign.ShapeObjective`` on the rig, u = -K y, the node's ``ControlLaw``);
-* fixed-order k = 2, 4: ``compensator.design_compensator`` (augmented-plant SOF-LQR, Bryson
-  weights, Pade model of the camera's delay, prescribed decay 0.4 /s for k=2, 0.6 /s for k=4),
-  run as the node runs them (``compensator.to_discrete``, ``control_law.ControlLaw``);
-* observer-based: ``observer.discrete_lqr`` (Bryson weights, prescribed decay, designed on the
-  rigid rotation and the first three modes: with two, spill-over onto the third destabilises
-  an arm 10 % softer) with ``observer.MultiRateKalman``;
-* full-state LQR: the same gain on the true state (the bound; not realisable on the rig).
+config's figures), the safety monitor, the same noise seed. Structures: ``flexarm_ros.structures`` (static with
+the paper's and with physical weights, fixed-order k = 2 and 4, observer-based LQR + Kalman, the full-state bound;
+designed there, as ``flexarm compare`` designs them), on the uniform beam.
 
 References: the step; the step through a ZVD shaper of the structure's lightly damped closed-loop
 modes (damping < 0.2, below 10 Hz; from the loop at the control rate); a planned rest-to-rest move
@@ -63,64 +56,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package o
 
 import numpy as np  # noqa: E402
 
-from flexarm_ros import arm_model, codesign, compensator, control_law, gain_check, observer, parameters  # noqa: E402
-from flexarm_ros import shaping, weights  # noqa: E402
+from flexarm_ros import arm_model, parameters, shaping, structures  # noqa: E402
 from flexarm_ros import move_evaluation as me  # noqa: E402
-from flexarm_ros.simulation import zoh  # noqa: E402
 
 RATE_HZ = 200.0
 STEP_RAD = 0.5
-# Bryson limits: the compensators' (the static design's neighbourhood: a faster SOF design saturates or is
-# destabilised by the camera's sampling) and the state feedback's (the prescribed decay does the rest)
-COMPENSATOR_LIMITS = weights.BrysonLimits(0.05, 0.2, 12.0)
-LQR_LIMITS = weights.BrysonLimits(0.2, 0.5, 12.0)
-LQR_DECAY_PER_S = 1.0
-LQR_MODES = 3
-# the compensators' recipe is compensator.design_for's (prescribed decays by continuation, compensator.DECAYS_PER_S:
-# k=2: no stabilising start at 0.6 /s; k=4: at 0.8 /s the continuous design is stable but the loop with the
-# camera's 30 Hz frames grows, at 1.0 /s no stabilising start; the camera's delay as a Pade model)
-
-
-def structures(config, model):
-    """(name, controller, closed-loop transition matrix at the control rate, design seconds, notes)."""
-    vmax = config.motor.max_voltage_v
-    latency = me.latency_steps(config, RATE_HZ)
-    ad, bd = zoh(model.physical.A, model.physical.B, 1.0 / RATE_HZ)
-    single_rate = gain_check.SampledLoop(model.physical, RATE_HZ, 0.0)
-    multi_rate = gain_check.MultiRateLoop(model.physical, RATE_HZ, 0.0, config.camera.rate_hz,
-                                          config.camera.latency_s)
-    out = []
-    t = time.perf_counter()
-    static = codesign.ShapeObjective(config).solve(np.ones(config.design.n_segments))
-    k_static = model.gain_to_si(static.result.K.ravel())
-    seconds = time.perf_counter() - t
-    static_law = control_law.Compensator.static(k_static)
-    out.append(("static (current design)", control_law.ControlLaw(static_law, max_voltage_v=vmax),
-                single_rate.closed_loop(static_law), seconds,
-                f"K = [{k_static[0]:.3g} V/rad, {k_static[1]:.3g} V/m]; "
-                f"decay {multi_rate.decay_rate_per_s(static_law):.3f}/s"))
-    for order in (2, 4):
-        t = time.perf_counter()
-        comp, law = compensator.design_for(model, config, order, k_static, COMPENSATOR_LIMITS, RATE_HZ)
-        decay = compensator.DECAYS_PER_S[order][-1]
-        seconds = time.perf_counter() - t
-        out.append((f"fixed-order k={order}", control_law.ControlLaw(law, max_voltage_v=vmax),
-                    single_rate.closed_loop(law), seconds,
-                    f"J {comp.J:.4g} (on A + {decay:g} I), {comp.result.iterations} iterations; "
-                    f"decay {multi_rate.decay_rate_per_s(law):.3f}/s"))
-    q, r = weights.bryson_weights(model, LQR_LIMITS)
-    t = time.perf_counter()
-    k = observer.discrete_lqr(model, q, r, RATE_HZ, LQR_DECAY_PER_S, LQR_MODES)
-    seconds = time.perf_counter() - t
-    closed = ad - bd @ k
-    radius = float(np.max(np.abs(np.linalg.eigvals(closed))))
-    noise = observer.KalmanNoise.for_config(config)
-    kalman = observer.MultiRateKalman(model, RATE_HZ, latency, noise)
-    out.append(("observer-based (LQR + Kalman)", observer.ObserverController(model, k, kalman, vmax), closed, seconds,
-                f"slowest decay {-np.log(radius) * RATE_HZ:.3f}/s (full state)"))
-    out.append(("full-state LQR (bound)", observer.StateFeedbackController(model, k, vmax), closed, seconds,
-                "true state, no sensors"))
-    return out
 
 
 class Timed:
@@ -191,8 +131,9 @@ def main() -> int:
     mismatch = f"model error (EI {100 * args.stiffness_error:+g} %, tip mass {100 * args.tip_mass_error:+g} %)"
     rows = []
     notes = []
-    for name, controller, closed, seconds, note in structures(config, model):
-        controller = Timed(controller)
+    _, designed = structures.design_structures(config, np.ones(config.design.n_segments), rate_hz=RATE_HZ)
+    for s in designed:
+        name, controller, closed, seconds, note = s.name, Timed(s.controller), s.closed, s.design_seconds, s.notes
         modes = shaping.lightly_damped_modes(closed, RATE_HZ, max_damping=0.2, max_frequency_hz=10.0)
         shaper = shaping.shaper_for_modes(modes, "zvd")
         refs = [shaping.step_reference(STEP_RAD, RATE_HZ, args.duration),
