@@ -86,13 +86,17 @@ def cmd_model(args) -> int:
 
 def cmd_design(args) -> int:
     config = _config(args)
-    result = codesign.codesign(config, shape=args.shape, seed=args.seed)
-    rec = design_record.record(config, result, config_source=args.config)
-    if args.order:
-        rec = _with_compensator(rec, config, result, args)
+    if args.order and args.shape == "gradient":  # the beam co-designed with the compensator
+        rec = _codesigned_with_compensator(config, args)
+        result = None
+    else:
+        result = codesign.codesign(config, shape=args.shape, seed=args.seed)
+        rec = design_record.record(config, result, config_source=args.config)
+        if args.order:  # the compensator designed for the beam of the static design
+            rec = _with_compensator(rec, config, result, args)
     if args.out:
         design_record.write_json_atomic(args.out, rec)
-    problem = result.solution.problem
+    problem = result.solution.problem if result is not None else _static_problem(config, rec["widths"])
     out = {
         "J": rec["J"],
         "J_uniform": rec["J_uniform"],
@@ -113,21 +117,41 @@ def cmd_design(args) -> int:
         "R": problem.R,
         "X": problem.X,
     }
-    if "compensator" in rec:
-        out["compensator"] = rec["compensator"]
+    for key in ("compensator", "compensator_codesign"):
+        if key in rec:
+            out[key] = rec[key]
     if args.out:
         out["design_file"] = args.out
     _print(out, args.json)
     return 0
 
 
+def _limits(args):
+    from .weights import BrysonLimits
+
+    return BrysonLimits(args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
+
+
+def _codesigned_with_compensator(config, args) -> dict:
+    """The record of the beam co-designed with an order-k compensator (``compensator_codesign``)."""
+    from . import compensator_codesign
+
+    return compensator_codesign.codesigned_record(config, args.order, _limits(args), args.rate,
+                                                  config_source=args.config)
+
+
+def _static_problem(config, widths):
+    """The static design's inner problem on the beam of ``widths`` (what ``design --json`` prints as A .. X)."""
+    objective = codesign.ShapeObjective(config)
+    return objective.problem(objective.model(widths))
+
+
 def _with_compensator(rec: dict, config, result, args) -> dict:
     """The record with an order-k compensator designed on its beam (Bryson limits from the options), checked."""
     from . import compensator
-    from .weights import BrysonLimits
 
-    limits = BrysonLimits(args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
-    return compensator.record_with_compensator(rec, config, result.solution.model, args.order, limits, args.rate)
+    return compensator.record_with_compensator(rec, config, result.solution.model, args.order, _limits(args),
+                                               args.rate)
 
 
 def _fractions(text: str) -> tuple[float, float]:
@@ -227,7 +251,8 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=0, help="seed of the IHR search")
     d.add_argument("--out", help="write the design record (JSON, atomically) here")
     d.add_argument("--order", type=int, default=0, choices=range(0, 5),
-                   help="also a fixed-order compensator of this many states for the designed beam (0: static only)")
+                   help="also a fixed-order compensator of this many states (0: static only); with --shape "
+                        "gradient the beam is co-designed with it, else it is designed for the static design's beam")
     d.add_argument("--hub-error-rad", type=float, default=0.05, dest="hub_error_rad",
                    help="compensator's Bryson limit on the hub error [rad]")
     d.add_argument("--tip-deflection-m", type=float, default=0.2, dest="tip_deflection_m",

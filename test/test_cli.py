@@ -395,3 +395,12 @@ def test_given_order_2_when_designing_then_the_record_carries_a_compensator_the_
     model = arm_model.build(config, n=len(record["widths"]), widths=record["widths"])
     loop = gain_check.SampledLoop(model.physical, 200.0, 0.05)
     assert loop.compensator_radius(law) < loop.bound
+    # and (--shape gradient, the default) the beam is the better of the one co-designed with the compensator and the
+    # static design's, by J on the augmented problem; the record's static gain is that beam's own static design
+    from flexarm_ros import codesign
+
+    c = record["compensator_codesign"]
+    assert c["J"] == min(c["J_codesigned_beam"], c["J_static_design_beam"]) < c["J_uniform_beam"]
+    if c["kept"] == "co-designed beam":
+        assert record["widths"] == c["widths_codesigned"]
+    assert codesign.ShapeObjective(config).solve(record["widths"]).J == pytest.approx(record["J"], rel=1e-6)
