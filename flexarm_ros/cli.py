@@ -126,17 +126,27 @@ def cmd_design(args) -> int:
     return 0
 
 
-def _limits(args):
-    from .weights import BrysonLimits
+DEFAULT_LIMITS = (0.05, 0.2, 12.0)  # the compensator's Bryson limits when neither the options nor the config say
 
-    return BrysonLimits(args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
+
+def _limits(args, config):
+    """The compensator's Bryson limits: each option given, else the config's ``weights:`` block, else the default."""
+    from .weights import BrysonLimits, limits_of
+
+    base = limits_of(config)
+    fallback = DEFAULT_LIMITS if base is None else (base.hub_error_rad, base.tip_deflection_m, base.voltage_v)
+    given = (args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
+    values = [g if g is not None else f for g, f in zip(given, fallback)]
+    if base is None:
+        return BrysonLimits(*values)
+    return BrysonLimits(*values, base.hub_rate_rad_per_s, base.tip_rate_m_per_s, base.modal_tip_m, base.n_modes)
 
 
 def _codesigned_with_compensator(config, args) -> dict:
     """The record of the beam co-designed with an order-k compensator (``compensator_codesign``)."""
     from . import compensator_codesign
 
-    return compensator_codesign.codesigned_record(config, args.order, _limits(args), args.rate,
+    return compensator_codesign.codesigned_record(config, args.order, _limits(args, config), args.rate,
                                                   config_source=args.config)
 
 
@@ -150,8 +160,8 @@ def _with_compensator(rec: dict, config, result, args) -> dict:
     """The record with an order-k compensator designed on its beam (Bryson limits from the options), checked."""
     from . import compensator
 
-    return compensator.record_with_compensator(rec, config, result.solution.model, args.order, _limits(args),
-                                               args.rate)
+    return compensator.record_with_compensator(rec, config, result.solution.model, args.order,
+                                               _limits(args, config), args.rate)
 
 
 def _fractions(text: str) -> tuple[float, float]:
@@ -253,12 +263,14 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--order", type=int, default=0, choices=range(0, 5),
                    help="also a fixed-order compensator of this many states (0: static only); with --shape "
                         "gradient the beam is co-designed with it, else it is designed for the static design's beam")
-    d.add_argument("--hub-error-rad", type=float, default=0.05, dest="hub_error_rad",
-                   help="compensator's Bryson limit on the hub error [rad]")
-    d.add_argument("--tip-deflection-m", type=float, default=0.2, dest="tip_deflection_m",
-                   help="compensator's Bryson limit on the tip deflection [m]")
-    d.add_argument("--voltage-v", type=float, default=12.0, dest="voltage_v",
-                   help="compensator's Bryson limit on the voltage [V]")
+    d.add_argument("--hub-error-rad", type=float, dest="hub_error_rad",
+                   help="compensator's Bryson limit on the hub error [rad] (default: the config's weights: block, "
+                        "else 0.05)")
+    d.add_argument("--tip-deflection-m", type=float, dest="tip_deflection_m",
+                   help="compensator's Bryson limit on the tip deflection [m] (default: the config's, else 0.2)")
+    d.add_argument("--voltage-v", type=float, dest="voltage_v",
+                   help="compensator's Bryson limit on the voltage [V] (default: the config's, else 12); with "
+                        "--settle-s the voltage the move may use")
     d.add_argument("--rate", type=float, default=200.0, help="control rate the compensator is discrete at [Hz]")
     d.set_defaults(run=cmd_design)
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize as sopt
 
-from . import arm_model, design, performance_index
+from . import arm_model, design, performance_index, weights
 from .parameters import ArmConfig
 
 
@@ -82,7 +82,8 @@ class ShapeObjective:
         return arm_model.build(self.config, n=d.n_segments, discretization=d.discretization, widths=widths)
 
     def weights(self, model: arm_model.ArmModel):
-        """(Q, R, X) of eqs (31), (37) for this model (``performance_index.weights``).
+        """(Q, R, X) of eqs (31), (37) for this model (``performance_index.weights``; Q and R Bryson's when the
+        config has a ``weights:`` block, ``weights.dimensionless_bryson``).
 
         Parameters
         ----------
@@ -95,8 +96,11 @@ class ShapeObjective:
             Q (2N, 2N), R (1, 1), X (2N, 2N).
         """
         d = self.config.design
-        return performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight,
-                                         d.deflection_weight)
+        q, r, x = performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight,
+                                            d.deflection_weight)
+        if self.config.weights is not None:  # Bryson limits in the config (issue 8): its SI Q and R, here
+            q, r = weights.dimensionless_bryson(model, weights.limits_of(self.config))
+        return q, r, x
 
     def problem(self, model: arm_model.ArmModel) -> design.Problem:
         """The inner-loop problem of one model, built (and checked) once per shape.

@@ -129,6 +129,30 @@ class Design(_Strict):
         return self
 
 
+class Weights(_Strict):
+    """Bryson limits (``weights.BrysonLimits``): the largest acceptable excursions, SI.
+
+    When a config has this block, the design's Q and R are Bryson's (``weights.dimensionless_bryson``) instead
+    of the ``design`` block's dimensionless weighting (q_scale, r_scale, deflection_weight), and they are the
+    compensator's limits (``flexarm design --order``) unless the command line gives its own.
+    """
+
+    hub_error_rad: float = Field(gt=0)
+    tip_deflection_m: float = Field(gt=0)
+    voltage_v: float = Field(gt=0)
+    hub_rate_rad_per_s: Optional[float] = Field(default=None, gt=0)
+    tip_rate_m_per_s: Optional[float] = Field(default=None, gt=0)
+    modal_tip_m: Optional[float] = Field(default=None, gt=0, description="tip amplitude of each of the first "
+                                         "n_modes flexible modes (an energy weight, weights.modal_energy_weight)")
+    n_modes: int = Field(default=0, ge=0)
+
+    @model_validator(mode="after")
+    def _modal_weight_complete(self):
+        if self.n_modes > 0 and self.modal_tip_m is None:
+            raise ValueError("n_modes > 0 needs modal_tip_m")
+        return self
+
+
 class ArmConfig(_Strict):
     beam: Beam
     hub: Hub
@@ -138,6 +162,7 @@ class ArmConfig(_Strict):
     encoder: Optional[Encoder] = None
     camera: Optional[Camera] = None
     design: Design = Design()
+    weights: Optional[Weights] = None
 
     def with_design(self, **changes) -> "ArmConfig":
         """A copy with design settings changed (validated).

@@ -146,6 +146,34 @@ def bryson_weights(model: ArmModel, limits: BrysonLimits) -> tuple[np.ndarray, n
     return 0.5 * (q + q.T), input_weight(limits)
 
 
+def limits_of(config) -> BrysonLimits | None:
+    """The config's ``weights:`` block as BrysonLimits (None when it has none, as the paper preset)."""
+    block = getattr(config, "weights", None)
+    return None if block is None else BrysonLimits(**block.model_dump())
+
+
+def dimensionless_bryson(model: ArmModel, limits: BrysonLimits) -> tuple[np.ndarray, np.ndarray]:
+    """Bryson's (Q, R) of the SI model expressed on the dimensionless model (eqs 28-29), for the static design.
+
+    The SI model is x = S q, t = c_s tau, V = u / u_per_volt (``arm_model.build``), so the SI cost
+    int x^T Q x + V^T R V dt = int q^T (c_s S Q S) q + u^T (c_s R / u_per_volt^2) u dtau.
+
+    Parameters
+    ----------
+    model : ArmModel
+    limits : BrysonLimits
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        Q (2N, 2N) on the dimensionless state and R (1, 1) on the dimensionless input.
+    """
+    q, r = bryson_weights(model, limits)
+    s, c = model.state_scale, model.consts.c_s
+    q_d = c * (s[:, None] * q * s[None, :])
+    return 0.5 * (q_d + q_d.T), c * r / model.consts.u_per_volt ** 2
+
+
 def weights_for(config, model: ArmModel, limits: BrysonLimits | None = None):
     """The weights a design uses: Bryson's (SI, ``bryson_weights``) given limits, else the config's own.
 

@@ -404,3 +404,19 @@ def test_given_order_2_when_designing_then_the_record_carries_a_compensator_the_
     if c["kept"] == "co-designed beam":
         assert record["widths"] == c["widths_codesigned"]
     assert codesign.ShapeObjective(config).solve(record["widths"]).J == pytest.approx(record["J"], rel=1e-6)
+
+
+def test_given_a_weights_block_when_the_compensator_limits_are_resolved_then_options_override_the_config(tmp_path):
+    """--hub-error-rad and friends: each option given wins, else the config's weights: block, else 0.05, 0.2, 12."""
+    import argparse
+
+    from flexarm_ros.parameters import config_dir, load_config, preset
+
+    path = tmp_path / "rig_bryson.yaml"
+    path.write_text((config_dir() / "rig.yaml").read_text() + "weights:\n  hub_error_rad: 0.03\n"
+                    "  tip_deflection_m: 0.05\n  voltage_v: 10.0\n  modal_tip_m: 0.02\n  n_modes: 1\n")
+    args = argparse.Namespace(hub_error_rad=None, tip_deflection_m=0.1, voltage_v=None)
+    limits = cli._limits(args, load_config(path))
+    assert (limits.hub_error_rad, limits.tip_deflection_m, limits.voltage_v, limits.n_modes) == (0.03, 0.1, 10.0, 1)
+    plain = cli._limits(argparse.Namespace(hub_error_rad=None, tip_deflection_m=None, voltage_v=None), preset("rig"))
+    assert (plain.hub_error_rad, plain.tip_deflection_m, plain.voltage_v) == (0.05, 0.2, 12.0)

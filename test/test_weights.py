@@ -80,3 +80,53 @@ def test_limits_are_validated():
         BrysonLimits(0.01, 0.0, 12.0)
     with pytest.raises(ValueError, match="modal_tip_m"):
         BrysonLimits(0.01, 0.002, 12.0, n_modes=2)
+
+
+def _with_weights_block(tmp_path, block: str):
+    text = (parameters.config_dir() / "rig.yaml").read_text() + "weights:\n" + block
+    path = tmp_path / "rig_bryson.yaml"
+    path.write_text(text)
+    return parameters.load_config(path)
+
+
+def test_bryson_limits_in_the_config_are_the_static_designs_weights_in_si(tmp_path):
+    import scipy.linalg as sla
+
+    from flexarm_ros import codesign, design
+
+    # Given the rig with a weights: block (5 cm, 2 cm, 12 V, and 1 rad/s on the hub rate), n = 6
+    config = _with_weights_block(tmp_path, "  hub_error_rad: 0.05\n  tip_deflection_m: 0.02\n  voltage_v: 12.0\n"
+                                           "  hub_rate_rad_per_s: 1.0\n").with_design(n_segments=6)
+    objective = codesign.ShapeObjective(config)
+    model = objective.model(np.ones(6))
+    problem = objective.problem(model)
+    # When a stabilising static gain is judged by the design's problem (dimensionless) and, independently, by the
+    # SI loop: Lyapunov equation of A - B K C with Bryson's SI weights (scipy), from the same initial state
+    gain = objective.solve(np.ones(6)).result.K
+    j_design = design.evaluate(problem, gain).J
+    ss = model.physical
+    k_si = model.gain_to_si(gain.ravel())
+    q_si, r_si = bryson_weights(model, BrysonLimits(0.05, 0.02, 12.0, hub_rate_rad_per_s=1.0))
+    ac = ss.A - ss.B @ k_si[None, :] @ ss.C
+    p_si = sla.solve_continuous_lyapunov(ac.T, -(q_si + ss.C.T @ k_si[:, None] * r_si[0, 0] @ k_si[None, :] @ ss.C))
+    x_si = model.state_scale[:, None] * problem.X * model.state_scale[None, :]  # the same initial state in SI
+    j_si = 0.5 * float(np.sum(p_si * x_si))
+    # Then the two costs are one: the dimensionless weights carry the time scale (c_s dtau = dt)
+    assert j_design == pytest.approx(j_si, rel=1e-6)
+    # and the design differs from the config's dimensionless weighting without the block
+    plain = codesign.ShapeObjective(parameters.preset("rig").with_design(n_segments=6)).solve(np.ones(6))
+    assert not np.allclose(plain.result.K, gain, rtol=1e-3)
+
+
+@pytest.mark.parametrize("block, field", [("  hub_error_rad: -1\n  tip_deflection_m: 0.02\n  voltage_v: 12\n",
+                                           "hub_error_rad"),
+                                          ("  hub_error_rad: 0.1\n  tip_deflection_m: 0.02\n  voltage_v: 12\n"
+                                           "  n_modes: 2\n", "modal_tip_m"),
+                                          ("  hub_error_rad: 0.1\n  tip_deflection_m: 0.02\n", "voltage_v")])
+def test_a_bad_weights_block_names_its_field(tmp_path, block, field):
+    with pytest.raises(parameters.ConfigError, match=field):
+        _with_weights_block(tmp_path, block)
+
+
+def test_the_presets_have_no_weights_block_and_keep_their_weighting():
+    assert parameters.preset("paper").weights is None and parameters.preset("rig").weights is None
