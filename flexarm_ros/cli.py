@@ -86,7 +86,10 @@ def cmd_model(args) -> int:
 
 def cmd_design(args) -> int:
     config = _config(args)
-    if args.order and args.shape == "gradient":  # the beam co-designed with the compensator
+    if args.settle_s is not None:  # spec-driven: the static design's beam, then limits that meet the spec
+        result = codesign.codesign(config, shape=args.shape, seed=args.seed)
+        rec = _tuned(design_record.record(config, result, config_source=args.config), config, result, args)
+    elif args.order and args.shape == "gradient":  # the beam co-designed with the compensator
         rec = _codesigned_with_compensator(config, args)
         result = None
     else:
@@ -117,7 +120,7 @@ def cmd_design(args) -> int:
         "R": problem.R,
         "X": problem.X,
     }
-    for key in ("compensator", "compensator_codesign"):
+    for key in ("compensator", "compensator_codesign", "tuning"):
         if key in rec:
             out[key] = rec[key]
     if args.out:
@@ -148,6 +151,31 @@ def _codesigned_with_compensator(config, args) -> dict:
 
     return compensator_codesign.codesigned_record(config, args.order, _limits(args, config), args.rate,
                                                   config_source=args.config)
+
+
+class SpecNotMet(ValueError):
+    """The structure cannot be tuned to the spec (the message says how close it came)."""
+
+
+def _tuned(rec: dict, config, result, args) -> dict:
+    """The record with the law whose Bryson limits meet --settle-s and --voltage-v (``tuning.tune``), or SpecNotMet."""
+    from . import compensator, tuning
+
+    vmax = config.motor.max_voltage_v
+    voltage = vmax if args.voltage_v is None else args.voltage_v
+    if voltage > vmax:
+        raise ValueError(f"--voltage-v {voltage:g} exceeds the motor's limit of {vmax:g} V (motor.max_voltage_v)")
+    spec = tuning.Spec(args.settle_s, voltage, step_rad=args.step)
+    model = result.solution.model
+    found = tuning.tune(config, model, spec, args.order, rec["gain_si"], args.rate)
+    if not found.met:
+        raise SpecNotMet(found.summary())
+    print(found.summary(), file=sys.stderr)
+    rec = compensator.record_with_law(rec, model, found.best.law, args.rate)
+    rec["tuning"] = {"met": True, "settle_s": spec.settle_s, "voltage_v": spec.voltage_v, "step_rad": spec.step_rad,
+                     "order": args.order, "limits": vars(found.best.limits), "metrics": found.best.metrics.as_dict(),
+                     "candidates_tried": len(found.candidates), "seconds": found.seconds}
+    return rec
 
 
 def _static_problem(config, widths):
@@ -272,6 +300,11 @@ def parser() -> argparse.ArgumentParser:
                    help="compensator's Bryson limit on the voltage [V] (default: the config's, else 12); with "
                         "--settle-s the voltage the move may use")
     d.add_argument("--rate", type=float, default=200.0, help="control rate the compensator is discrete at [Hz]")
+    d.add_argument("--settle-s", type=float, dest="settle_s",
+                   help="spec-driven: find Bryson limits with which the step settles (hub 2 %%, tip 2 mm) within this "
+                        "on the sampled, saturated loop with |V| <= --voltage-v (default the motor's), for the "
+                        "structure of --order; exit 1 naming the closest when it cannot")
+    d.add_argument("--step", type=float, default=0.5, help="with --settle-s: the hub step [rad]")
     d.set_defaults(run=cmd_design)
 
     c = sub.add_parser("compare", help="every controller structure on the uniform and the co-designed beam: "
