@@ -211,8 +211,11 @@ def _structure_keys(text: str) -> tuple[str, ...]:
 
 def cmd_compare(args) -> int:
     """Every structure on the uniform and the co-designed beam (``comparison``): the tables, files and figure."""
+    import time
+
     from . import comparison, structures
 
+    started = time.perf_counter()
     config = _config(args)
     thresholds = comparison.Thresholds(args.settling_threshold, args.tip_band_m, args.rise_limits)
     result = comparison.compare(config, step_rad=args.step, duration_s=args.duration, rate_hz=args.rate,
@@ -223,8 +226,8 @@ def cmd_compare(args) -> int:
                                                           "discretization": config.design.discretization,
                                                           "shape": args.shape})
     print(comparison.markdown(result))
-    print(f"co-design of the beam {result.codesign_seconds:.1f} s; written: "
-          + ", ".join(str(p) for p in paths.values()))
+    print(f"co-design of the beam {result.codesign_seconds:.1f} s, all {time.perf_counter() - started:.0f} s; "
+          "written: " + ", ".join(str(p) for p in paths.values()))
     return 0
 
 

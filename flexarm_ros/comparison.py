@@ -14,6 +14,9 @@ for a plain hub step. Every run is measured the same way:
   what the output-feedback designs minimise for the continuous loop, here on the sampled, saturated one;
 * the design's own J (its weights and units: not comparable between structures, but between beams).
 
+The fixed-order structures (k2, k4) also run on the beam co-designed with the compensator itself
+(``structures.codesigned_compensator``, beam "co-designed with it").
+
 ``shape_gains`` says what the co-designed shape buys each structure: co-designed minus uniform.
 """
 
@@ -36,6 +39,7 @@ from .shaping import step_reference
 from .weights import BrysonLimits
 
 BEAMS = ("uniform", "co-designed")
+OWN_BEAM = "co-designed with it"  # k2, k4: the beam co-designed with the compensator (compensator_codesign)
 
 
 @dataclass(frozen=True)
@@ -115,8 +119,8 @@ class Comparison:
     limits: BrysonLimits
     codesign_seconds: float
 
-    def run(self, beam: str, key: str) -> Run:
-        return next(r for r in self.runs if r.beam == beam and r.key == key)
+    def run(self, beam: str, key: str) -> Run | None:
+        return next((r for r in self.runs if r.beam == beam and r.key == key), None)
 
 
 def compare(config: ArmConfig, step_rad: float = 0.5, duration_s: float = 12.0, rate_hz: float = 200.0,
@@ -157,16 +161,24 @@ def compare(config: ArmConfig, step_rad: float = 0.5, duration_s: float = 12.0, 
     runs = []
     for beam in BEAMS:
         model, designed = structures.design_structures(config, widths[beam], keys, rate_hz)
-        for s in designed:
-            record = me.simulate_move(model, config, s.controller, reference, seed=seed)
-            metrics = me.move_metrics(record, step_rad, thresholds.settling_fraction, thresholds.tip_band_m,
-                                      thresholds.rise_limits)
-            runs.append(Run(beam, s.key, s.name, metrics, run_cost(record, step_rad, structures.COMPENSATOR_LIMITS),
-                            s.design_J, s.design_seconds, s.notes, record))
-            if progress is not None:
-                progress(f"{beam}: {s.name}: settled in {metrics.settling_time_s:.2f} s, J {runs[-1].cost:.4g}")
+        runs += [_run(beam, s, model, config, reference, seed, step_rad, thresholds, progress) for s in designed]
+    for key in (k for k in keys if k in ("k2", "k4")):  # the fixed-order ones also on the beam co-designed with them
+        model, widths[f"{OWN_BEAM} ({key})"], s = structures.codesigned_compensator(config, key, rate_hz)
+        runs.append(_run(OWN_BEAM, s, model, config, reference, seed, step_rad, thresholds, progress))
     return Comparison(runs, widths, step_rad, duration_s, rate_hz, seed, thresholds, structures.COMPENSATOR_LIMITS,
                       codesign_s)
+
+
+def _run(beam, s, model, config, reference, seed, step_rad, thresholds, progress) -> Run:
+    """One structure's step on one beam, measured (module docstring)."""
+    record = me.simulate_move(model, config, s.controller, reference, seed=seed)
+    metrics = me.move_metrics(record, step_rad, thresholds.settling_fraction, thresholds.tip_band_m,
+                              thresholds.rise_limits)
+    run = Run(beam, s.key, s.name, metrics, run_cost(record, step_rad, structures.COMPENSATOR_LIMITS), s.design_J,
+              s.design_seconds, s.notes, record)
+    if progress is not None:
+        progress(f"{beam}: {s.name}: settled in {metrics.settling_time_s:.2f} s, J {run.cost:.4g}")
+    return run
 
 
 COLUMNS = ("beam", "structure", "settling_time_s", "hub_settling_time_s", "rise_time_s", "overshoot_percent",
@@ -180,21 +192,30 @@ def table(comparison: Comparison) -> list[dict]:
 
 
 def shape_gains(comparison: Comparison) -> list[dict]:
-    """What the co-designed beam buys each structure: co-designed minus uniform (times, tip) and J changes [%]."""
+    """What the co-designed beam buys each structure: co-designed minus uniform (times, tip) and J changes [%].
+
+    ``own_*``: the same for the beam co-designed with the structure itself (k2, k4; NaN for the others).
+    """
     out = []
     for run in (r for r in comparison.runs if r.beam == "uniform"):
         co = comparison.run("co-designed", run.key)
         a, b = run.metrics, co.metrics
+        own = comparison.run(OWN_BEAM, run.key)
         out.append({"structure": run.name,
                     "settling_change_s": b.settling_time_s - a.settling_time_s,
                     "peak_tip_change_m": b.peak_tip_m - a.peak_tip_m,
                     "J_run_change_percent": 100 * (co.cost - run.cost) / run.cost,
-                    "J_design_change_percent": 100 * (co.design_J - run.design_J) / run.design_J})
+                    "J_design_change_percent": 100 * (co.design_J - run.design_J) / run.design_J,
+                    "own_settling_change_s": (own.metrics.settling_time_s - a.settling_time_s) if own else math.nan,
+                    "own_J_run_change_percent": 100 * (own.cost - run.cost) / run.cost if own else math.nan,
+                    "own_J_design_change_percent": (100 * (own.design_J - run.design_J) / run.design_J if own
+                                                    else math.nan)})
     return out
 
 
-def _fmt(value, digits: int = 3) -> str:
-    return value if isinstance(value, str) else f"{value:.{digits}g}"
+def _fmt(value: float, spec: str) -> str:
+    """``value`` formatted by ``spec``, or "n/a" where it is not defined (NaN)."""
+    return "n/a" if math.isnan(value) else format(value, spec)
 
 
 def markdown(comparison: Comparison) -> str:
@@ -205,12 +226,17 @@ def markdown(comparison: Comparison) -> str:
         m = r.metrics
         lines.append(f"| {r.beam} | {r.name} | {m.settling_time_s:.2f} | {m.hub_settling_time_s:.2f} | "
                      f"{m.rise_time_s:.2f} | {m.overshoot_percent:.1f} | {m.peak_voltage_v:.2f} | "
-                     f"{1e3 * m.peak_tip_m:.0f} | {1e3 * m.residual_tip_m:.2f} | {r.cost:.4g} | {r.design_J:.4g} |")
+                     f"{1e3 * m.peak_tip_m:.0f} | {1e3 * m.residual_tip_m:.2f} | {r.cost:.4g} | "
+                     f"{_fmt(r.design_J, '.4g')} |")
     lines += ["", "| structure | settling, co-designed - uniform [s] | peak tip change [mm] | J (run) change [%] | "
-              "J (design) change [%] |", "|---|---|---|---|---|"]
+              "J (design) change [%] | beam co-designed with it: settling change [s] | J (run) [%] | "
+              "J (design) [%] |", "|" + "---|" * 8]
     for g in shape_gains(comparison):
-        lines.append(f"| {g['structure']} | {g['settling_change_s']:+.2f} | {1e3 * g['peak_tip_change_m']:+.0f} | "
-                     f"{g['J_run_change_percent']:+.1f} | {g['J_design_change_percent']:+.1f} |")
+        cells = [_fmt(g["settling_change_s"], "+.2f"), _fmt(1e3 * g["peak_tip_change_m"], "+.0f")] + [
+            _fmt(g[k], "+.1f" if "percent" in k else "+.2f") for k in
+            ("J_run_change_percent", "J_design_change_percent", "own_settling_change_s", "own_J_run_change_percent",
+             "own_J_design_change_percent")]
+        lines.append(f"| {g['structure']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -240,9 +266,10 @@ def write(comparison: Comparison, out_dir, settings: dict | None = None) -> dict
              "json": design_record.write_json_atomic(out / "comparison.json",
                                                      design_record.plain(data, nonfinite_as_null=True))}
     columns = [(beam, [(r.name, r.record) for r in comparison.runs if r.beam == beam]) for beam in BEAMS]
+    columns[1][1].extend((f"{r.name} ({OWN_BEAM})", r.record) for r in comparison.runs if r.beam == OWN_BEAM)
     paths["figure"] = plotting.comparison_figure(
         out / "step_responses.png", columns, comparison.step_rad,
         f"{comparison.step_rad:g} rad hub step on the emulated rig ({comparison.rate_hz:g} Hz, saturated, camera "
         f"at its rate and latency), each structure designed for the uniform and the co-designed beam",
-        dashed={structures.NAMES["lqr"]})
+        dashed={structures.NAMES["lqr"]} | {f"{r.name} ({OWN_BEAM})" for r in comparison.runs if r.beam == OWN_BEAM})
     return paths

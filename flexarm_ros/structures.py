@@ -153,3 +153,42 @@ def design_structures(config: ArmConfig, widths, keys=KEYS, rate_hz: float = 200
         else:
             raise ValueError(f"unknown structure {key!r}; choose from {', '.join(KEYS)}")
     return model, out
+
+
+def codesigned_compensator(config: ArmConfig, key: str, rate_hz: float = 200.0,
+                           limits: weights.BrysonLimits = COMPENSATOR_LIMITS) -> tuple[ArmModel, np.ndarray, Structure]:
+    """The fixed-order structure ``key`` (k2, k4) on the beam co-designed with it (``compensator_codesign``).
+
+    Parameters
+    ----------
+    config : ArmConfig
+    key : str
+        "k2" or "k4".
+    rate_hz : float
+    limits : weights.BrysonLimits
+
+    Returns
+    -------
+    (ArmModel, numpy.ndarray, Structure)
+        The co-designed beam's model and widths, and the structure (its law checked on the sampled loop by the
+        co-design itself).
+    """
+    from . import compensator_codesign
+
+    if key not in ("k2", "k4"):
+        raise ValueError(f"only the fixed-order structures are co-designed with their beam, not {key!r}")
+    order = int(key[1])
+    t = time.perf_counter()
+    static = codesign.ShapeObjective(config).solve(np.ones(config.design.n_segments))
+    result = compensator_codesign.codesign_compensator(config, order, limits,
+                                                       static.model.gain_to_si(static.result.K.ravel()), rate_hz)
+    law = compensator.to_discrete(compensator.Compensator.from_augmented_gain(result.solution.result.K, order),
+                                  rate_hz)
+    model = result.solution.model
+    multi = gain_check.MultiRateLoop(model.physical, rate_hz, 0.0, config.camera.rate_hz, config.camera.latency_s)
+    closed = gain_check.SampledLoop(model.physical, rate_hz, 0.0).closed_loop(law)
+    note = (f"beam co-designed with it: {result.evaluations} shapes; decay "
+            f"{multi.decay_rate_per_s(law):.3f}/s (sampled, 30 Hz camera)")
+    return model, result.widths, Structure(key, NAMES[key], control_law.ControlLaw(law, max_voltage_v=config.motor
+                                                                                      .max_voltage_v),
+                                           closed, time.perf_counter() - t, result.solution.J, note)

@@ -116,15 +116,18 @@ def test_the_command_writes_the_table_its_json_and_the_figure(tmp_path):
     # When flexarm compare runs
     run = flexarm("compare", "--structures", "static-paper,k2", "--duration", "3", "--out", str(out))
     assert run.returncode == 0, run.stderr
-    # Then the CSV has one row per beam and structure with the documented columns, the JSON the same rows
+    # Then the CSV has one row per beam and structure with the documented columns (k=2 also on the beam co-designed
+    # with it), the JSON the same rows and that beam's widths (the volume kept)
     with open(out / "comparison.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [r["beam"] for r in rows] == ["uniform", "uniform", "co-designed", "co-designed"]
+    assert [r["beam"] for r in rows] == ["uniform", "uniform", "co-designed", "co-designed", "co-designed with it"]
+    assert rows[-1]["structure"] == "fixed-order k=2"
     assert tuple(rows[0]) == comparison.COLUMNS
     data = json.loads((out / "comparison.json").read_text())
     assert [r["structure"] for r in data["runs"]] == [r["structure"] for r in rows]
     assert data["settings"]["thresholds"] == {"settling_fraction": 0.02, "tip_band_m": 0.002, "rise_limits": [0.1, 0.9]}
-    assert len(data["shape_gains"]) == 2
+    assert len(data["shape_gains"]) == 2 and sum(data["widths"]["co-designed with it (k2)"]) == pytest.approx(12.0)
+    assert data["shape_gains"][0]["own_J_run_change_percent"] is None  # static: no beam of its own (NaN as null)
     # and the figure is a PNG, and the markdown table is printed
     assert (out / "step_responses.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| co-designed | fixed-order k=2 |" in run.stdout
