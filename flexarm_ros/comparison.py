@@ -270,6 +270,7 @@ def write(comparison: Comparison, out_dir, settings: dict | None = None) -> dict
     paths["figure"] = plotting.comparison_figure(
         out / "step_responses.png", columns, comparison.step_rad,
         f"{comparison.step_rad:g} rad hub step on the emulated rig ({comparison.rate_hz:g} Hz, saturated, camera "
-        f"at its rate and latency), each structure designed for the uniform and the co-designed beam",
+        f"at its rate and latency), each structure designed for the uniform and the co-designed beam; right, "
+        f"dashed: k=2 and k=4 on the beam co-designed with each",
         dashed={structures.NAMES["lqr"]} | {f"{r.name} ({OWN_BEAM})" for r in comparison.runs if r.beam == OWN_BEAM})
     return paths

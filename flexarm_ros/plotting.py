@@ -236,8 +236,9 @@ def comparison_figure(path: Path, columns: list[tuple[str, list[tuple[str, objec
     colours = {}
     for col, (title, runs) in enumerate(columns):
         for label, rec in runs:
+            new = label not in colours
             style = {"color": colours.setdefault(label, f"C{len(colours)}"), "ls": "--" if label in dashed else "-"}
-            axes[0, col].plot(rec.t, rec.theta, lw=1.1, label=label, **style)
+            axes[0, col].plot(rec.t, rec.theta, lw=1.1, label=label if new else "_nolegend_", **style)
             axes[1, col].plot(rec.t, rec.tip * 1e3, lw=1.0, **style)
             axes[2, col].step(rec.t, rec.voltage, where="post", lw=0.9, **style)
         axes[0, col].axhline(step_rad, color="grey", lw=0.6)
@@ -246,7 +247,8 @@ def comparison_figure(path: Path, columns: list[tuple[str, list[tuple[str, objec
             axes[row, col].set_ylabel(label)
             axes[row, col].grid(alpha=0.3)
         axes[2, col].set_xlabel("time since the step [s]")
-    axes[0, 0].legend(fontsize=7, loc="lower right")
+        if axes[0, col].get_legend_handles_labels()[0]:  # each label once, where it first appears
+            axes[0, col].legend(fontsize=7, loc="lower right")
     fig.suptitle(textwrap.fill(suptitle, 110), fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
