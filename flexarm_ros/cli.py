@@ -87,6 +87,9 @@ def cmd_model(args) -> int:
 def cmd_design(args) -> int:
     config = _config(args)
     if args.settle_s is not None:  # spec-driven: the static design's beam, then limits that meet the spec
+        from .move_evaluation import require_sensors
+
+        require_sensors(config, "--settle-s")
         result = codesign.codesign(config, shape=args.shape, seed=args.seed)
         rec = _tuned(design_record.record(config, result, config_source=args.config), config, result, args)
     elif args.order and args.shape == "gradient":  # the beam co-designed with the compensator

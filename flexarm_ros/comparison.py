@@ -149,6 +149,7 @@ def compare(config: ArmConfig, step_rad: float = 0.5, duration_s: float = 12.0, 
     -------
     Comparison
     """
+    me.require_sensors(config, "compare")
     if not (math.isfinite(step_rad) and step_rad != 0):
         raise ValueError(f"step must be a non-zero number of radians, got {step_rad!r}")
     if not (math.isfinite(duration_s) and duration_s * rate_hz >= 2):

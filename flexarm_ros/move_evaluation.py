@@ -43,6 +43,14 @@ from .shaping import Reference
 from .simulation import step_metrics
 
 
+def require_sensors(config: ArmConfig, what: str) -> None:
+    """ValueError naming ``what`` unless the config has the encoder and camera the emulated loop needs."""
+    missing = [name for name in ("encoder", "camera") if getattr(config, name) is None]
+    if missing:
+        raise ValueError(f"{what} runs the emulated loop, which needs the config's {' and '.join(missing)} "
+                         f"section{'s' if len(missing) > 1 else ''} (the rig preset has them)")
+
+
 def latency_steps(config: ArmConfig, rate_hz: float) -> int:
     """The camera's latency in whole control steps (a frame is delivered on the first step at or after it)."""
     return int(np.ceil(config.camera.latency_s * rate_hz - 1e-9))

@@ -136,7 +136,8 @@ def test_the_command_writes_the_table_its_json_and_the_figure(tmp_path):
 @pytest.mark.parametrize("args, code, words", [(("--structures", "k3"), 2, "unknown structure 'k3'"),
                                                (("--settling-threshold", "0"), 1, "settling fraction"),
                                                (("--rise-limits", "0.5"), 2, "two comma-separated"),
-                                               (("--step", "0"), 1, "step must be")])
+                                               (("--step", "0"), 1, "step must be"),
+                                               (("--config", "paper"), 1, "needs the config's encoder and camera")])
 def test_bad_input_gives_one_line_and_writes_nothing(tmp_path, args, code, words):
     out = tmp_path / "cmp"
     run = flexarm("compare", "--n", "6", "--out", str(out), *args)

@@ -94,7 +94,8 @@ def test_the_command_writes_a_tuned_record_or_one_line_and_nothing(tmp_path):
     assert rec["tuning"]["met"] and rec["tuning"]["metrics"]["settling_time_s"] <= 20.0
     assert rec["compensator"]["order"] == 0 and json.loads(run.stdout)["tuning"] == rec["tuning"]
     for args, words in ((("--settle-s", "1"), "cannot be tuned"), (("--settle-s", "5", "--voltage-v", "20"),
-                                                                   "exceeds the motor's limit")):
+                                                                   "exceeds the motor's limit"),
+                        (("--settle-s", "5", "--config", "paper"), "needs the config's encoder and camera")):
         run = _flexarm("design", *args, "--out", str(bad))
         lines = run.stderr.strip().splitlines()
         assert run.returncode == 1 and len(lines) == 1 and words in lines[0], run.stderr
