@@ -132,20 +132,10 @@ def cmd_design(args) -> int:
     return 0
 
 
-DEFAULT_LIMITS = (0.05, 0.2, 12.0)  # the compensator's Bryson limits when neither the options nor the config say
-
-
 def _limits(args, config):
-    """The compensator's Bryson limits: each option given, else the config's ``weights:`` block, else the default."""
-    from .weights import BrysonLimits, limits_of
+    from .weights import compensator_limits
 
-    base = limits_of(config)
-    fallback = DEFAULT_LIMITS if base is None else (base.hub_error_rad, base.tip_deflection_m, base.voltage_v)
-    given = (args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
-    values = [g if g is not None else f for g, f in zip(given, fallback)]
-    if base is None:
-        return BrysonLimits(*values)
-    return BrysonLimits(*values, base.hub_rate_rad_per_s, base.tip_rate_m_per_s, base.modal_tip_m, base.n_modes)
+    return compensator_limits(config, args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
 
 
 def _codesigned_with_compensator(config, args) -> dict:
@@ -156,28 +146,15 @@ def _codesigned_with_compensator(config, args) -> dict:
                                                   config_source=args.config)
 
 
-class SpecNotMet(ValueError):
-    """The structure cannot be tuned to the spec (the message says how close it came)."""
-
-
 def _tuned(rec: dict, config, result, args) -> dict:
-    """The record with the law whose Bryson limits meet --settle-s and --voltage-v (``tuning.tune``), or SpecNotMet."""
-    from . import compensator, tuning
+    """The record tuned to --settle-s and --voltage-v (``tuning.tuned_record``); its summary on stderr."""
+    from . import tuning
 
-    vmax = config.motor.max_voltage_v
-    voltage = vmax if args.voltage_v is None else args.voltage_v
-    if voltage > vmax:
-        raise ValueError(f"--voltage-v {voltage:g} exceeds the motor's limit of {vmax:g} V (motor.max_voltage_v)")
-    spec = tuning.Spec(args.settle_s, voltage, step_rad=args.step)
-    model = result.solution.model
-    found = tuning.tune(config, model, spec, args.order, rec["gain_si"], args.rate)
-    if not found.met:
-        raise SpecNotMet(found.summary())
-    print(found.summary(), file=sys.stderr)
-    rec = compensator.record_with_law(rec, model, found.best.law, args.rate)
-    rec["tuning"] = {"met": True, "settle_s": spec.settle_s, "voltage_v": spec.voltage_v, "step_rad": spec.step_rad,
-                     "order": args.order, "limits": vars(found.best.limits), "metrics": found.best.metrics.as_dict(),
-                     "candidates_tried": len(found.candidates), "seconds": found.seconds}
+    voltage = config.motor.max_voltage_v if args.voltage_v is None else args.voltage_v
+    rec, summary = tuning.tuned_record(rec, config, result.solution.model, tuning.Spec(args.settle_s, voltage,
+                                                                                       step_rad=args.step),
+                                       args.order, args.rate)
+    print(summary, file=sys.stderr)
     return rec
 
 

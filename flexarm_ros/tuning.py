@@ -167,3 +167,50 @@ def tune(config: ArmConfig, model: ArmModel, spec: Spec, order: int, static_gain
     ran = [c for c in candidates if c.metrics is not None]
     best = min(ran, key=_closeness) if ran else None
     return Tuning(spec, order, False, best, candidates, time.perf_counter() - started)
+
+
+class SpecNotMet(ValueError):
+    """The structure cannot be tuned to the spec (the message says how close it came)."""
+
+
+def tuned_record(record: dict, config: ArmConfig, model: ArmModel, spec: Spec, order: int, rate_hz: float = 200.0
+                 ) -> tuple[dict, str]:
+    """A design record with the law ``tune`` finds for ``spec`` on its beam, and the one-line summary.
+
+    Parameters
+    ----------
+    record : dict
+        The static design's record (its ``gain_si`` starts every design).
+    config, model : ArmConfig, ArmModel
+        The arm and its model with the record's beam.
+    spec : Spec
+        Its voltage must not exceed the motor's limit.
+    order : int
+        The structure (0: static output feedback).
+    rate_hz : float
+        The control rate.
+
+    Returns
+    -------
+    (dict, str)
+        The record with the law (``compensator.record_with_law``) and ``tuning`` (the limits, the loop's figures).
+
+    Raises
+    ------
+    ValueError
+        The spec's voltage exceeds the motor's limit.
+    SpecNotMet
+        No candidate meets the spec (the message is ``Tuning.summary``).
+    """
+    vmax = config.motor.max_voltage_v
+    if spec.voltage_v > vmax:
+        raise ValueError(f"--voltage-v {spec.voltage_v:g} exceeds the motor's limit of {vmax:g} V "
+                         "(motor.max_voltage_v)")
+    found = tune(config, model, spec, order, record["gain_si"], rate_hz)
+    if not found.met:
+        raise SpecNotMet(found.summary())
+    out = compensator.record_with_law(record, model, found.best.law, rate_hz)
+    out["tuning"] = {"met": True, "settle_s": spec.settle_s, "voltage_v": spec.voltage_v, "step_rad": spec.step_rad,
+                     "order": order, "limits": vars(found.best.limits), "metrics": found.best.metrics.as_dict(),
+                     "candidates_tried": len(found.candidates), "seconds": found.seconds}
+    return out, found.summary()

@@ -152,6 +152,32 @@ def limits_of(config) -> BrysonLimits | None:
     return None if block is None else BrysonLimits(**block.model_dump())
 
 
+DEFAULT_COMPENSATOR_LIMITS = (0.05, 0.2, 12.0)  # hub error [rad], tip [m], voltage [V] when nothing says otherwise
+
+
+def compensator_limits(config, hub_error_rad=None, tip_deflection_m=None, voltage_v=None) -> BrysonLimits:
+    """The compensator's Bryson limits: each one given, else the config's ``weights:`` block, else the default.
+
+    Parameters
+    ----------
+    config : ArmConfig
+    hub_error_rad, tip_deflection_m, voltage_v : float, optional
+        The command line's (None: not given).
+
+    Returns
+    -------
+    BrysonLimits
+        With the block's rate and modal limits, if it has a block.
+    """
+    base = limits_of(config)
+    fallback = DEFAULT_COMPENSATOR_LIMITS if base is None else (base.hub_error_rad, base.tip_deflection_m,
+                                                                base.voltage_v)
+    values = [g if g is not None else f for g, f in zip((hub_error_rad, tip_deflection_m, voltage_v), fallback)]
+    if base is None:
+        return BrysonLimits(*values)
+    return BrysonLimits(*values, base.hub_rate_rad_per_s, base.tip_rate_m_per_s, base.modal_tip_m, base.n_modes)
+
+
 def dimensionless_bryson(model: ArmModel, limits: BrysonLimits) -> tuple[np.ndarray, np.ndarray]:
     """Bryson's (Q, R) of the SI model expressed on the dimensionless model (eqs 28-29), for the static design.
 
