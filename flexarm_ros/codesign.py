@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize as sopt
 
-from . import arm_model, design, performance_index, weights
+from . import arm_model, design, performance_index
 from .parameters import ArmConfig
 
 
@@ -99,7 +99,9 @@ class ShapeObjective:
         q, r, x = performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight,
                                             d.deflection_weight)
         if self.config.weights is not None:  # Bryson limits in the config (issue 8): its SI Q and R, here
-            q, r = weights.dimensionless_bryson(model, weights.limits_of(self.config))
+            from .weights import dimensionless_bryson, limits_of
+
+            q, r = dimensionless_bryson(model, limits_of(self.config))
         return q, r, x
 
     def problem(self, model: arm_model.ArmModel) -> design.Problem:
