@@ -1,4 +1,4 @@
-"""The ``flexarm`` command: model, design, reproduce, rig, demo.
+"""The ``flexarm`` command: model, design, compare, reproduce, rig, demo.
 
 ``model --json`` and ``design --json`` print one JSON object each: a contract
 other tools script against (see README). Bad arguments or configs exit
@@ -96,13 +96,23 @@ def cmd_model(args) -> int:
 
 def cmd_design(args) -> int:
     config = _config(args)
-    result = codesign.codesign(config, shape=args.shape, seed=args.seed)
-    rec = design_record.record(config, result, config_source=args.config)
-    if args.order:
-        rec = _with_compensator(rec, config, result, args)
+    if args.settle_s is not None:  # spec-driven: the static design's beam, then limits that meet the spec
+        from .move_evaluation import require_sensors
+
+        require_sensors(config, "--settle-s")
+        result = codesign.codesign(config, shape=args.shape, seed=args.seed)
+        rec = _tuned(design_record.record(config, result, config_source=args.config), config, result, args)
+    elif args.order and args.shape == "gradient":  # the beam co-designed with the compensator
+        rec = _codesigned_with_compensator(config, args)
+        result = None
+    else:
+        result = codesign.codesign(config, shape=args.shape, seed=args.seed)
+        rec = design_record.record(config, result, config_source=args.config)
+        if args.order:  # the compensator designed for the beam of the static design
+            rec = _with_compensator(rec, config, result, args)
     if args.out:
         design_record.write_json_atomic(args.out, rec)
-    problem = result.solution.problem
+    problem = result.solution.problem if result is not None else _static_problem(config, rec["widths"])
     out = {
         "J": rec["J"],
         "J_uniform": rec["J_uniform"],
@@ -123,21 +133,92 @@ def cmd_design(args) -> int:
         "R": problem.R,
         "X": problem.X,
     }
-    if "compensator" in rec:
-        out["compensator"] = rec["compensator"]
+    for key in ("compensator", "compensator_codesign", "tuning"):
+        if key in rec:
+            out[key] = rec[key]
     if args.out:
         out["design_file"] = args.out
     _print(out, args.json)
     return 0
 
 
+def _limits(args, config):
+    from .weights import compensator_limits
+
+    return compensator_limits(config, args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
+
+
+def _codesigned_with_compensator(config, args) -> dict:
+    """The record of the beam co-designed with an order-k compensator (``compensator_codesign``)."""
+    from . import compensator_codesign
+
+    return compensator_codesign.codesigned_record(config, args.order, _limits(args, config), args.rate,
+                                                  config_source=args.config)
+
+
+def _tuned(rec: dict, config, result, args) -> dict:
+    """The record tuned to --settle-s and --voltage-v (``tuning.tuned_record``); its summary on stderr."""
+    from . import tuning
+
+    voltage = config.motor.max_voltage_v if args.voltage_v is None else args.voltage_v
+    rec, summary = tuning.tuned_record(rec, config, result.solution.model, tuning.Spec(args.settle_s, voltage,
+                                                                                       step_rad=args.step),
+                                       args.order, args.rate)
+    print(summary, file=sys.stderr)
+    return rec
+
+
+def _static_problem(config, widths):
+    """The static design's inner problem on the beam of ``widths`` (what ``design --json`` prints as A .. X)."""
+    objective = codesign.ShapeObjective(config)
+    return objective.problem(objective.model(widths))
+
+
 def _with_compensator(rec: dict, config, result, args) -> dict:
     """The record with an order-k compensator designed on its beam (Bryson limits from the options), checked."""
     from . import compensator
-    from .weights import BrysonLimits
 
-    limits = BrysonLimits(args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
-    return compensator.record_with_compensator(rec, config, result.solution.model, args.order, limits, args.rate)
+    return compensator.record_with_compensator(rec, config, result.solution.model, args.order,
+                                               _limits(args, config), args.rate)
+
+
+def _fractions(text: str) -> tuple[float, float]:
+    try:
+        low, high = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two comma-separated fractions, got {text!r}") from None
+    return low, high
+
+
+def _structure_keys(text: str) -> tuple[str, ...]:
+    from .structures import parse_keys
+
+    try:
+        return parse_keys(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def cmd_compare(args) -> int:
+    """Every structure on the uniform and the co-designed beam (``comparison``): the tables, files and figure."""
+    import time
+
+    from . import comparison, structures
+
+    started = time.perf_counter()
+    config = _config(args)
+    thresholds = comparison.Thresholds(args.settling_threshold, args.tip_band_m, args.rise_limits)
+    result = comparison.compare(config, step_rad=args.step, duration_s=args.duration, rate_hz=args.rate,
+                                keys=args.structures or structures.KEYS, seed=args.seed, thresholds=thresholds,
+                                shape=args.shape,
+                                progress=lambda line: print(line, file=sys.stderr, flush=True))
+    paths = comparison.write(result, args.out, settings={"config": args.config, "n": config.design.n_segments,
+                                                          "discretization": config.design.discretization,
+                                                          "shape": args.shape})
+    print(comparison.markdown(result))
+    print(f"co-design of the beam {result.codesign_seconds:.1f} s, all {time.perf_counter() - started:.0f} s; "
+          "written: " + ", ".join(str(p) for p in paths.values()))
+    return 0
 
 
 def cmd_record(args) -> int:
@@ -245,15 +326,42 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=0, help="seed of the IHR search")
     d.add_argument("--out", help="write the design record (JSON, atomically) here")
     d.add_argument("--order", type=int, default=0, choices=range(0, 5),
-                   help="also a fixed-order compensator of this many states for the designed beam (0: static only)")
-    d.add_argument("--hub-error-rad", type=float, default=0.05, dest="hub_error_rad",
-                   help="compensator's Bryson limit on the hub error [rad]")
-    d.add_argument("--tip-deflection-m", type=float, default=0.2, dest="tip_deflection_m",
-                   help="compensator's Bryson limit on the tip deflection [m]")
-    d.add_argument("--voltage-v", type=float, default=12.0, dest="voltage_v",
-                   help="compensator's Bryson limit on the voltage [V]")
+                   help="also a fixed-order compensator of this many states (0: static only); with --shape "
+                        "gradient the beam is co-designed with it, else it is designed for the static design's beam")
+    d.add_argument("--hub-error-rad", type=float, dest="hub_error_rad",
+                   help="compensator's Bryson limit on the hub error [rad] (default: the config's weights: block, "
+                        "else 0.05)")
+    d.add_argument("--tip-deflection-m", type=float, dest="tip_deflection_m",
+                   help="compensator's Bryson limit on the tip deflection [m] (default: the config's, else 0.2)")
+    d.add_argument("--voltage-v", type=float, dest="voltage_v",
+                   help="compensator's Bryson limit on the voltage [V] (default: the config's, else 12); with "
+                        "--settle-s the voltage the move may use")
     d.add_argument("--rate", type=float, default=200.0, help="control rate the compensator is discrete at [Hz]")
+    d.add_argument("--settle-s", type=float, dest="settle_s",
+                   help="spec-driven: find Bryson limits with which the step settles (hub 2 %%, tip 2 mm) within this "
+                        "on the sampled, saturated loop with |V| <= --voltage-v (default the motor's), for the "
+                        "structure of --order; exit 1 naming the closest when it cannot")
+    d.add_argument("--step", type=float, default=0.5, help="with --settle-s: the hub step [rad]")
     d.set_defaults(run=cmd_design)
+
+    c = sub.add_parser("compare", help="every controller structure on the uniform and the co-designed beam: "
+                                       "step figures, J, what the shape buys (table, CSV/JSON, figure)")
+    common(c, design_options=False)
+    c.add_argument("--out", default="results/compare", help="directory for comparison.csv, .json, step_responses.png")
+    c.add_argument("--step", type=float, default=0.5, help="hub step [rad]")
+    c.add_argument("--duration", type=float, default=12.0, help="run length from the step [s]")
+    c.add_argument("--rate", type=float, default=200.0, help="control rate [Hz]")
+    c.add_argument("--seed", type=int, default=0, help="noise seed of the emulated sensors")
+    c.add_argument("--structures", type=_structure_keys, default=None,
+                   help="comma-separated: static-paper,static-bryson,k2,k4,observer,lqr (default: all)")
+    c.add_argument("--shape", choices=("gradient", "ihr"), default="gradient", help="the co-design's optimiser")
+    c.add_argument("--settling-threshold", type=float, default=0.02, dest="settling_threshold",
+                   help="hub settling band, fraction of the step (step_info's SettlingTimeThreshold)")
+    c.add_argument("--tip-band-m", type=float, default=0.002, dest="tip_band_m",
+                   help="tip settling band [m]")
+    c.add_argument("--rise-limits", type=_fractions, default=(0.1, 0.9), dest="rise_limits",
+                   help="low,high fractions of the step for the rise time (step_info's RiseTimeLimits)")
+    c.set_defaults(run=cmd_compare)
 
     r = sub.add_parser("reproduce", help="regenerate docs/reproduction.md and its figures")
     r.add_argument("--out", default="docs")

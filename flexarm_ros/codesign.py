@@ -82,7 +82,8 @@ class ShapeObjective:
         return arm_model.build(self.config, n=d.n_segments, discretization=d.discretization, widths=widths)
 
     def weights(self, model: arm_model.ArmModel):
-        """(Q, R, X) of eqs (31), (37) for this model (``performance_index.weights``).
+        """(Q, R, X) of eqs (31), (37) for this model (``performance_index.weights``; Q and R Bryson's when the
+        config has a ``weights:`` block, ``weights.dimensionless_bryson``).
 
         Parameters
         ----------
@@ -95,8 +96,13 @@ class ShapeObjective:
             Q (2N, 2N), R (1, 1), X (2N, 2N).
         """
         d = self.config.design
-        return performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight,
-                                         d.deflection_weight)
+        q, r, x = performance_index.weights(model, d.q_scale, d.r_scale, d.initial_state, d.state_weight,
+                                            d.deflection_weight)
+        if self.config.weights is not None:  # Bryson limits in the config (issue 8): its SI Q and R, here
+            from .weights import dimensionless_bryson, limits_of
+
+            q, r = dimensionless_bryson(model, limits_of(self.config))
+        return q, r, x
 
     def problem(self, model: arm_model.ArmModel) -> design.Problem:
         """The inner-loop problem of one model, built (and checked) once per shape.
@@ -292,7 +298,7 @@ def improving_hit_and_run(config: ArmConfig, seed: int = 0, max_evaluations: int
 
 
 def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 1e-9,
-                     inner_method: str = "bfgs") -> CodesignResult:
+                     inner_method: str = "bfgs", objective=None) -> CodesignResult:
     """SLSQP on the constant-volume box with the adjoint shape gradient.
 
     Parameters
@@ -305,6 +311,10 @@ def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 
         SLSQP's ftol on the scaled J (below).
     inner_method : str
         The ILO's method (``design.METHODS``).
+    objective : optional
+        What J*(w) is, if not ``ShapeObjective(config, method=inner_method)``: anything with its ``solve``,
+        ``try_solve``, ``shape_gradient``, ``best``, ``evaluations`` and ``lyapunov_pairs`` (e.g.
+        ``robust.SetObjective``, a set of arms).
 
     Returns
     -------
@@ -321,7 +331,7 @@ def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 
     scaled by J itself, SLSQP would call the latter converged at the start.
     """
     start = time.perf_counter()
-    objective = ShapeObjective(config, method=inner_method)
+    objective = objective if objective is not None else ShapeObjective(config, method=inner_method)
     n = config.design.n_segments
     lo, hi = width_bounds(config)
     uniform = objective.solve(np.ones(n))

@@ -43,6 +43,14 @@ from .shaping import Reference
 from .simulation import step_metrics
 
 
+def require_sensors(config: ArmConfig, what: str) -> None:
+    """ValueError naming ``what`` unless the config has the encoder and camera the emulated loop needs."""
+    missing = [name for name in ("encoder", "camera") if getattr(config, name) is None]
+    if missing:
+        raise ValueError(f"{what} runs the emulated loop, which needs the config's {' and '.join(missing)} "
+                         f"section{'s' if len(missing) > 1 else ''} (the rig preset has them)")
+
+
 def latency_steps(config: ArmConfig, rate_hz: float) -> int:
     """The camera's latency in whole control steps (a frame is delivered on the first step at or after it)."""
     return int(np.ceil(config.camera.latency_s * rate_hz - 1e-9))
@@ -174,10 +182,28 @@ def settled_since(t, theta, tip, target_rad: float, hub_band: float = 0.02, tip_
     return float(t[bad[-1] + 1])
 
 
-def move_metrics(record: LoopRecord, target_rad: float, hub_band: float = 0.02, tip_band_m: float = 0.002
-                 ) -> MoveMetrics:
-    """``MoveMetrics`` of a record from the move's start (true hub angle and tip deflection)."""
-    base = step_metrics(record, target_rad)
+def move_metrics(record: LoopRecord, target_rad: float, hub_band: float = 0.02, tip_band_m: float = 0.002,
+                 rise_limits: tuple[float, float] = (0.1, 0.9)) -> MoveMetrics:
+    """``MoveMetrics`` of a record from the move's start (true hub angle and tip deflection).
+
+    Parameters
+    ----------
+    record : LoopRecord
+        From the move's start.
+    target_rad : float
+        The step's hub angle (from 0 rad).
+    hub_band : float
+        Settling band of the hub, a fraction of the step (python-control's ``SettlingTimeThreshold``).
+    tip_band_m : float
+        Settling band of the tip deflection [m].
+    rise_limits : tuple of float
+        Fractions of the step the rise time runs between (python-control's ``RiseTimeLimits``).
+
+    Returns
+    -------
+    MoveMetrics
+    """
+    base = step_metrics(record, target_rad, settling_threshold=hub_band, rise_limits=rise_limits)
     settle = settled_since(record.t, record.theta, record.tip, target_rad, hub_band, tip_band_m)
     return MoveMetrics(
         settling_time_s=settle - float(record.t[0]),

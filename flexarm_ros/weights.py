@@ -146,6 +146,60 @@ def bryson_weights(model: ArmModel, limits: BrysonLimits) -> tuple[np.ndarray, n
     return 0.5 * (q + q.T), input_weight(limits)
 
 
+def limits_of(config) -> BrysonLimits | None:
+    """The config's ``weights:`` block as BrysonLimits (None when it has none, as the paper preset)."""
+    block = getattr(config, "weights", None)
+    return None if block is None else BrysonLimits(**block.model_dump())
+
+
+DEFAULT_COMPENSATOR_LIMITS = (0.05, 0.2, 12.0)  # hub error [rad], tip [m], voltage [V] when nothing says otherwise
+
+
+def compensator_limits(config, hub_error_rad=None, tip_deflection_m=None, voltage_v=None) -> BrysonLimits:
+    """The compensator's Bryson limits: each one given, else the config's ``weights:`` block, else the default.
+
+    Parameters
+    ----------
+    config : ArmConfig
+    hub_error_rad, tip_deflection_m, voltage_v : float, optional
+        The command line's (None: not given).
+
+    Returns
+    -------
+    BrysonLimits
+        With the block's rate and modal limits, if it has a block.
+    """
+    base = limits_of(config)
+    fallback = DEFAULT_COMPENSATOR_LIMITS if base is None else (base.hub_error_rad, base.tip_deflection_m,
+                                                                base.voltage_v)
+    values = [g if g is not None else f for g, f in zip((hub_error_rad, tip_deflection_m, voltage_v), fallback)]
+    if base is None:
+        return BrysonLimits(*values)
+    return BrysonLimits(*values, base.hub_rate_rad_per_s, base.tip_rate_m_per_s, base.modal_tip_m, base.n_modes)
+
+
+def dimensionless_bryson(model: ArmModel, limits: BrysonLimits) -> tuple[np.ndarray, np.ndarray]:
+    """Bryson's (Q, R) of the SI model expressed on the dimensionless model (eqs 28-29), for the static design.
+
+    The SI model is x = S q, t = c_s tau, V = u / u_per_volt (``arm_model.build``), so the SI cost
+    int x^T Q x + V^T R V dt = int q^T (c_s S Q S) q + u^T (c_s R / u_per_volt^2) u dtau.
+
+    Parameters
+    ----------
+    model : ArmModel
+    limits : BrysonLimits
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        Q (2N, 2N) on the dimensionless state and R (1, 1) on the dimensionless input.
+    """
+    q, r = bryson_weights(model, limits)
+    s, c = model.state_scale, model.consts.c_s
+    q_d = c * (s[:, None] * q * s[None, :])
+    return 0.5 * (q_d + q_d.T), c * r / model.consts.u_per_volt ** 2
+
+
 def weights_for(config, model: ArmModel, limits: BrysonLimits | None = None):
     """The weights a design uses: Bryson's (SI, ``bryson_weights``) given limits, else the config's own.
 

@@ -290,7 +290,8 @@ def _readme_command_lines():
 
 def test_given_the_readme_command_lines_then_every_option_they_show_is_accepted_by_that_subcommand():
     lines = _readme_command_lines()
-    assert {words[1] for words in lines} == {"model", "design", "reproduce", "rig", "record", "demo", "identify"}
+    assert {words[1] for words in lines} == {"model", "design", "compare", "reproduce", "rig", "record", "demo",
+                                             "identify"}
     subparsers = next(a for a in cli.parser()._actions if a.dest == "command").choices
     for words in lines:
         known = {opt for action in subparsers[words[1]]._actions for opt in action.option_strings}
@@ -395,3 +396,28 @@ def test_given_order_2_when_designing_then_the_record_carries_a_compensator_the_
     model = arm_model.build(config, n=len(record["widths"]), widths=record["widths"])
     loop = gain_check.SampledLoop(model.physical, 200.0, 0.05)
     assert loop.compensator_radius(law) < loop.bound
+    # and (--shape gradient, the default) the beam is the better of the one co-designed with the compensator and the
+    # static design's, by J on the augmented problem; the record's static gain is that beam's own static design
+    from flexarm_ros import codesign
+
+    c = record["compensator_codesign"]
+    assert c["J"] == min(c["J_codesigned_beam"], c["J_static_design_beam"]) < c["J_uniform_beam"]
+    if c["kept"] == "co-designed beam":
+        assert record["widths"] == c["widths_codesigned"]
+    assert codesign.ShapeObjective(config).solve(record["widths"]).J == pytest.approx(record["J"], rel=1e-6)
+
+
+def test_given_a_weights_block_when_the_compensator_limits_are_resolved_then_options_override_the_config(tmp_path):
+    """--hub-error-rad and friends: each option given wins, else the config's weights: block, else 0.05, 0.2, 12."""
+    import argparse
+
+    from flexarm_ros.parameters import config_dir, load_config, preset
+
+    path = tmp_path / "rig_bryson.yaml"
+    path.write_text((config_dir() / "rig.yaml").read_text() + "weights:\n  hub_error_rad: 0.03\n"
+                    "  tip_deflection_m: 0.05\n  voltage_v: 10.0\n  modal_tip_m: 0.02\n  n_modes: 1\n")
+    args = argparse.Namespace(hub_error_rad=None, tip_deflection_m=0.1, voltage_v=None)
+    limits = cli._limits(args, load_config(path))
+    assert (limits.hub_error_rad, limits.tip_deflection_m, limits.voltage_v, limits.n_modes) == (0.03, 0.1, 10.0, 1)
+    plain = cli._limits(argparse.Namespace(hub_error_rad=None, tip_deflection_m=None, voltage_v=None), preset("rig"))
+    assert (plain.hub_error_rad, plain.tip_deflection_m, plain.voltage_v) == (0.05, 0.2, 12.0)
