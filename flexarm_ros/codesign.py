@@ -18,18 +18,31 @@ Two optimisers:
   dJ*/dw_k = tr(S P dAc/dw_k), Ac = A - B K C, with P and S of the converged
   inner solve; dA/dw_k and dB/dw_k are central differences of the model
   (cheap: no Lyapunov solve).
+
+Fine meshes (issue 10): a model of more than ``AUTO_REDUCE_ABOVE_STATES``
+states is designed on its lowest ``REDUCED_MODES`` modes in scaled modal
+coordinates (``model_reduction``); the shape gradient then differentiates
+the model on that fixed subspace (its C, Q and X change with the widths too,
+so the adjoint formula gains their terms), and the final and the uniform
+shapes' gains are certified on the full model (all modes, ``design.certify``),
+whose J is the one reported. Every result says whether the outer loop
+reached a stationary shape and why it stopped (``shape_convergence``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.optimize as sopt
 
-from . import arm_model, design, performance_index
+from . import arm_model, design, model_reduction, performance_index, shape_convergence
 from .parameters import ArmConfig
+
+AUTO_REDUCE_ABOVE_STATES = 60  # FE n >= 15; every FD model the rig builds and FE n <= 14 stay as they were
+REDUCED_MODES = 10  # rigid rotation + 9 flexible: J on the full model within 1e-10 of its optimum with 8 (FE n=24, 64)
 
 
 @dataclass
@@ -38,10 +51,18 @@ class InnerSolution:
     model: arm_model.ArmModel
     result: design.OutputFeedbackResult
     problem: design.Problem
+    modal: model_reduction.ModalModel | None = None  # the reduced model the gain was designed on, if any
+    basis: np.ndarray | None = None  # its modes (Z = basis eta), fixed for the shape gradient
+    certified: bool = True  # result (J) is the full model's: designed on it, or certified on it
 
     @property
     def J(self) -> float:
         return self.result.J
+
+    @property
+    def reduced_modes(self) -> int | None:
+        """Modes of the reduced model the gain was designed on (None: designed on the full model)."""
+        return None if self.modal is None else self.modal.modes
 
 
 @dataclass
@@ -54,6 +75,8 @@ class ShapeObjective:
     lyapunov_pairs: int = 0
     best: InnerSolution | None = None
     _last_gain: np.ndarray | None = None
+    modes: int | str | None = "auto"  # reduced-model modes: "auto" (above AUTO_REDUCE_ABOVE_STATES), None: none
+    failures: int = 0  # inner solves that gave no J (try_solve)
 
     @property
     def outputs(self) -> tuple[str, ...]:
@@ -137,10 +160,18 @@ class ShapeObjective:
         self.evaluations += 1
         model = self.model(widths)
         problem = self.problem(model)
-        result = design.output_feedback_lqr(problem, K0=self._last_gain, method=self.method)
+        modes = self.reduced_modes(model)
+        modal = basis = None
+        if modes is None:
+            result = design.output_feedback_lqr(problem, K0=self._last_gain, method=self.method)
+        else:
+            basis = model_reduction.modal_basis(model.second_order, model.consts, modes)
+            modal = self._modal(model.second_order, model.consts, basis, problem)
+            result = design.output_feedback_lqr(modal.problem, K0=self._last_gain, method=self.method)
         self.lyapunov_pairs += result.evaluations
         self._last_gain = result.K
-        solution = InnerSolution(np.asarray(widths, dtype=float), model, result, problem)
+        solution = InnerSolution(np.asarray(widths, dtype=float), model, result, problem, modal, basis,
+                                 certified=modes is None)
         if self.best is None or solution.J < self.best.J:
             self.best = solution
         return solution
@@ -150,7 +181,62 @@ class ShapeObjective:
         try:
             return self.solve(widths)
         except (design.DesignError, arm_model.ModelError):
+            self.failures += 1
             return None
+
+    def reduced_modes(self, model: arm_model.ArmModel) -> int | None:
+        """How many modes the inner loop designs on for ``model``: None for the full model.
+
+        Parameters
+        ----------
+        model : arm_model.ArmModel
+            The arm.
+
+        Returns
+        -------
+        int or None
+            ``modes`` as set; "auto": ``REDUCED_MODES`` when the model has more than
+            ``AUTO_REDUCE_ABOVE_STATES`` states and more modes than that, else None.
+        """
+        if self.modes == "auto":
+            states = 2 * model.second_order.size
+            return REDUCED_MODES if states > AUTO_REDUCE_ABOVE_STATES and states > 2 * REDUCED_MODES else None
+        return None if self.modes is None else int(self.modes)
+
+    @staticmethod
+    def _modal(second_order, consts, basis: np.ndarray, problem: design.Problem) -> model_reduction.ModalModel:
+        """The problem on the span of ``basis`` for this second-order system (C, Q, R, X from ``problem``)."""
+        return model_reduction.ritz_problem(second_order, consts, basis, problem.C, problem.Q, problem.R, problem.X)
+
+    def certify(self, solution: InnerSolution) -> InnerSolution:
+        """``solution`` with its gain judged on the full model, all modes in modal coordinates (as is when
+        it was designed on the full model).
+
+        Parameters
+        ----------
+        solution : InnerSolution
+            An inner solve.
+
+        Returns
+        -------
+        InnerSolution
+            ``result`` = ``design.certify`` on the full model: J, P, S, residual there; ``certified`` True.
+
+        Raises
+        ------
+        design.DesignError
+            The gain does not stabilise the full model or its J there fails a check.
+        """
+        if solution.certified:
+            return solution
+        so = solution.model.second_order
+        full = model_reduction.ritz_problem(so, solution.model.consts,
+                                            model_reduction.modal_basis(so, solution.model.consts),
+                                            solution.problem.C, solution.problem.Q, solution.problem.R,
+                                            solution.problem.X)
+        result = design.certify(full.problem, solution.result)
+        self.lyapunov_pairs += 1
+        return dataclasses.replace(solution, result=result, certified=True)
 
     def shape_gradient(self, solution: InnerSolution, step: float = 1e-6) -> np.ndarray:
         """dJ*/dw by the adjoint at the converged gain (see module docstring).
@@ -167,6 +253,8 @@ class ShapeObjective:
         numpy.ndarray
             dJ*/dw_k = tr(S P dAc/dw_k), one per segment (envelope theorem: dJ/dK = 0 at the optimum).
         """
+        if solution.modal is not None:
+            return self._reduced_shape_gradient(solution, step)
         result = solution.result
         c = solution.model.output_matrix(self.outputs)
         sp = result.S @ result.P
@@ -178,6 +266,38 @@ class ShapeObjective:
             plus, minus = self.model(solution.widths + dw).dimensionless, self.model(solution.widths - dw).dimensionless
             d_ac = ((plus.A - minus.A) - (plus.B - minus.B) @ kc) / (2 * step)
             grad[k] = float(np.sum(sp.T * d_ac))  # tr(S P dAc)
+        return grad
+
+    def _reduced_shape_gradient(self, solution: InnerSolution, step: float) -> np.ndarray:
+        """dJ*/dw of the reduced model (its modes recomputed at each shape), by the adjoint at its optimal gain.
+
+        Every matrix of the reduced problem depends on the widths, so (envelope theorem, eqs 37-39)
+        dJ* = 1/2 tr(P dX) + 1/2 tr(S dQbar) + tr(S P dAc), with dQbar = dQ + (K dC)^T R K C + (K C)^T R K dC
+        and dAc = dA - dB K C - B K dC; the d's are central differences of ``ritz_problem`` on the kept modes
+        moved along their own derivatives (``model_reduction.mode_derivatives``), so that the subspace
+        follows the widths as the reduced model's does.
+        """
+        result, base = solution.result, solution.modal.problem
+        K = result.K
+        kc = K @ base.C
+        sp = result.S @ result.P
+        discretize = arm_model.DISCRETIZATIONS[self.config.design.discretization]
+        consts = solution.model.consts
+        so = solution.model.second_order
+        derivatives = model_reduction.mode_derivatives(so, consts, solution.basis)
+        grad = np.zeros(solution.widths.size)
+        for k in range(solution.widths.size):
+            dw = np.zeros_like(solution.widths)
+            dw[k] = step
+            plus, minus = discretize(solution.widths + dw, consts), discretize(solution.widths - dw, consts)
+            d_basis = derivatives((plus.stiffness - minus.stiffness) / (2 * step), (plus.mass - minus.mass) / (2 * step))
+            plus, minus = (self._modal(system, consts, solution.basis + sign * step * d_basis, solution.problem).problem
+                           for system, sign in ((plus, 1.0), (minus, -1.0)))
+            d = {name: (getattr(plus, name) - getattr(minus, name)) / (2 * step) for name in "ABCQX"}
+            d_kc = K @ d["C"]
+            d_ac = d["A"] - d["B"] @ kc - base.B @ d_kc
+            d_qbar = d["Q"] + d_kc.T @ base.R @ kc + kc.T @ base.R @ d_kc
+            grad[k] = float(np.sum(sp.T * d_ac) + 0.5 * np.sum(result.P * d["X"]) + 0.5 * np.sum(result.S * d_qbar))
         return grad
 
 
@@ -192,7 +312,37 @@ class CodesignResult:
     lyapunov_pairs: int = 0
     seconds: float = 0.0
     seed: int | None = None
-    converged: bool = False
+    converged: bool = False  # reached a stationary shape by its own criterion (shape_convergence.judged)
+    stop_reason: str = ""  # one of shape_convergence.STOP_REASONS
+    projected_gradient_norm: float = float("nan")  # KKT residual of dJ*/dw at the shape (shape_convergence)
+    relative_projected_gradient: float = float("nan")  # the same over the uniform beam's projected slope
+    J_reduced: float | None = None  # the reduced model's J at the shape, when the gain was designed on one
+
+
+def _uniform_slope(objective: ShapeObjective, uniform: InnerSolution, gradient=None) -> tuple[np.ndarray, float]:
+    """(dJ*/dw at the uniform beam, the largest entry of its part along sum(w) = n): the scale of shape slopes."""
+    gradient = objective.shape_gradient(uniform) if gradient is None else gradient
+    slope = gradient - gradient.mean()
+    return gradient, max(float(np.max(np.abs(slope))), 1e-12 * uniform.J)
+
+
+def _finish(objective: ShapeObjective, optimizer: str, best: InnerSolution, uniform: InnerSolution, history,
+            start: float, seed, reason: str, scale: float, gradient=None) -> CodesignResult:
+    """The result: stationarity judged at ``best`` (its shape gradient), best and uniform certified on the
+    full model (``ShapeObjective.certify``)."""
+    lo, hi = width_bounds(objective.config)
+    gradient = objective.shape_gradient(best) if gradient is None else gradient
+    norm = shape_convergence.projected_gradient_norm(gradient, best.widths, lo, hi)
+    converged, reason = shape_convergence.judged(reason, norm / scale)
+    j_reduced = best.J if not best.certified else None
+    certified = objective.certify(best)
+    uniform = certified if uniform is best else objective.certify(uniform)
+    return CodesignResult(
+        optimizer=optimizer, widths=certified.widths, solution=certified, uniform=uniform, history=history,
+        evaluations=objective.evaluations, lyapunov_pairs=objective.lyapunov_pairs,
+        seconds=time.perf_counter() - start, seed=seed, converged=converged, stop_reason=reason,
+        projected_gradient_norm=norm, relative_projected_gradient=norm / scale, J_reduced=j_reduced,
+    )
 
 
 def width_bounds(config: ArmConfig) -> tuple[float, float]:
@@ -284,11 +434,9 @@ def improving_hit_and_run(config: ArmConfig, seed: int = 0, max_evaluations: int
             mul -= mul * trim
         objective._last_gain = current.result.K  # warm start from the accepted design
         history.append((objective.evaluations, current.J))
-    return CodesignResult(
-        optimizer="ihr", widths=current.widths, solution=current, uniform=uniform, history=history,
-        evaluations=objective.evaluations, lyapunov_pairs=objective.lyapunov_pairs,
-        seconds=time.perf_counter() - start, seed=seed, converged=mul <= mul_tol,
-    )
+    reason = shape_convergence.TOLERANCE_MET if mul <= mul_tol else shape_convergence.MAX_EVALUATIONS
+    return _finish(objective, "ihr", current, uniform, history, start, seed, reason, _uniform_slope(objective,
+                                                                                                   uniform)[1])
 
 
 def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 1e-9,
@@ -325,9 +473,7 @@ def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 
     n = config.design.n_segments
     lo, hi = width_bounds(config)
     uniform = objective.solve(np.ones(n))
-    uniform_gradient = objective.shape_gradient(uniform)
-    slope = uniform_gradient - uniform_gradient.mean()  # the part along sum(w) = n
-    scale = max(float(np.max(np.abs(slope))), 1e-12 * uniform.J)
+    uniform_gradient, scale = _uniform_slope(objective, uniform)
     history = [(objective.evaluations, uniform.J)]
     # the last point's solution and (once asked for) shape gradient: SLSQP asks for both at each point
     cache: dict[bytes, list] = {uniform.widths.tobytes(): [uniform, uniform_gradient]}
@@ -358,12 +504,12 @@ def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 
         constraints=[{"type": "eq", "fun": lambda w: np.sum(w) - n, "jac": lambda w: np.ones(n)}],
         options={"maxiter": max_iterations, "ftol": tol},
     )
+    last = solution_at(res.x)[0]  # SLSQP's own last point (normally the cached one: no new solve)
     best = objective.best
-    return CodesignResult(
-        optimizer="gradient", widths=best.widths, solution=best, uniform=uniform, history=history,
-        evaluations=objective.evaluations, lyapunov_pairs=objective.lyapunov_pairs,
-        seconds=time.perf_counter() - start, seed=None, converged=bool(res.success),
-    )
+    reason = shape_convergence.slsqp_stop_reason(int(res.status), last is not None)
+    key = best.widths.tobytes()
+    gradient = cache[key][1] if key in cache else None
+    return _finish(objective, "gradient", best, uniform, history, start, None, reason, scale, gradient)
 
 
 OPTIMIZERS = ("uniform", "ihr", "gradient")
@@ -401,6 +547,9 @@ def codesign(config: ArmConfig, shape: str = "gradient", seed: int = 0, **option
         start = time.perf_counter()
         objective = ShapeObjective(config)
         sol = objective.solve(np.ones(config.design.n_segments))
+        j_reduced = None if sol.certified else sol.J
+        sol = objective.certify(sol)
         return CodesignResult("uniform", sol.widths, sol, sol, [(1, sol.J)], 1, objective.lyapunov_pairs,
-                              time.perf_counter() - start, None, True)
+                              time.perf_counter() - start, None, True, shape_convergence.NO_OUTER_LOOP,
+                              J_reduced=j_reduced)
     raise ValueError(f"shape must be one of {OPTIMIZERS}, got {shape!r}")

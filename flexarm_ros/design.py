@@ -646,3 +646,34 @@ def output_feedback_lqr(problem: Problem, K0=None, method: str = "moerder-calise
         K=ev.K, J=ev.J, P=ev.P, S=ev.S, iterations=iterations, converged=converged,
         residual=stationarity_residual(problem, ev), evaluations=evaluations, method=method, abscissa=ev.abscissa,
     )
+
+
+def certify(problem: Problem, result: OutputFeedbackResult) -> OutputFeedbackResult:
+    """``result``'s gain judged on another (e.g. the full) model of the same plant: ``evaluate`` and ``verify`` there.
+
+    Parameters
+    ----------
+    problem : Problem
+        The model to certify on (same outputs and input as the one ``result`` was designed on).
+    result : OutputFeedbackResult
+        A design, e.g. on a reduced model.
+
+    Returns
+    -------
+    OutputFeedbackResult
+        The same K with J, P, S, the eq (40) residual and the abscissa of ``problem``; iterations, converged and
+        method of ``result``, one evaluation more.
+
+    Raises
+    ------
+    DesignError
+        The gain does not stabilise ``problem`` with margin, or its J there fails a check.
+    """
+    ev = evaluate(problem, result.K)
+    verify(problem, ev)
+    return OutputFeedbackResult(
+        K=ev.K, J=ev.J, P=ev.P, S=ev.S, iterations=result.iterations, converged=result.converged,
+        residual=stationarity_residual(problem, ev), evaluations=result.evaluations + 1, method=result.method,
+        abscissa=ev.abscissa,
+    )
+
