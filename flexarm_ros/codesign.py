@@ -42,6 +42,7 @@ from . import arm_model, design, model_reduction, performance_index, shape_conve
 from .parameters import ArmConfig
 
 AUTO_REDUCE_ABOVE_STATES = 60  # FE n >= 15; every FD model the rig builds and FE n <= 14 stay as they were
+REDUCED_FTOL_RTOL = 1e-8  # SLSQP's ftol on a reduced model, relative to J: its J is the full one's to ~1e-6
 REDUCED_MODES = 10  # rigid rotation + 9 flexible: J on the full model within 1e-10 of its optimum with 8 (FE n=24, 64)
 
 
@@ -273,7 +274,7 @@ class ShapeObjective:
 
         Every matrix of the reduced problem depends on the widths, so (envelope theorem, eqs 37-39)
         dJ* = 1/2 tr(P dX) + 1/2 tr(S dQbar) + tr(S P dAc), with dQbar = dQ + (K dC)^T R K C + (K C)^T R K dC
-        and dAc = dA - dB K C - B K dC; the d's are central differences of ``ritz_problem`` on the kept modes
+        and dAc = dA - dB K C - B K dC; the d's are forward differences of ``ritz_matrices`` on the kept modes
         moved along their own derivatives (``model_reduction.mode_derivatives``), so that the subspace
         follows the widths as the reduced model's does.
         """
@@ -285,15 +286,15 @@ class ShapeObjective:
         consts = solution.model.consts
         so = solution.model.second_order
         derivatives = model_reduction.mode_derivatives(so, consts, solution.basis)
+        p = solution.problem
         grad = np.zeros(solution.widths.size)
-        for k in range(solution.widths.size):
+        for k in range(solution.widths.size):  # forward differences: O(step) ~ 1e-6 relative, half the cost
             dw = np.zeros_like(solution.widths)
             dw[k] = step
-            plus, minus = discretize(solution.widths + dw, consts), discretize(solution.widths - dw, consts)
-            d_basis = derivatives((plus.stiffness - minus.stiffness) / (2 * step), (plus.mass - minus.mass) / (2 * step))
-            plus, minus = (self._modal(system, consts, solution.basis + sign * step * d_basis, solution.problem).problem
-                           for system, sign in ((plus, 1.0), (minus, -1.0)))
-            d = {name: (getattr(plus, name) - getattr(minus, name)) / (2 * step) for name in "ABCQX"}
+            plus = discretize(solution.widths + dw, consts)
+            d_basis = derivatives((plus.stiffness - so.stiffness) / step, (plus.mass - so.mass) / step)
+            moved = model_reduction.ritz_matrices(plus, consts, solution.basis + step * d_basis, p.C, p.Q, p.X)[0]
+            d = {name: (moved[name] - getattr(base, name)) / step for name in "ABCQX"}
             d_kc = K @ d["C"]
             d_ac = d["A"] - d["B"] @ kc - base.B @ d_kc
             d_qbar = d["Q"] + d_kc.T @ base.R @ kc + kc.T @ base.R @ d_kc
@@ -333,7 +334,7 @@ def _finish(objective: ShapeObjective, optimizer: str, best: InnerSolution, unif
     lo, hi = width_bounds(objective.config)
     gradient = objective.shape_gradient(best) if gradient is None else gradient
     norm = shape_convergence.projected_gradient_norm(gradient, best.widths, lo, hi)
-    converged, reason = shape_convergence.judged(reason, norm / scale)
+    converged, reason = shape_convergence.judged(reason, norm / scale, objective.failures)
     j_reduced = best.J if not best.certified else None
     certified = objective.certify(best)
     uniform = certified if uniform is best else objective.certify(uniform)
@@ -474,6 +475,8 @@ def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 
     lo, hi = width_bounds(config)
     uniform = objective.solve(np.ones(n))
     uniform_gradient, scale = _uniform_slope(objective, uniform)
+    # on a reduced model, improvements far below its distance from the full model's J are not worth chasing
+    ftol = tol if uniform.certified else max(tol, REDUCED_FTOL_RTOL * uniform.J / scale)
     history = [(objective.evaluations, uniform.J)]
     # the last point's solution and (once asked for) shape gradient: SLSQP asks for both at each point
     cache: dict[bytes, list] = {uniform.widths.tobytes(): [uniform, uniform_gradient]}
@@ -502,11 +505,10 @@ def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 
     res = sopt.minimize(
         fun, np.ones(n), jac=jac, method="SLSQP", bounds=[(lo, hi)] * n,
         constraints=[{"type": "eq", "fun": lambda w: np.sum(w) - n, "jac": lambda w: np.ones(n)}],
-        options={"maxiter": max_iterations, "ftol": tol},
+        options={"maxiter": max_iterations, "ftol": ftol},
     )
-    last = solution_at(res.x)[0]  # SLSQP's own last point (normally the cached one: no new solve)
     best = objective.best
-    reason = shape_convergence.slsqp_stop_reason(int(res.status), last is not None)
+    reason = shape_convergence.slsqp_stop_reason(int(res.status), bool(np.isfinite(res.fun)))  # inf: no J there
     key = best.widths.tobytes()
     gradient = cache[key][1] if key in cache else None
     return _finish(objective, "gradient", best, uniform, history, start, None, reason, scale, gradient)

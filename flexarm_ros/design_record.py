@@ -116,6 +116,9 @@ def record(config: ArmConfig, result: CodesignResult, config_source: str = "") -
         "residual": sol.result.residual,
         "inner_converged": sol.result.converged,
         "outer_converged": result.converged,
+        "convergence": convergence(result),
+        "reduced_modes": sol.reduced_modes,  # None: designed on the full model; else designed on that many modes
+        "J_reduced": result.J_reduced,  # the reduced model's J (J is the full model's, certified)
         "widths": sol.widths,
         "evaluations": result.evaluations,
         "lyapunov_pairs": result.lyapunov_pairs,
@@ -125,6 +128,19 @@ def record(config: ArmConfig, result: CodesignResult, config_source: str = "") -
         "frequencies_hz": model.frequencies_hz,
         "closed_loop_abscissa_per_s": sol.result.abscissa / model.consts.c_s,
     }
+
+
+def convergence(result: CodesignResult) -> dict:
+    """How the outer loop ended: ``converged`` (a stationary shape), ``stop_reason`` (one of
+    ``shape_convergence.STOP_REASONS``), the KKT residual of dJ*/dw on the constant-volume plane
+    (``projected_gradient_norm``) and the same relative to the uniform beam's projected slope."""
+    return plain({
+        "converged": bool(result.converged),
+        "stop_reason": result.stop_reason,
+        "projected_gradient_norm": float(result.projected_gradient_norm),  # null where no outer loop ran
+        "relative_projected_gradient": float(result.relative_projected_gradient),
+        "evaluations": int(result.evaluations),
+    }, nonfinite_as_null=True)
 
 
 def load(path: str | Path) -> dict:

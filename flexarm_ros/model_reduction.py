@@ -50,11 +50,15 @@ class ModalModel:
 
 def mass_with_motor(second_order: SecondOrderSystem, consts: Constants) -> np.ndarray:
     """Mbar = M + k0 e_hub e_hub^T (eq 29), checked symmetric positive definite as a modal basis needs."""
-    hub = np.zeros(second_order.size)
-    hub[second_order.hub_index] = 1.0
-    mbar = second_order.mass + consts.k0 * np.outer(hub, hub)
+    mbar = _mbar(second_order, consts)
     if not np.allclose(mbar, mbar.T, rtol=1e-12, atol=0.0):
         raise ModelError("modal coordinates need a symmetric mass matrix (use discretization 'fe')")
+    return mbar
+
+
+def _mbar(second_order: SecondOrderSystem, consts: Constants) -> np.ndarray:
+    mbar = second_order.mass.copy()
+    mbar[second_order.hub_index, second_order.hub_index] += consts.k0
     return mbar
 
 
@@ -118,7 +122,15 @@ def ritz_problem(second_order: SecondOrderSystem, consts: Constants, basis: np.n
     ModelError
         A basis whose Rayleigh-Ritz problem has no rigid rotation or a spurious mode.
     """
-    mbar = mass_with_motor(second_order, consts)
+    mass_with_motor(second_order, consts)  # checked symmetric
+    matrices, omega, transform = ritz_matrices(second_order, consts, basis, C, Q, X)
+    problem = design.Problem.of(matrices["A"], matrices["B"], matrices["C"], matrices["Q"], R, matrices["X"])
+    return ModalModel(problem=problem, omega=omega, transform=transform)
+
+
+def ritz_matrices(second_order: SecondOrderSystem, consts: Constants, basis: np.ndarray, C, Q, X):
+    """``ritz_problem``'s matrices, unchecked: ({"A", "B", "C", "Q", "X"}, omega, T), for differences of them."""
+    mbar = _mbar(second_order, consts)
     kr, mr = basis.T @ second_order.stiffness @ basis, basis.T @ mbar @ basis
     lam, psi = sla.eigh(0.5 * (kr + kr.T), 0.5 * (mr + mr.T), check_finite=False)
     if not (abs(lam[0]) < 1e-6 * lam[1] and np.all(lam[1:] > 0)):
@@ -136,12 +148,12 @@ def ritz_problem(second_order: SecondOrderSystem, consts: Constants, basis: np.n
     B = np.concatenate((np.zeros(r), phi_h))[:, None]
     transform = np.block([[phi / scale, np.zeros_like(phi)], [np.zeros_like(phi), phi]])
     # x = L q with L T = I: eta = phi^T Mbar Z (exact for q in the span, the Galerkin projection otherwise)
-    left = np.block([[scale[:, None] * (phi.T @ mbar), np.zeros_like(phi.T)], [np.zeros_like(phi.T), phi.T @ mbar]])
-    X = np.asarray(X, dtype=float)
-    problem = design.Problem.of(A, B, np.asarray(C, dtype=float) @ transform,
-                                _symmetric(transform.T @ np.asarray(Q, dtype=float) @ transform), R,
-                                _symmetric(left @ X @ left.T))
-    return ModalModel(problem=problem, omega=omega, transform=transform)
+    pm = phi.T @ mbar
+    left = np.block([[scale[:, None] * pm, np.zeros_like(pm)], [np.zeros_like(pm), pm]])
+    matrices = {"A": A, "B": B, "C": np.asarray(C, dtype=float) @ transform,
+                "Q": _symmetric(transform.T @ (np.asarray(Q, dtype=float) @ transform)),
+                "X": _symmetric(left @ (np.asarray(X, dtype=float) @ left.T))}
+    return matrices, omega, transform
 
 
 def mode_derivatives(second_order: SecondOrderSystem, consts: Constants, basis: np.ndarray):

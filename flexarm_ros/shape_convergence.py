@@ -41,7 +41,8 @@ def projected_gradient_norm(gradient, widths, lo: float, hi: float) -> float:
     Returns
     -------
     float
-        Euclidean norm of the residual; zero at a stationary shape.
+        The largest entry of the residual (max norm: one width's, so that it means the same at any n as the
+        uniform beam's largest projected slope it is compared with); zero at a stationary shape.
     """
     g, w = np.asarray(gradient, dtype=float), np.asarray(widths, dtype=float)
     at_lo, at_hi = w <= lo + BOUND_TOL, w >= hi - BOUND_TOL
@@ -50,7 +51,7 @@ def projected_gradient_norm(gradient, widths, lo: float, hi: float) -> float:
     residual = g - multiplier
     residual[at_lo] = np.minimum(residual[at_lo], 0.0)  # g > multiplier at a lower bound: pushing it lower is barred
     residual[at_hi] = np.maximum(residual[at_hi], 0.0)
-    return float(np.linalg.norm(residual))
+    return float(np.max(np.abs(residual)))
 
 
 def slsqp_stop_reason(status: int, final_solved: bool) -> str:
@@ -77,7 +78,7 @@ def slsqp_stop_reason(status: int, final_solved: bool) -> str:
     return LINE_SEARCH_FAILED
 
 
-def judged(reason: str, relative_gradient: float) -> tuple[bool, str]:
+def judged(reason: str, relative_gradient: float, failures: int = 0) -> tuple[bool, str]:
     """(converged, reason): converged only when the optimiser met its tolerance and the shape is stationary.
 
     Parameters
@@ -86,13 +87,18 @@ def judged(reason: str, relative_gradient: float) -> tuple[bool, str]:
         The optimiser's own reason, from ``STOP_REASONS``.
     relative_gradient : float
         ``projected_gradient_norm`` over the uniform beam's projected slope.
+    failures : int
+        Inner solves without a J during the run. A run that stopped short of stationarity after any (SLSQP
+        backs off from a J it cannot have and may call the last good point done) stopped for them.
 
     Returns
     -------
     tuple of (bool, str)
     """
-    if reason != TOLERANCE_MET:
-        return False, reason
-    if not relative_gradient < STATIONARY_RTOL:
-        return False, NOT_STATIONARY
-    return True, reason
+    if reason == TOLERANCE_MET and relative_gradient < STATIONARY_RTOL:
+        return True, reason
+    if reason == TOLERANCE_MET:
+        reason = NOT_STATIONARY
+    if failures and reason in (NOT_STATIONARY, LINE_SEARCH_FAILED):
+        reason = INNER_SOLVE_FAILED
+    return False, reason
