@@ -370,10 +370,52 @@ def spectral_abscissa(problem: Problem, K) -> float:
     return float(np.max(np.linalg.eigvals(problem.A - problem.B @ K @ problem.C).real))
 
 
-def _stabilizing_evaluation(problem: Problem, K0=None, max_evaluations: int | None = None) -> Evaluation:
-    """The cost at a stabilising gain: K0's if it has one, else at the end of a spectral-abscissa search.
+def lqr_projected_gain(problem: Problem) -> np.ndarray | None:
+    """The full-state LQR gain projected on the outputs: a well-damped start for the output-feedback descent.
 
-    The search minimises the closed-loop spectral abscissa from K0 (or zero)
+    K_lqr = R^-1 B^T P with P the stabilising solution of the Riccati equation (from the ordered real Schur form of
+    the Hamiltonian: a start needs no more accuracy than that), projected as eq (40) would at the LQR closed loop,
+
+        K = K_lqr S C^T (C S C^T)^-1,   (A - B K_lqr) S + S (A - B K_lqr)^T + X + (tr X / n) 1e-3 I = 0,
+
+    i.e. the output gain whose K C is nearest K_lqr in the states the LQR loop visits from q(0) (the small
+    identity keeps C S C^T invertible when X has low rank). Nothing guarantees that it stabilises with static
+    output feedback; ``_stabilizing_evaluation`` checks it like any other start.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        The gain (``problem.gain_shape()``), or None where the Riccati or Lyapunov solve fails.
+    """
+    A, B, C, Q, R, X = problem.A, problem.B, problem.C, problem.Q, problem.R, problem.X
+    n = A.shape[0]
+    hamiltonian = np.block([[A, -B @ np.linalg.solve(R, B.T)], [-Q, -A.T]])
+    try:
+        _, u, stable = sla.schur(hamiltonian, output="real", sort="lhp", check_finite=False)
+        if stable != n:
+            return None
+        p = np.linalg.solve(u[:n, :n].T, u[n:, :n].T).T  # P = U21 U11^-1
+        k_lqr = np.linalg.solve(R, B.T @ (0.5 * (p + p.T)))
+        s = sla.solve_continuous_lyapunov(A - B @ k_lqr, -(X + 1e-3 * np.trace(X) / n * np.eye(n)))
+        gain = np.linalg.solve((C @ s @ C.T).T, (k_lqr @ s @ C.T).T).T
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    return gain if np.all(np.isfinite(gain)) else None
+
+
+def _stabilizing_evaluation(problem: Problem, K0=None, max_evaluations: int | None = None) -> Evaluation:
+    """The cost at a stabilising gain: K0's if it has one, else the LQR-projected gain's, else at the end of a
+    spectral-abscissa search.
+
+    The LQR gain projected on the outputs (``lqr_projected_gain``) is tried
+    first when K0 is missing or fails: where it stabilises (the rig, FD and
+    FE) it is close to the optimum and costs one Hamiltonian Schur form. Else
+    the search minimises the closed-loop spectral abscissa from K0 (or zero)
     with Nelder-Mead (derivative-free: the abscissa is not smooth where
     eigenvalues cross) to a loose tolerance (gain to 1 % of its scale,
     abscissa to 1e-3): a well-damped start saves the cost descent far more
@@ -388,10 +430,15 @@ def _stabilizing_evaluation(problem: Problem, K0=None, max_evaluations: int | No
     start = np.zeros(shape) if K0 is None else np.asarray(K0, dtype=float).reshape(shape)
     if not np.all(np.isfinite(start)):
         raise ValueError("K0 has non-finite entries")
-    try:
-        return evaluate(problem, start)
-    except DesignError:
-        pass
+    candidates = ([] if K0 is None else [start]) + [lqr_projected_gain]
+    for candidate in candidates:
+        gain = candidate(problem) if callable(candidate) else candidate
+        if gain is None:
+            continue
+        try:
+            return evaluate(problem, gain)
+        except DesignError:
+            pass
     x0 = start.reshape(-1)
     budget = max_evaluations if max_evaluations is not None else 200 * x0.size
     x, best, spent, restart = x0, spectral_abscissa(problem, x0), 0, 0
@@ -410,8 +457,8 @@ def _stabilizing_evaluation(problem: Problem, K0=None, max_evaluations: int | No
             except DesignError:
                 pass  # stable but not trustworthy: search on
     raise DesignError(
-        "no stabilising output-feedback gain found: the spectral-abscissa search from "
-        f"{x0.tolist()} got no closed-loop pole further left than {best:.3g} "
+        "no stabilising output-feedback gain found: the LQR gain projected on the outputs did not stabilise, and "
+        f"the spectral-abscissa search from {x0.tolist()} got no closed-loop pole further left than {best:.3g} "
         f"(needed < {-problem.stability_margin:.3g}, with a trustworthy Lyapunov solution) in {spent} tries; "
         "these outputs cannot damp every mode of this plant"
     )

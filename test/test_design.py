@@ -644,3 +644,30 @@ def test_given_a_j_off_by_exactly_rtol_then_verify_accepts_it_the_comparison_is_
                                                     r"Lyapunov solve: the closed loop is too ill-conditioned to "
                                                     r"trust$"):
         design.verify(problem, ev, rtol=np.nextafter(1.0, 0.0))
+
+
+# --------------------------------------------------------------------------- the cold start (issue 10)
+
+
+def test_given_full_state_outputs_then_the_lqr_projected_start_is_the_riccati_gain():
+    """Given C = I (every state measured), when the LQR gain is projected on the outputs, then the projection is
+    the identity and the start is scipy's Riccati gain R^-1 B^T P."""
+    A, B, _, Q, R, X = well_conditioned_problem()
+    problem = design.Problem.of(A, B, np.eye(4), Q, R, X)
+    P = sla.solve_continuous_are(A, B, Q, R)
+    np.testing.assert_allclose(design.lqr_projected_gain(problem), np.linalg.solve(R, B.T @ P), rtol=1e-8, atol=1e-10)
+
+
+def test_given_the_rig_then_the_lqr_start_and_the_abscissa_search_and_a_warm_start_reach_one_certified_j(
+        monkeypatch):
+    """Given the rig at FD n = 12, when the gain is designed cold (the LQR-projected start), cold with that start
+    refused (the Nelder-Mead abscissa search instead) and warm from a gain 10 % off, then all three pass verify and
+    reach the same J to 1e-8, and so does the paper's Moerder-Calise iteration from the search."""
+    problem = rig_problem(12)
+    cold = design.output_feedback_lqr(problem, method="bfgs")
+    warm = design.output_feedback_lqr(problem, K0=1.1 * cold.K, method="bfgs")
+    monkeypatch.setattr(design, "lqr_projected_gain", lambda problem: None)
+    searched = design.output_feedback_lqr(problem, method="bfgs")
+    paper = design.output_feedback_lqr(problem, method="moerder-calise")
+    for other in (warm, searched, paper):
+        assert other.converged and other.J == pytest.approx(cold.J, rel=1e-8)

@@ -46,13 +46,13 @@ def test_given_all_modes_then_the_modal_model_is_the_nodal_one_transformed_and_h
 
 
 def test_given_a_mesh_the_nodal_coordinates_refuse_then_the_reduced_design_is_certified_on_the_full_model():
-    """Given the FE n = 32 rig (130 states), whose nodal model no gain passes (its pole margin, eps ||A|| 1e3,
-    exceeds the slow poles' damping), when the objective designs on 10 modes, then the gain is certified on the
-    full model (all 65 modes): its J there passes evaluate and verify, and equals the optimum of a design on the
-    full model itself to 1e-8."""
+    """Given the FE n = 32 rig (130 states), whose nodal model no gain passes (its pole margin, eps ||A|| 1e3, and
+    verify's rounding bound exceed the slow or the fast poles' damping), when the objective designs on 10 modes,
+    then the gain is certified on the full model (all 65 modes): its J there passes evaluate and verify, and
+    equals the optimum of a design on the full model itself to 1e-8."""
     n = 32
     model, problem = nodal(n)
-    with pytest.raises(design.DesignError, match="no stabilising output-feedback gain"):
+    with pytest.raises(design.DesignError, match="no stabilising output-feedback gain|J cannot be trusted"):
         design.output_feedback_lqr(problem, method="bfgs")
     objective = codesign.ShapeObjective(rig_fe(n))
     solution = objective.solve(np.ones(n))
