@@ -6,19 +6,31 @@
     outer loop) against n, FD n = 4..20 and FE n = 24..48, both methods, with the
     count of cost evaluations (each one Schur form + two triangular solves; a
     Hessian column counts as one); and the time of one evaluate() at n = 12.
+    Cold and warm are split into the stabilising start (the LQR-projected gain, or
+    the abscissa search where that fails) and the final ``verify``, timed alone.
 (b) Outer loop: IHR against the gradient method on the rig at n = 6 and 12, in the
     same run: J reached, J evaluations (inner solves), Lyapunov pairs, seconds,
     and the J of the uniform beam.
+(c) Fine meshes (issue 10): FE n = 8..64 through codesign.ShapeObjective (models
+    above 60 states designed on 10 modes, certified on the full model): one cold
+    design of the uniform beam and its certification, and the gradient co-design
+    with its convergence (converged, why it stopped, projected gradient). With
+    --scaling-json FILE the rows are written for bench/plot_design_scaling.py (the
+    log-log figure of design time against states).
 
 Targets (FD, n = 12, 26 states): cold inner solve < 5 ms, warm < 2 ms, full
-gradient co-design < 1 s, gradient J <= IHR J with >= 10x fewer J evaluations.
-Not a test: it asserts nothing, it measures. Times are medians of --repeat runs.
-Usage: bench/bench_design.py [--repeat N] [--ihr-evaluations N] [--threads N]
+gradient co-design < 1 s, gradient J <= IHR J with >= 10x fewer J evaluations;
+FE n = 64 co-design < 5 s, certified on the full model.
+Not a test: it asserts nothing, it measures. Times are medians of --repeat runs
+(and the fastest, least disturbed by other load, beside them).
+Usage: bench/bench_design.py [--repeat N] [--ihr-evaluations N] [--threads N] [--scaling-json FILE]
+       [--skip-inner] [--skip-outer] [--fine N,N,...]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import shlex
@@ -33,6 +45,10 @@ def _parse():
     parser.add_argument("--ihr-evaluations", type=int, default=300, help="IHR budget of inner solves")
     parser.add_argument("--threads", type=int, default=1,
                         help="BLAS threads (set before numpy loads; 1 suits these 10-100 state matrices)")
+    parser.add_argument("--scaling-json", help="write the fine-mesh rows (c) here, as JSON")
+    parser.add_argument("--fine", default="8,12,16,24,32,48,64", help="FE n of the fine-mesh rows (c)")
+    parser.add_argument("--skip-inner", action="store_true", help="skip (a)")
+    parser.add_argument("--skip-outer", action="store_true", help="skip (b)")
     return parser.parse_args()
 
 
@@ -54,12 +70,17 @@ INNER_CASES = [(n, "fd") for n in (4, 6, 8, 12, 16, 20)] + [(n, "fe") for n in (
 
 
 def _median_time(fn, repeat):
+    return _times(fn, repeat)[::2]
+
+
+def _times(fn, repeat):
+    """(median s, fastest s, the last result) of ``repeat`` calls."""
     times, result = [], None
     for _ in range(repeat):
         start = time.perf_counter()
         result = fn()
         times.append(time.perf_counter() - start)
-    return float(np.median(times)), result
+    return float(np.median(times)), float(np.min(times)), result
 
 
 def _problem(config, widths):
@@ -72,8 +93,8 @@ def _problem(config, widths):
 
 def inner_loop(repeat):
     print("(a) inner loop, rig, feedback theta+tip, median of", repeat)
-    print(f"{'n':>3} {'disc':>4} {'states':>6} {'method':>15} {'cold ms':>8} {'evals':>5} "
-          f"{'warm ms':>8} {'evals':>5}  J")
+    print(f"{'n':>3} {'disc':>4} {'states':>6} {'method':>15} {'cold ms':>8} {'(min)':>7} {'evals':>5} "
+          f"{'warm ms':>8} {'(min)':>7} {'evals':>5} {'start ms':>8} {'verify ms':>9}  J")
     for n, disc in INNER_CASES:
         config = preset("rig").with_design(n_segments=n, discretization=disc)
         uniform = np.ones(n)
@@ -86,14 +107,18 @@ def inner_loop(repeat):
             continue
         for method in design.METHODS:
             try:
-                cold_s, cold = _median_time(lambda: design.output_feedback_lqr(cold_args, method=method), repeat)
-                warm_s, warm = _median_time(
+                cold_s, cold_min, cold = _times(lambda: design.output_feedback_lqr(cold_args, method=method), repeat)
+                warm_s, warm_min, warm = _times(
                     lambda: design.output_feedback_lqr(warm_args, K0=cold.K, method=method), repeat)
             except design.DesignError as err:
                 print(f"{n:>3} {disc:>4} {cold_args.A.shape[0]:>6} {method:>15}  refused: {str(err)[:110]}")
                 continue
-            print(f"{n:>3} {disc:>4} {cold_args.A.shape[0]:>6} {method:>15} {1e3 * cold_s:8.2f} {cold.evaluations:5d} "
-                  f"{1e3 * warm_s:8.2f} {warm.evaluations:5d}  {cold.J:.10g}")
+            start_s = _times(lambda: design._stabilizing_evaluation(cold_args), repeat)[0]
+            final = design.evaluate(cold_args, cold.K)
+            verify_s = _times(lambda: design.verify(cold_args, final), repeat)[0]
+            print(f"{n:>3} {disc:>4} {cold_args.A.shape[0]:>6} {method:>15} {1e3 * cold_s:8.2f} {1e3 * cold_min:7.2f} "
+                  f"{cold.evaluations:5d} {1e3 * warm_s:8.2f} {1e3 * warm_min:7.2f} {warm.evaluations:5d} "
+                  f"{1e3 * start_s:8.2f} {1e3 * verify_s:9.2f}  {cold.J:.10g}")
     problem = _problem(preset("rig").with_design(n_segments=12), np.ones(12))
     K = design.output_feedback_lqr(problem, method="bfgs").K
     def per_call(fn, reps=100, blocks=5):  # the fastest of a few blocks: the least disturbed by other load
@@ -133,13 +158,49 @@ def outer_loop(ihr_evaluations):
               f"seconds IHR/gradient = {ihr.seconds / grad.seconds:.1f}x")
 
 
+def fine_meshes(ns, scaling_json, repeat):
+    print()
+    print("(c) fine meshes, rig FE, feedback theta+tip, inner method bfgs (ShapeObjective: reduced above "
+          f"{codesign.AUTO_REDUCE_ABOVE_STATES} states to {codesign.REDUCED_MODES} modes, certified on the full model)")
+    print(f"{'n':>3} {'states':>6} {'modes':>5} {'design s':>8} {'certify s':>9} {'uniform J':>12} "
+          f"{'co-design s':>11} {'J':>12} {'J evals':>7} {'converged':>9} {'stop reason':>18} {'rel proj grad':>13} "
+          f"{'load':>5}")
+    rows = []
+    for n in ns:
+        config = preset("rig").with_design(n_segments=n, discretization="fe")
+        objective = codesign.ShapeObjective(config)
+        # cold: a fresh objective each time (no warm start), model and problem built inside the timing
+        design_s, _, solution = _times(lambda: codesign.ShapeObjective(config).solve(np.ones(n)), repeat)
+        certify_s, _, certified = _times(lambda: objective.certify(solution), max(1, repeat // 2))
+        run = codesign.gradient_descent(config)
+        row = {"n": n, "states": int(2 * solution.model.second_order.size), "modes": solution.reduced_modes,
+               "design_s": design_s, "certify_s": certify_s, "J_uniform": certified.J, "codesign_s": run.seconds,
+               "J": run.solution.J, "evaluations": run.evaluations, "converged": run.converged,
+               "stop_reason": run.stop_reason, "relative_projected_gradient": run.relative_projected_gradient,
+               "load": os.getloadavg()[0]}
+        rows.append(row)
+        print(f"{n:>3} {row['states']:>6} {str(row['modes']):>5} {design_s:8.3f} {certify_s:9.3f} {certified.J:12.8g} "
+              f"{run.seconds:11.2f} {run.solution.J:12.8g} {run.evaluations:7d} {str(run.converged):>9} "
+              f"{run.stop_reason:>18} {run.relative_projected_gradient:13.2e} {row['load']:5.1f}")
+    if scaling_json:
+        path = Path(scaling_json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(json.dumps({"command": shlex.join([sys.executable, *sys.argv]), "rows": rows}, indent=1))
+        os.replace(tmp, path)
+        print(f"rows written to {path}")
+
+
 def main():
     print("command:", shlex.join([sys.executable, *sys.argv]))
     print(f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
           f"{platform.machine()} x {os.cpu_count()} cpus, BLAS threads {ARGS.threads}, load {os.getloadavg()[0]:.1f}")
     start = time.perf_counter()
-    inner_loop(ARGS.repeat)
-    outer_loop(ARGS.ihr_evaluations)
+    if not ARGS.skip_inner:
+        inner_loop(ARGS.repeat)
+    if not ARGS.skip_outer:
+        outer_loop(ARGS.ihr_evaluations)
+    fine_meshes([int(n) for n in ARGS.fine.split(",") if n.strip()], ARGS.scaling_json, ARGS.repeat)
     print(f"\ntotal {time.perf_counter() - start:.1f} s; load average {os.getloadavg()[0]:.1f} at the end")
 
 

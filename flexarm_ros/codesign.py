@@ -39,6 +39,8 @@ import numpy as np
 import scipy.optimize as sopt
 
 from . import arm_model, design, model_reduction, performance_index, shape_convergence
+from .dimensionless import constants
+from .discretization import check_widths
 from .parameters import ArmConfig
 
 AUTO_REDUCE_ABOVE_STATES = 60  # FE n >= 15; every FD model the rig builds and FE n <= 14 stay as they were
@@ -48,13 +50,18 @@ REDUCED_MODES = 10  # rigid rotation + 9 flexible: J on the full model within 1e
 
 @dataclass
 class InnerSolution:
+    """One shape's inner solve. Designed on a reduced model (``modal``), ``model`` and ``problem`` (the nodal
+    ones) are None until ``ShapeObjective.certify`` builds them: a co-design needs them for two shapes only."""
+
     widths: np.ndarray
-    model: arm_model.ArmModel
+    model: arm_model.ArmModel | None
     result: design.OutputFeedbackResult
-    problem: design.Problem
+    problem: design.Problem | None
     modal: model_reduction.ModalModel | None = None  # the reduced model the gain was designed on, if any
     basis: np.ndarray | None = None  # its modes (Z = basis eta), fixed for the shape gradient
     certified: bool = True  # result (J) is the full model's: designed on it, or certified on it
+    second_order: object = field(default=None, repr=False)  # M, K of a reduced solution (model is built by certify)
+    basis_eigenvalues: np.ndarray | None = field(default=None, repr=False)  # omega^2 of the basis's modes
 
     @property
     def J(self) -> float:
@@ -78,6 +85,8 @@ class ShapeObjective:
     _last_gain: np.ndarray | None = None
     modes: int | str | None = "auto"  # reduced-model modes: "auto" (above AUTO_REDUCE_ABOVE_STATES), None: none
     failures: int = 0  # inner solves that gave no J (try_solve)
+    _consts: object = field(default=None, repr=False)
+    _weights_problem: design.Problem | None = field(default=None, repr=False)
 
     @property
     def outputs(self) -> tuple[str, ...]:
@@ -159,20 +168,24 @@ class ShapeObjective:
             The model refuses these widths.
         """
         self.evaluations += 1
-        model = self.model(widths)
-        problem = self.problem(model)
-        modes = self.reduced_modes(model)
-        modal = basis = None
+        d = self.config.design
+        widths = check_widths(widths, d.n_segments)
+        consts = self._constants()
+        second_order = arm_model.DISCRETIZATIONS[d.discretization](widths, consts)
+        modes = self.reduced_modes(2 * second_order.size)
         if modes is None:
+            model = self.model(widths)
+            problem = self.problem(model)
             result = design.output_feedback_lqr(problem, K0=self._last_gain, method=self.method)
-        else:
-            basis = model_reduction.modal_basis(model.second_order, model.consts, modes)
-            modal = self._modal(model.second_order, model.consts, basis, problem)
+            solution = InnerSolution(widths, model, result, problem)
+        else:  # the model and its nodal Problem are built by certify, for the shapes that need them
+            lam, basis = model_reduction.modal_basis(second_order, consts, modes, values=True)
+            modal = self._modal(second_order, consts, basis, self._nodal_weights(), (np.diag(lam), np.eye(modes)))
             result = design.output_feedback_lqr(modal.problem, K0=self._last_gain, method=self.method)
+            solution = InnerSolution(widths, None, result, None, modal, basis, certified=False,
+                                     second_order=second_order, basis_eigenvalues=lam)
         self.lyapunov_pairs += result.evaluations
         self._last_gain = result.K
-        solution = InnerSolution(np.asarray(widths, dtype=float), model, result, problem, modal, basis,
-                                 certified=modes is None)
         if self.best is None or solution.J < self.best.J:
             self.best = solution
         return solution
@@ -185,13 +198,13 @@ class ShapeObjective:
             self.failures += 1
             return None
 
-    def reduced_modes(self, model: arm_model.ArmModel) -> int | None:
-        """How many modes the inner loop designs on for ``model``: None for the full model.
+    def reduced_modes(self, states: int) -> int | None:
+        """How many modes the inner loop designs on for a model of ``states`` states: None for the full model.
 
         Parameters
         ----------
-        model : arm_model.ArmModel
-            The arm.
+        states : int
+            The full model's state count (twice its degrees of freedom).
 
         Returns
         -------
@@ -200,14 +213,27 @@ class ShapeObjective:
             ``AUTO_REDUCE_ABOVE_STATES`` states and more modes than that, else None.
         """
         if self.modes == "auto":
-            states = 2 * model.second_order.size
             return REDUCED_MODES if states > AUTO_REDUCE_ABOVE_STATES and states > 2 * REDUCED_MODES else None
         return None if self.modes is None else int(self.modes)
 
+    def _constants(self):
+        if self._consts is None:
+            self._consts = constants(self.config)
+        return self._consts
+
+    def _nodal_weights(self) -> design.Problem:
+        """A nodal Problem whose C, Q, R, X (independent of the widths: they weigh and observe the DOF layout
+        and the rigid rotation only) the reduced models are built from."""
+        if self._weights_problem is None:
+            self._weights_problem = self.problem(self.model(np.ones(self.config.design.n_segments)))
+        return self._weights_problem
+
     @staticmethod
-    def _modal(second_order, consts, basis: np.ndarray, problem: design.Problem) -> model_reduction.ModalModel:
+    def _modal(second_order, consts, basis: np.ndarray, problem: design.Problem,
+               ritz=None) -> model_reduction.ModalModel:
         """The problem on the span of ``basis`` for this second-order system (C, Q, R, X from ``problem``)."""
-        return model_reduction.ritz_problem(second_order, consts, basis, problem.C, problem.Q, problem.R, problem.X)
+        return model_reduction.ritz_problem(second_order, consts, basis, problem.C, problem.Q, problem.R, problem.X,
+                                            ritz)
 
     def certify(self, solution: InnerSolution) -> InnerSolution:
         """``solution`` with its gain judged on the full model, all modes in modal coordinates (as is when
@@ -230,24 +256,25 @@ class ShapeObjective:
         """
         if solution.certified:
             return solution
-        so = solution.model.second_order
-        full = model_reduction.ritz_problem(so, solution.model.consts,
-                                            model_reduction.modal_basis(so, solution.model.consts),
-                                            solution.problem.C, solution.problem.Q, solution.problem.R,
-                                            solution.problem.X)
+        model = solution.model if solution.model is not None else self.model(solution.widths)
+        problem = solution.problem if solution.problem is not None else self.problem(model)
+        so = model.second_order
+        full = model_reduction.ritz_problem(so, model.consts, model_reduction.modal_basis(so, model.consts),
+                                            problem.C, problem.Q, problem.R, problem.X)
         result = design.certify(full.problem, solution.result)
         self.lyapunov_pairs += 1
-        return dataclasses.replace(solution, result=result, certified=True)
+        return dataclasses.replace(solution, model=model, problem=problem, result=result, certified=True)
 
-    def shape_gradient(self, solution: InnerSolution, step: float = 1e-6) -> np.ndarray:
+    def shape_gradient(self, solution: InnerSolution, step: float | None = None) -> np.ndarray:
         """dJ*/dw by the adjoint at the converged gain (see module docstring).
 
         Parameters
         ----------
         solution : InnerSolution
             A converged inner solve.
-        step : float
-            Central-difference step of dA/dw_k and dB/dw_k (the model only; no Lyapunov solve).
+        step : float, optional
+            Difference step of the model's matrices (no Lyapunov solve): central, 1e-6 by default; on a reduced
+            model forward, 3e-6 by default (the narrow tip element's truncation error against rounding).
 
         Returns
         -------
@@ -255,7 +282,8 @@ class ShapeObjective:
             dJ*/dw_k = tr(S P dAc/dw_k), one per segment (envelope theorem: dJ/dK = 0 at the optimum).
         """
         if solution.modal is not None:
-            return self._reduced_shape_gradient(solution, step)
+            return self._reduced_shape_gradient(solution, 3e-6 if step is None else step)
+        step = 1e-6 if step is None else step
         result = solution.result
         c = solution.model.output_matrix(self.outputs)
         sp = result.S @ result.P
@@ -283,17 +311,26 @@ class ShapeObjective:
         kc = K @ base.C
         sp = result.S @ result.P
         discretize = arm_model.DISCRETIZATIONS[self.config.design.discretization]
-        consts = solution.model.consts
-        so = solution.model.second_order
+        consts = self._constants()
+        so = solution.second_order if solution.second_order is not None else solution.model.second_order
         derivatives = model_reduction.mode_derivatives(so, consts, solution.basis)
-        p = solution.problem
+        p = self._nodal_weights()
+        basis, lam = solution.basis, solution.basis_eigenvalues
+        mbar_basis = model_reduction.mass_with_motor(so, consts) @ basis
         grad = np.zeros(solution.widths.size)
         for k in range(solution.widths.size):  # forward differences: O(step) ~ 1e-6 relative, half the cost
             dw = np.zeros_like(solution.widths)
             dw[k] = step
             plus = discretize(solution.widths + dw, consts)
-            d_basis = derivatives((plus.stiffness - so.stiffness) / step, (plus.mass - so.mass) / step)
-            moved = model_reduction.ritz_matrices(plus, consts, solution.basis + step * d_basis, p.C, p.Q, p.X)[0]
+            d_stiffness, d_mass = (plus.stiffness - so.stiffness) / step, (plus.mass - so.mass) / step
+            d_basis = derivatives(d_stiffness, d_mass)
+            # V'^T K' V' and V'^T Mbar' V' to first order, from K V = Mbar V diag(lam): no product with K's
+            # large entries, whose rounding would swamp the difference
+            coupling = d_basis.T @ mbar_basis
+            d_kr = coupling * lam + (coupling * lam).T + basis.T @ d_stiffness @ basis
+            d_mr = coupling + coupling.T + basis.T @ d_mass @ basis
+            ritz = (np.diag(lam) + step * d_kr, np.eye(lam.size) + step * d_mr)
+            moved = model_reduction.ritz_matrices(plus, consts, basis + step * d_basis, p.C, p.Q, p.X, ritz)[0]
             d = {name: (moved[name] - getattr(base, name)) / step for name in "ABCQX"}
             d_kc = K @ d["C"]
             d_ac = d["A"] - d["B"] @ kc - base.B @ d_kc

@@ -62,7 +62,8 @@ def _mbar(second_order: SecondOrderSystem, consts: Constants) -> np.ndarray:
     return mbar
 
 
-def modal_basis(second_order: SecondOrderSystem, consts: Constants, modes: int | None = None) -> np.ndarray:
+def modal_basis(second_order: SecondOrderSystem, consts: Constants, modes: int | None = None,
+                values: bool = False):
     """The lowest ``modes`` mass-normalised modes of Mbar^-1 K (all if None), as columns.
 
     Parameters
@@ -73,11 +74,13 @@ def modal_basis(second_order: SecondOrderSystem, consts: Constants, modes: int |
         The dimensionless constants (k0 of eq 29).
     modes : int, optional
         How many (rigid rotation included); at most the model's DOF count.
+    values : bool
+        Also return the eigenvalues (omega^2; the rigid rotation's exactly 0).
 
     Returns
     -------
-    numpy.ndarray
-        V (m, modes) with V^T Mbar V = I, ascending frequency.
+    numpy.ndarray or tuple
+        V (m, modes) with V^T Mbar V = I, ascending frequency; (eigenvalues, V) if ``values``.
 
     Raises
     ------
@@ -88,15 +91,25 @@ def modal_basis(second_order: SecondOrderSystem, consts: Constants, modes: int |
     modes = m if modes is None else int(modes)
     if not 2 <= modes <= m:
         raise ModelError(f"modes must be between 2 and the model's {m} degrees of freedom, got {modes}")
+    mbar = mass_with_motor(second_order, consts)
     try:
-        _, vectors = sla.eigh(second_order.stiffness, mass_with_motor(second_order, consts),
-                              subset_by_index=[0, modes - 1], check_finite=False)
+        if modes == m:
+            lam, vectors = sla.eigh(second_order.stiffness, mbar, check_finite=False)
+        else:  # shift-invert: the slow modes as the largest of (K + Mbar)^-1 Mbar, accurate to eps of their own
+            # size rather than of the fastest mode's (eps omega_max^2 / gap: 5e-8 of J at FE n = 64 otherwise)
+            mu, vectors = sla.eigh(mbar, second_order.stiffness + mbar, subset_by_index=[m - modes, m - 1],
+                                   check_finite=False)
+            mu, vectors = mu[::-1], vectors[:, ::-1]
+            vectors = vectors / np.sqrt(np.einsum("ji,ji->i", vectors, mbar @ vectors))
+            lam = 1.0 / mu - 1.0
     except np.linalg.LinAlgError as err:
         raise ModelError(f"no modal basis: the mass matrix is not positive definite ({err})") from None
-    return vectors
+    lam[0] = 0.0  # the rigid rotation (K's null vector for every shape); eigh leaves it at eps ||K||
+    return (lam, vectors) if values else vectors
 
 
-def ritz_problem(second_order: SecondOrderSystem, consts: Constants, basis: np.ndarray, C, Q, R, X) -> ModalModel:
+def ritz_problem(second_order: SecondOrderSystem, consts: Constants, basis: np.ndarray, C, Q, R, X,
+                 ritz=None) -> ModalModel:
     """The inner-loop problem on the span of ``basis``, in scaled modal coordinates (module docstring).
 
     Parameters
@@ -111,6 +124,9 @@ def ritz_problem(second_order: SecondOrderSystem, consts: Constants, basis: np.n
         Outputs (p, 2m), state weight (2m, 2m) and E[q0 q0^T] (2m, 2m) on q = [Z, Z'] (eqs 30, 31, 37).
     R : array_like
         Input weight (1, 1).
+    ritz : tuple of numpy.ndarray, optional
+        (V^T K V, V^T Mbar V) when known better than the products (for the basis's own modes: diag(omega^2)
+        and I; the products lose eps ||K|| ||V||^2 to rounding, far more than the slow modes' omega^2 can spare).
 
     Returns
     -------
@@ -123,17 +139,17 @@ def ritz_problem(second_order: SecondOrderSystem, consts: Constants, basis: np.n
         A basis whose Rayleigh-Ritz problem has no rigid rotation or a spurious mode.
     """
     mass_with_motor(second_order, consts)  # checked symmetric
-    matrices, omega, transform = ritz_matrices(second_order, consts, basis, C, Q, X)
+    matrices, omega, transform = ritz_matrices(second_order, consts, basis, C, Q, X, ritz)
     problem = design.Problem.of(matrices["A"], matrices["B"], matrices["C"], matrices["Q"], R, matrices["X"])
     return ModalModel(problem=problem, omega=omega, transform=transform)
 
 
-def ritz_matrices(second_order: SecondOrderSystem, consts: Constants, basis: np.ndarray, C, Q, X):
+def ritz_matrices(second_order: SecondOrderSystem, consts: Constants, basis: np.ndarray, C, Q, X, ritz=None):
     """``ritz_problem``'s matrices, unchecked: ({"A", "B", "C", "Q", "X"}, omega, T), for differences of them."""
     mbar = _mbar(second_order, consts)
-    kr, mr = basis.T @ second_order.stiffness @ basis, basis.T @ mbar @ basis
+    kr, mr = (basis.T @ second_order.stiffness @ basis, basis.T @ mbar @ basis) if ritz is None else ritz
     lam, psi = sla.eigh(0.5 * (kr + kr.T), 0.5 * (mr + mr.T), check_finite=False)
-    if not (abs(lam[0]) < 1e-6 * lam[1] and np.all(lam[1:] > 0)):
+    if not (abs(lam[0]) < 1e-6 * max(lam[1], 1e-300) and np.all(lam[1:] > 0)):
         raise ModelError(f"the reduced model needs one rigid rotation and positive flexible modes, got {lam[:2]}")
     psi = psi * np.where(np.diag(psi) < 0, -1.0, 1.0)  # signs: the basis's own modes come back with their own sign
     phi = basis @ psi  # mass-normalised Ritz modes, Z = phi eta
@@ -146,14 +162,29 @@ def ritz_matrices(second_order: SecondOrderSystem, consts: Constants, basis: np.
     A = np.block([[np.zeros((r, r)), np.diag(scale)],  # (s eta)' = s eta'
                   [-np.diag(omega**2 / scale), -damping]])  # eta'' = -omega^2 eta - D eta' + phi_h u
     B = np.concatenate((np.zeros(r), phi_h))[:, None]
-    transform = np.block([[phi / scale, np.zeros_like(phi)], [np.zeros_like(phi), phi]])
+    position = phi / scale
+    transform = np.block([[position, np.zeros_like(phi)], [np.zeros_like(phi), phi]])
     # x = L q with L T = I: eta = phi^T Mbar Z (exact for q in the span, the Galerkin projection otherwise)
     pm = phi.T @ mbar
-    left = np.block([[scale[:, None] * pm, np.zeros_like(pm)], [np.zeros_like(pm), pm]])
     matrices = {"A": A, "B": B, "C": np.asarray(C, dtype=float) @ transform,
-                "Q": _symmetric(transform.T @ (np.asarray(Q, dtype=float) @ transform)),
-                "X": _symmetric(left @ (np.asarray(X, dtype=float) @ left.T))}
+                "Q": _symmetric(_congruence(np.asarray(Q, dtype=float), position.T, phi.T)),  # T^T Q T
+                "X": _symmetric(_congruence(np.asarray(X, dtype=float), scale[:, None] * pm, pm))}  # L X L^T
     return matrices, omega, transform
+
+
+def _congruence(m: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """G M G^T for G = blockdiag(first, second), block by block, skipping M's zero blocks (the elastic Q and
+    the rigid X have no position-rate coupling, X no rates at all)."""
+    size = first.shape[1]
+    factors = (first, second)
+    out = np.zeros((2 * first.shape[0], 2 * first.shape[0]))
+    r = first.shape[0]
+    for i in range(2):
+        for j in range(2):
+            block = m[i * size:(i + 1) * size, j * size:(j + 1) * size]
+            if np.any(block):
+                out[i * r:(i + 1) * r, j * r:(j + 1) * r] = factors[i] @ block @ factors[j].T
+    return out
 
 
 def mode_derivatives(second_order: SecondOrderSystem, consts: Constants, basis: np.ndarray):

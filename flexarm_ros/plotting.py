@@ -206,3 +206,39 @@ def rig_step_figure(path: Path, traj: dict, offline, step_rad: float, title: str
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def design_scaling_figure(path: Path, rows: list[dict], title: str) -> Path:
+    """Log-log: seconds of one cold inner design, its certification and the gradient co-design against states.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG.
+    rows : list of dict
+        ``bench/bench_design.py --scaling-json``'s rows: ``states``, ``design_s``, ``certify_s``, ``codesign_s``,
+        ``modes`` (None: designed on the full model).
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    states = np.array([r["states"] for r in rows], dtype=float)
+    for key, label, marker in (("design_s", "one cold inner design", "o"), ("certify_s", "certify on full model", "s"),
+                               ("codesign_s", "gradient co-design", "^")):
+        ax.loglog(states, [max(r[key], 1e-6) for r in rows], marker=marker, label=label)
+    for r in rows:
+        if r.get("modes"):
+            ax.annotate(f"{r['modes']} modes", (r["states"], r["design_s"]), textcoords="offset points",
+                        xytext=(0, -12), ha="center", fontsize=7)
+    ax.set_xlabel("states of the full model")
+    ax.set_ylabel("seconds")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
