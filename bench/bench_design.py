@@ -173,7 +173,7 @@ def fine_meshes(ns, scaling_json, repeat):
         design_s, _, solution = _times(lambda: codesign.ShapeObjective(config).solve(np.ones(n)), repeat)
         certify_s, _, certified = _times(lambda: objective.certify(solution), max(1, repeat // 2))
         run = codesign.gradient_descent(config)
-        row = {"n": n, "states": int(2 * solution.model.second_order.size), "modes": solution.reduced_modes,
+        row = {"n": n, "states": int(2 * certified.model.second_order.size), "modes": solution.reduced_modes,
                "design_s": design_s, "certify_s": certify_s, "J_uniform": certified.J, "codesign_s": run.seconds,
                "J": run.solution.J, "evaluations": run.evaluations, "converged": run.converged,
                "stop_reason": run.stop_reason, "relative_projected_gradient": run.relative_projected_gradient,

@@ -27,6 +27,7 @@ triangular solves per gain entry.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -401,7 +402,9 @@ def lqr_projected_gain(problem: Problem) -> np.ndarray | None:
             return None
         p = np.linalg.solve(u[:n, :n].T, u[n:, :n].T).T  # P = U21 U11^-1
         k_lqr = np.linalg.solve(R, B.T @ (0.5 * (p + p.T)))
-        s = sla.solve_continuous_lyapunov(A - B @ k_lqr, -(X + 1e-3 * np.trace(X) / n * np.eye(n)))
+        with warnings.catch_warnings():  # a start: a perturbed solution is as good as an exact one
+            warnings.simplefilter("ignore", RuntimeWarning)
+            s = sla.solve_continuous_lyapunov(A - B @ k_lqr, -(X + 1e-3 * np.trace(X) / n * np.eye(n)))
         gain = np.linalg.solve((C @ s @ C.T).T, (k_lqr @ s @ C.T).T).T
     except (np.linalg.LinAlgError, ValueError):
         return None

@@ -182,7 +182,7 @@ def _congruence(m: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndar
     for i in range(2):
         for j in range(2):
             block = m[i * size:(i + 1) * size, j * size:(j + 1) * size]
-            if np.any(block):
+            if block.any():
                 out[i * r:(i + 1) * r, j * r:(j + 1) * r] = factors[i] @ block @ factors[j].T
     return out
 
