@@ -227,9 +227,11 @@ def design_scaling_figure(path: Path, rows: list[dict], title: str) -> Path:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     states = np.array([r["states"] for r in rows], dtype=float)
-    for key, label, marker in (("design_s", "one cold inner design", "o"), ("certify_s", "certify on full model", "s"),
-                               ("codesign_s", "gradient co-design", "^")):
-        ax.loglog(states, [max(r[key], 1e-6) for r in rows], marker=marker, label=label)
+    for key, label, marker in (("design_s", "one cold inner design", "o"), ("codesign_s", "gradient co-design", "^")):
+        ax.loglog(states, [r[key] for r in rows], marker=marker, label=label)
+    reduced = [r for r in rows if r.get("modes")]  # a design on the full model needs no certification
+    ax.loglog([r["states"] for r in reduced], [r["certify_s"] for r in reduced], marker="s",
+              label="certify a reduced design on the full model")
     for r in rows:
         if r.get("modes"):
             ax.annotate(f"{r['modes']} modes", (r["states"], r["design_s"]), textcoords="offset points",

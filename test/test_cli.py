@@ -395,3 +395,25 @@ def test_given_order_2_when_designing_then_the_record_carries_a_compensator_the_
     model = arm_model.build(config, n=len(record["widths"]), widths=record["widths"])
     loop = gain_check.SampledLoop(model.physical, 200.0, 0.05)
     assert loop.compensator_radius(law) < loop.bound
+
+
+def test_given_the_rig_designed_then_the_json_says_the_outer_loop_converged_and_why(rig_design, rig_uniform):
+    """Issue 10: ``design --json`` carries ``convergence`` (converged, stop_reason, the projected gradient) and the
+    reduction (none for the rig's 26 states: reduced_modes and J_reduced null); the uniform beam has no outer loop."""
+    c = rig_design["convergence"]
+    assert c["converged"] is True and c["stop_reason"] == "tolerance met"
+    assert 0 <= c["relative_projected_gradient"] < 1e-3 and c["projected_gradient_norm"] >= 0
+    assert rig_design["reduced_modes"] is None and rig_design["J_reduced"] is None
+    assert rig_uniform["convergence"]["stop_reason"] == "no outer loop"
+
+
+def test_given_a_fine_fe_mesh_then_the_design_is_reduced_certified_and_converged():
+    """Given FE n = 24 (98 states), when designed, then on 10 modes, J (the full model's) within 1e-5 of J_reduced,
+    converged, and J is the direct Lyapunov cost of the printed gain on the printed beam to 1e-5 (scipy in nodal
+    coordinates: ||A|| ~ 1e10 there, so no tighter than the agreement tolerance)."""
+    out = design_json("--config", "rig", "--discretization", "fe", "--n", "24")
+    assert out["reduced_modes"] == 10 and out["convergence"]["converged"] is True
+    assert out["J"] == pytest.approx(out["J_reduced"], rel=1e-5)
+    config = preset("rig").with_design(n_segments=24, discretization="fe")
+    j, _ = direct_cost(config, out["widths"], out["outputs"], out["gain"])
+    assert out["J"] == pytest.approx(j, rel=1e-5)

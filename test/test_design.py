@@ -671,3 +671,28 @@ def test_given_the_rig_then_the_lqr_start_and_the_abscissa_search_and_a_warm_sta
     paper = design.output_feedback_lqr(problem, method="moerder-calise")
     for other in (warm, searched, paper):
         assert other.converged and other.J == pytest.approx(cold.J, rel=1e-8)
+
+
+def test_given_fewer_outputs_than_states_then_the_lqr_start_is_the_lqr_gain_projected_in_the_loops_own_states():
+    """Given a plant with 2 outputs of 4 states, then the start K solves the weighted normal equations
+    K (C S C^T) = K_lqr S C^T, with K_lqr from scipy's Riccati solve and S from scipy's Lyapunov solve of the
+    LQR loop driven by X + 1e-3 tr(X)/n I (the weighting the start documents)."""
+    A, B, C, Q, R, X = well_conditioned_problem()
+    problem = design.Problem.of(A, B, C, Q, R, X)
+    k_lqr = np.linalg.solve(R, B.T @ sla.solve_continuous_are(A, B, Q, R))
+    S = sla.solve_continuous_lyapunov(A - B @ k_lqr, -(X + 1e-3 * np.trace(X) / 4 * np.eye(4)))
+    K = design.lqr_projected_gain(problem)
+    np.testing.assert_allclose(K @ C @ S @ C.T, k_lqr @ S @ C.T, rtol=1e-8, atol=1e-10)
+
+
+def test_given_a_verify_that_refuses_then_certify_refuses_too(monkeypatch):
+    """certify is evaluate and verify on the model it certifies on: a refusal of verify is its refusal."""
+    problem = design.Problem.of(*velocity_feedback_problem())
+    result = design.output_feedback_lqr(problem, method="bfgs")
+
+    def refuse(problem, ev, rtol=design.AGREEMENT_RTOL):
+        raise design.NumericalError("refused by the test")
+
+    monkeypatch.setattr(design, "verify", refuse)
+    with pytest.raises(design.NumericalError, match="refused by the test"):
+        design.certify(problem, result)
