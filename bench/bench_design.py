@@ -46,7 +46,7 @@ def _parse():
     parser.add_argument("--threads", type=int, default=1,
                         help="BLAS threads (set before numpy loads; 1 suits these 10-100 state matrices)")
     parser.add_argument("--scaling-json", help="write the fine-mesh rows (c) here, as JSON")
-    parser.add_argument("--fine", default="8,12,16,24,32,48,64", help="FE n of the fine-mesh rows (c)")
+    parser.add_argument("--fine", default="8,12,16,20,24,32,48,64", help="FE n of the fine-mesh rows (c)")
     parser.add_argument("--skip-inner", action="store_true", help="skip (a)")
     parser.add_argument("--skip-outer", action="store_true", help="skip (b)")
     return parser.parse_args()
