@@ -529,6 +529,7 @@ class Step:
     length: float = 1.0
     final: bool = False  # take this step if its one try is accepted, then stop
     evaluations: int = 0  # Lyapunov pairs spent choosing it (the exact Hessian's columns)
+    halvings: int = 40  # backtracking steps allowed
 
 
 class MoerderCaliseStep:
@@ -571,6 +572,7 @@ class BFGSStep:
         self.rtol = rtol
         self.inverse_hessian = None
         self.restarted = False
+        self.exact = False  # the last direction came from the exact Hessian
 
     def step(self, ev: Evaluation) -> Step:
         """The quasi-Newton direction at ``ev``, step 1; ``final`` when the Newton decrement is below rtol J."""
@@ -583,12 +585,18 @@ class BFGSStep:
         direction = -(self.inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
         # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
         # (quadratic convergence puts K at the rounding of J) unless J's rounding refuses it.
-        final = exact is not None and -0.5 * float(np.sum(ev.gradient * direction)) < self.rtol * ev.J
-        return Step(direction, 1.0, final, spent)
+        decrement = -0.5 * float(np.sum(ev.gradient * direction))
+        final = exact is not None and decrement < self.rtol * ev.J
+        # within 100 rtol of J an exact Newton step either holds at once or is refused by J's rounding: a few
+        # halvings tell which, forty would be spent on noise
+        near = exact is not None and decrement < 100 * self.rtol * ev.J
+        self.exact = exact is not None
+        return Step(direction, 1.0, final, spent, halvings=4 if near else 40)
 
     def refused(self) -> bool:
-        """No step along the direction lowered J: restart from a fresh first inverse Hessian, once (True)."""
-        if self.restarted:
+        """No step along the direction lowered J: restart from a fresh first inverse Hessian, once (True); not
+        when the direction was the exact Newton one (the restart would propose it again)."""
+        if self.restarted or self.exact:
             return False
         self.inverse_hessian, self.restarted = None, True
         return True
@@ -673,7 +681,7 @@ def output_feedback_lqr(problem: Problem, K0=None, method: str = "moerder-calise
             break
         step = stepper.step(ev)
         trial, tries, length = _accept(problem, ev, step.direction, step=step.length,
-                                       max_halvings=1 if step.final else 40)
+                                       max_halvings=1 if step.final else step.halvings)
         evaluations += step.evaluations + tries
         if step.final:
             ev = trial if trial is not None else ev
