@@ -696,3 +696,14 @@ def test_given_a_verify_that_refuses_then_certify_refuses_too(monkeypatch):
     monkeypatch.setattr(design, "verify", refuse)
     with pytest.raises(design.NumericalError, match="refused by the test"):
         design.certify(problem, result)
+
+
+def test_given_a_cold_start_near_the_optimum_then_no_backtracking_is_spent_on_the_rounding_of_j():
+    """Given the rig at FD n = 16 (34 states) from the LQR-projected start, where J's rounding refuses the last
+    exact-Newton steps, when BFGS designs the gain, then it stops within one 40-halving backtrack's worth of
+    evaluations (a refused exact-Newton direction is not proposed again; near the optimum it gets 4 halvings), at
+    the J the Moerder-Calise iteration reaches to 1e-8."""
+    problem = rig_problem(16)
+    bfgs = design.output_feedback_lqr(problem, method="bfgs")
+    assert bfgs.evaluations < 40
+    assert bfgs.J == pytest.approx(design.output_feedback_lqr(problem, method="moerder-calise").J, rel=1e-8)
