@@ -382,3 +382,41 @@ def comparison_figure(path: Path, columns: list[tuple[str, list[tuple[str, objec
     fig.suptitle(textwrap.fill(suptitle, 110), fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def design_scaling_figure(path: Path, rows: list[dict], title: str) -> Path:
+    """Log-log: seconds of one cold inner design, its certification and the gradient co-design against states.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG.
+    rows : list of dict
+        ``bench/bench_design.py --scaling-json``'s rows: ``states``, ``design_s``, ``certify_s``, ``codesign_s``,
+        ``modes`` (None: designed on the full model).
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    states = np.array([r["states"] for r in rows], dtype=float)
+    for key, label, marker in (("design_s", "one cold inner design", "o"), ("codesign_s", "gradient co-design", "^")):
+        ax.loglog(states, [r[key] for r in rows], marker=marker, label=label)
+    reduced = [r for r in rows if r.get("modes")]  # a design on the full model needs no certification
+    ax.loglog([r["states"] for r in reduced], [r["certify_s"] for r in reduced], marker="s",
+              label="certify a reduced design on the full model")
+    for r in rows:
+        if r.get("modes"):
+            ax.annotate(f"{r['modes']} modes", (r["states"], r["design_s"]), textcoords="offset points",
+                        xytext=(0, -12), ha="center", fontsize=7)
+    ax.set_xlabel("states of the full model")
+    ax.set_ylabel("seconds")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+

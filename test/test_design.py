@@ -644,3 +644,66 @@ def test_given_a_j_off_by_exactly_rtol_then_verify_accepts_it_the_comparison_is_
                                                     r"Lyapunov solve: the closed loop is too ill-conditioned to "
                                                     r"trust$"):
         design.verify(problem, ev, rtol=np.nextafter(1.0, 0.0))
+
+
+# --------------------------------------------------------------------------- the cold start (issue 10)
+
+
+def test_given_full_state_outputs_then_the_lqr_projected_start_is_the_riccati_gain():
+    """Given C = I (every state measured), when the LQR gain is projected on the outputs, then the projection is
+    the identity and the start is scipy's Riccati gain R^-1 B^T P."""
+    A, B, _, Q, R, X = well_conditioned_problem()
+    problem = design.Problem.of(A, B, np.eye(4), Q, R, X)
+    P = sla.solve_continuous_are(A, B, Q, R)
+    np.testing.assert_allclose(design.lqr_projected_gain(problem), np.linalg.solve(R, B.T @ P), rtol=1e-8, atol=1e-10)
+
+
+def test_given_the_rig_then_the_lqr_start_and_the_abscissa_search_and_a_warm_start_reach_one_certified_j(
+        monkeypatch):
+    """Given the rig at FD n = 12, when the gain is designed cold (the LQR-projected start), cold with that start
+    refused (the Nelder-Mead abscissa search instead) and warm from a gain 10 % off, then all three pass verify and
+    reach the same J to 1e-8, and so does the paper's Moerder-Calise iteration from the search."""
+    problem = rig_problem(12)
+    cold = design.output_feedback_lqr(problem, method="bfgs")
+    warm = design.output_feedback_lqr(problem, K0=1.1 * cold.K, method="bfgs")
+    monkeypatch.setattr(design, "lqr_projected_gain", lambda problem: None)
+    searched = design.output_feedback_lqr(problem, method="bfgs")
+    paper = design.output_feedback_lqr(problem, method="moerder-calise")
+    for other in (warm, searched, paper):
+        assert other.converged and other.J == pytest.approx(cold.J, rel=1e-8)
+
+
+def test_given_fewer_outputs_than_states_then_the_lqr_start_is_the_lqr_gain_projected_in_the_loops_own_states():
+    """Given a plant with 2 outputs of 4 states, then the start K solves the weighted normal equations
+    K (C S C^T) = K_lqr S C^T, with K_lqr from scipy's Riccati solve and S from scipy's Lyapunov solve of the
+    LQR loop driven by X + 1e-3 tr(X)/n I (the weighting the start documents)."""
+    A, B, C, Q, R, X = well_conditioned_problem()
+    problem = design.Problem.of(A, B, C, Q, R, X)
+    k_lqr = np.linalg.solve(R, B.T @ sla.solve_continuous_are(A, B, Q, R))
+    S = sla.solve_continuous_lyapunov(A - B @ k_lqr, -(X + 1e-3 * np.trace(X) / 4 * np.eye(4)))
+    K = design.lqr_projected_gain(problem)
+    np.testing.assert_allclose(K @ C @ S @ C.T, k_lqr @ S @ C.T, rtol=1e-8, atol=1e-10)
+
+
+def test_given_a_verify_that_refuses_then_certify_refuses_too(monkeypatch):
+    """certify is evaluate and verify on the model it certifies on: a refusal of verify is its refusal."""
+    problem = design.Problem.of(*velocity_feedback_problem())
+    result = design.output_feedback_lqr(problem, method="bfgs")
+
+    def refuse(problem, ev, rtol=design.AGREEMENT_RTOL):
+        raise design.NumericalError("refused by the test")
+
+    monkeypatch.setattr(design, "verify", refuse)
+    with pytest.raises(design.NumericalError, match="refused by the test"):
+        design.certify(problem, result)
+
+
+def test_given_a_cold_start_near_the_optimum_then_no_backtracking_is_spent_on_the_rounding_of_j():
+    """Given the rig at FD n = 16 (34 states) from the LQR-projected start, where J's rounding refuses the last
+    exact-Newton steps, when BFGS designs the gain, then it stops within one 40-halving backtrack's worth of
+    evaluations (a refused exact-Newton direction is not proposed again; near the optimum it gets 4 halvings), at
+    the J the Moerder-Calise iteration reaches to 1e-8."""
+    problem = rig_problem(16)
+    bfgs = design.output_feedback_lqr(problem, method="bfgs")
+    assert bfgs.evaluations < 40
+    assert bfgs.J == pytest.approx(design.output_feedback_lqr(problem, method="moerder-calise").J, rel=1e-8)
