@@ -86,6 +86,8 @@ def cmd_model(args) -> int:
 
 def cmd_design(args) -> int:
     config = _config(args)
+    if args.payloads_kg is not None or args.gear or args.robust is not None:
+        return _design_set(args, config)
     result = codesign.codesign(config, shape=args.shape, seed=args.seed)
     rec = design_record.record(config, result, config_source=args.config)
     if args.order:
@@ -119,6 +121,39 @@ def cmd_design(args) -> int:
         out["design_file"] = args.out
     _print(out, args.json)
     return 0
+
+
+def _design_set(args, config) -> int:
+    """``design`` for a set of payloads and/or with the gear ratio (``set_design``); JSON names the set."""
+    from . import set_design
+    from .weights import BrysonLimits
+
+    rec, objective, result = set_design.design_set(config, args.payloads_kg, args.robust or "mean", args.gear,
+                                                   args.shape, rate_hz=args.rate)
+    rec["config_source"] = args.config
+    if args.order:
+        limits = BrysonLimits(args.hub_error_rad, args.tip_deflection_m, args.voltage_v)
+        rec = set_design.with_set_compensator(rec, objective, result, args.order, limits, args.rate)
+    if args.out:
+        design_record.write_json_atomic(args.out, rec)
+    keys = ("J", "J_uniform", "outputs", "gain", "gain_si", "gain_si_units", "widths", "evaluations", "seconds",
+            "residual", "arm_set", "gear_ratio", "compensator")
+    out = {key: rec[key] for key in keys if key in rec}
+    out.update(shape=args.shape, robust=args.robust or "mean")
+    if args.out:
+        out["design_file"] = args.out
+    _print(out, args.json)
+    return 0
+
+
+def _payloads(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"payloads must be comma-separated masses in kg, got {text!r}") from None
+    if not all(np.isfinite(v) and v >= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"payloads must be finite masses >= 0 kg, got {text!r}")
+    return values
 
 
 def _with_compensator(rec: dict, config, result, args) -> dict:
@@ -199,6 +234,11 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--voltage-v", type=float, default=12.0, dest="voltage_v",
                    help="compensator's Bryson limit on the voltage [V]")
     d.add_argument("--rate", type=float, default=200.0, help="control rate the compensator is discrete at [Hz]")
+    d.add_argument("--payloads-kg", type=_payloads, dest="payloads_kg",
+                   help="design for this set of tip payloads at once, e.g. 0.1,0.2,0.3,0.4 (one gain and beam)")
+    d.add_argument("--robust", choices=("mean", "worst"),
+                   help="the set's cost: mean J (default) or the worst J (a smooth max)")
+    d.add_argument("--gear", action="store_true", help="optimise the motor's gear ratio with the beam too")
     d.set_defaults(run=cmd_design)
 
     r = sub.add_parser("reproduce", help="regenerate docs/reproduction.md and its figures")

@@ -292,7 +292,7 @@ def improving_hit_and_run(config: ArmConfig, seed: int = 0, max_evaluations: int
 
 
 def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 1e-9,
-                     inner_method: str = "bfgs") -> CodesignResult:
+                     inner_method: str = "bfgs", objective=None) -> CodesignResult:
     """SLSQP on the constant-volume box with the adjoint shape gradient.
 
     Parameters
@@ -305,6 +305,10 @@ def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 
         SLSQP's ftol on the scaled J (below).
     inner_method : str
         The ILO's method (``design.METHODS``).
+    objective : optional
+        What J*(w) is, if not ``ShapeObjective(config, method=inner_method)``: anything with its ``solve``,
+        ``try_solve``, ``shape_gradient``, ``best``, ``evaluations`` and ``lyapunov_pairs`` (e.g.
+        ``robust.SetObjective``, a set of arms).
 
     Returns
     -------
@@ -321,7 +325,7 @@ def gradient_descent(config: ArmConfig, max_iterations: int = 100, tol: float = 
     scaled by J itself, SLSQP would call the latter converged at the start.
     """
     start = time.perf_counter()
-    objective = ShapeObjective(config, method=inner_method)
+    objective = objective if objective is not None else ShapeObjective(config, method=inner_method)
     n = config.design.n_segments
     lo, hi = width_bounds(config)
     uniform = objective.solve(np.ones(n))

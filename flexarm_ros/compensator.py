@@ -42,12 +42,6 @@ from .simulation import zoh
 MAX_ORDER = 4
 
 
-def _solve_sof(A, B, C, Q, R, X, K0, max_iterations: int = 200):
-    """The one place this module calls design.py: the SOF-LQR of the augmented problem."""
-    return design.output_feedback_lqr(design.Problem.of(A, B, C, Q, R, X), K0=K0, method="bfgs",
-                                      max_iterations=max_iterations)
-
-
 def pade_plant(A, B, C, delay_s: float, output: int = 1):
     """(A, B, C) with output ``output`` passed through a first-order Pade delay of ``delay_s`` (one more state)."""
     A, B, C = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C))
@@ -122,6 +116,8 @@ def design_compensator(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int
                        start: "Compensator | None" = None) -> Compensator:
     """A k-th order compensator by SOF-LQR on the augmented plant (module docstring).
 
+    The problem is ``augmented_problem``'s (the same parameters but ``max_iterations``).
+
     Parameters
     ----------
     model : ArmModel
@@ -161,6 +157,27 @@ def design_compensator(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int
     -------
     Compensator
     """
+    problem, k0 = augmented_problem(model, Q, R, order, static_gain_si, step_rad, compensator_weight,
+                                    output_delay_s, initial_pole_per_s, initial_state_weight, initial_modes,
+                                    initial_mode_tip_m, decay_rate_per_s, start)
+    result = design.output_feedback_lqr(problem, K0=k0, method="bfgs", max_iterations=max_iterations)
+    return Compensator.from_augmented_gain(result.K, order, J=result.J, result=result)
+
+
+def augmented_problem(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int, static_gain_si,
+                      step_rad: float = 0.5, compensator_weight: float = 1e-2, output_delay_s: float = 0.0,
+                      initial_pole_per_s: float = 10.0, initial_state_weight: float = 0.0,
+                      initial_modes: int = 0, initial_mode_tip_m: float = 0.01, decay_rate_per_s: float = 0.0,
+                      start: "Compensator | None" = None) -> tuple[design.Problem, np.ndarray]:
+    """The augmented SOF-LQR problem of a k-th order compensator and its starting gain (``design_compensator``).
+
+    Parameters are ``design_compensator``'s (see there).
+
+    Returns
+    -------
+    (design.Problem, numpy.ndarray)
+        The problem on A_a + decay I, B_a, C_a (module docstring), and the start K_a.
+    """
     ss = model.physical
     a_p, b_p, c_p = pade_plant(ss.A, ss.B, ss.C, output_delay_s)
     extra = a_p.shape[0] - ss.A.shape[0]
@@ -199,8 +216,7 @@ def design_compensator(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int
         if start.order != order:
             raise ValueError(f"start has order {start.order}, not {order}")
         k0 = start.augmented_gain()
-    result = _solve_sof(a + decay_rate_per_s * np.eye(size), b, c, q, r, x, k0, max_iterations)
-    return Compensator.from_augmented_gain(result.K, order, J=result.J, result=result)
+    return design.Problem.of(a + decay_rate_per_s * np.eye(size), b, c, q, r, x), k0
 
 
 def to_discrete(compensator: Compensator, rate_hz: float) -> control_law.Compensator:
