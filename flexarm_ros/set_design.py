@@ -80,6 +80,7 @@ def design_set(config: ArmConfig, payloads_kg=None, mode: str = "mean", gear: bo
         "labels": list(arm_set.labels),
         "payloads_kg": [c.tip.mass_kg for c in arm_set.configs],
         "mode": mode,
+        "smooth_max_temperature": objective.temperature if mode == "worst" else None,
         "J": best.costs,
         "weights": best.weights,
         "J_uniform": result.uniform.costs,
