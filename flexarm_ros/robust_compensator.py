@@ -22,11 +22,24 @@ on the arm's model sampled at the control rate, every mode decaying at ``min_dec
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from . import compensator, design, gain_check
 from .robust import SOFTNESS, common_gain
 from .weights import bryson_weights
+
+
+@dataclass(frozen=True)
+class SetCompensator:
+    """``design_for_set``'s result."""
+
+    design: compensator.Compensator  # continuous; its J the set's f at the last stage
+    law: object  # control_law.Compensator, discrete at the control rate (what the node runs)
+    costs: np.ndarray  # (N, 2): each arm's J with the camera's delay and without, at the last stage
+    decay_rate_per_s: float  # the prescribed decay of the last stage reached
+    converged: bool  # the last stage's Newton descent met its tolerance
 
 
 def _problems(models, configs, order, static_gain_si, limits, decay, start):
@@ -39,6 +52,15 @@ def _problems(models, configs, order, static_gain_si, limits, decay, start):
                 model, q, r, order, static_gain_si, compensator_weight=compensator.COMPENSATOR_WEIGHT,
                 output_delay_s=delay_s, decay_rate_per_s=decay, start=start))
     return out
+
+
+def _own_designs(stage):
+    """Each problem's own optimal gain from its start, lazily; none where it has no stabilising gain."""
+    for problem, k in stage:
+        try:
+            yield design.output_feedback_lqr(problem, K0=k, method="bfgs", max_iterations=compensator.ITERATIONS).K
+        except design.DesignError:
+            continue
 
 
 def _stabilises_all(problems, k) -> bool:
@@ -72,9 +94,8 @@ def design_for_set(models, configs, order: int, static_gain_si, limits, rate_hz:
 
     Returns
     -------
-    (compensator.Compensator, control_law.Compensator, numpy.ndarray)
-        The design (its J the set's f), the law the node runs, and each arm's J at the last stage,
-        (N, 2): with the camera's delay, without.
+    SetCompensator
+        The design, the law the node runs, each arm's J, the decay reached and whether it converged.
 
     Raises
     ------
@@ -85,7 +106,7 @@ def design_for_set(models, configs, order: int, static_gain_si, limits, rate_hz:
     """
     if order not in compensator.DECAYS_PER_S:
         raise ValueError(f"compensator order must be one of {sorted(compensator.DECAYS_PER_S)}, got {order}")
-    comp, costs, reached = None, None, 0.0
+    comp, costs, reached, converged = None, None, 0.0, False
     pending = list(compensator.DECAYS_PER_S[order])
     while pending:
         decay = pending[0]
@@ -99,9 +120,7 @@ def design_for_set(models, configs, order: int, static_gain_si, limits, rate_hz:
                 pending.insert(0, 0.5 * (reached + decay))
                 continue
         else:
-            candidates = [design.output_feedback_lqr(p, K0=k, method="bfgs",
-                                                     max_iterations=compensator.ITERATIONS).K for p, k in stage]
-            k0 = next((k for k in candidates if _stabilises_all(problems, k)), None)
+            k0 = next((k for k in _own_designs(stage) if _stabilises_all(problems, k)), None)
             if k0 is None and decay >= 0.02:
                 pending.insert(0, 0.5 * decay if decay >= 0.04 else 0.0)  # start lower, continue up
                 continue
@@ -109,7 +128,8 @@ def design_for_set(models, configs, order: int, static_gain_si, limits, rate_hz:
                 raise design.DesignError(f"no arm's own order-{order} compensator stabilises every arm of the set "
                                          f"at the prescribed decay {decay:g} /s")
         temperature = softness * float(np.mean([design.evaluate(p, k0).J for p in problems]))
-        evs, f, _, _, _, _ = common_gain(problems, k0, mode, temperature, max_iterations=compensator.ITERATIONS)
+        evs, f, _, converged, _, _ = common_gain(problems, k0, mode, temperature,
+                                                 max_iterations=compensator.ITERATIONS)
         comp = compensator.Compensator.from_augmented_gain(evs[0].K, order, J=f)
         costs, reached = np.array([ev.J for ev in evs]).reshape(len(models), 2), decay
         pending.pop(0)
@@ -119,7 +139,7 @@ def design_for_set(models, configs, order: int, static_gain_si, limits, rate_hz:
             gain_check.check_compensator(gain_check.SampledLoop(model.physical, rate_hz, min_decay_rate_per_s), law)
         except gain_check.GainError as err:
             raise gain_check.GainError(f"arm {label} of the set: {err}") from None
-    return comp, law, costs
+    return SetCompensator(comp, law, costs, reached, converged)
 
 
 def check_static_on_set(models, gain_si, rate_hz: float, min_decay_rate_per_s: float = 0.05, labels=None) -> None:

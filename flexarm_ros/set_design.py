@@ -113,13 +113,16 @@ def with_set_compensator(rec: dict, objective: robust.SetObjective, result: code
     Returns
     -------
     dict
-        The record with the law (``design_record.with_law``) and ``arm_set.compensator_J`` (each arm's J).
+        The record with the law (``design_record.with_law``) and in ``arm_set`` each arm's compensator J
+        (with the camera's delay and without), the prescribed decay reached and whether it converged.
     """
     models = [arm.model for arm in result.solution.arms]
-    _, law, costs = robust_compensator.design_for_set(models, objective.arm_set.configs, order, rec["gain_si"],
+    designed = robust_compensator.design_for_set(models, objective.arm_set.configs, order, rec["gain_si"],
                                                       limits, rate_hz, objective.mode,
                                                       min_decay_rate_per_s=min_decay_rate_per_s,
                                                       labels=objective.arm_set.labels)
-    out = design_record.with_law(rec, law, rate_hz)
-    out["arm_set"] = {**rec["arm_set"], "compensator_J": costs}
+    out = design_record.with_law(rec, designed.law, rate_hz)
+    out["arm_set"] = {**rec["arm_set"], "compensator_J": designed.costs[:, 0], "compensator_J_no_delay":
+                      designed.costs[:, 1], "compensator_decay_per_s": designed.decay_rate_per_s,
+                      "compensator_converged": designed.converged}
     return out
