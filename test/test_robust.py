@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
 from flexarm_ros import design, gain_check, robust, robust_compensator
 from flexarm_ros.parameters import preset
@@ -125,13 +126,26 @@ def test_given_a_set_when_designed_for_the_worst_then_its_worst_arm_is_no_worse_
     assert mean.costs.mean() <= worst.costs.mean()
 
 
-def test_given_a_gain_that_destabilises_one_arm_when_checked_on_the_set_then_the_error_names_that_arm(arm_set):
+def _sampled_radius(model, gain_si, rate_hz):
+    """max |eig(Ad - Bd K C)| of the ZOH loop, from one matrix exponential of [[A, B], [0, 0]] (Van Loan)."""
+    a, b, c = model.physical.A, model.physical.B, model.physical.C
+    n = a.shape[0]
+    block = np.zeros((n + 1, n + 1))
+    block[:n, :n], block[:n, n:] = a, b
+    phi = sla.expm(block / rate_hz)
+    return np.max(np.abs(np.linalg.eigvals(phi[:n, :n] - phi[:n, n:] @ np.asarray(gain_si)[None, :] @ c)))
+
+
+def test_given_a_gain_too_slow_on_the_heaviest_arm_when_checked_on_the_set_then_the_error_names_that_arm(arm_set):
+    """Ten times the set's theta gain and its tip gain: the sampled loops' slowest modes decay at rates that fall
+    with the payload; with the margin between the 0.3 kg and the 0.4 kg arm's, only the last arm fails."""
     objective = robust.SetObjective(arm_set)
     models, _ = objective.problems(TAPERED)
     solution = objective.solve(TAPERED)
-    good = models[0].gain_to_si(solution.arms[0].result.K.reshape(-1))
-    robust_compensator.check_static_on_set(models, good, 200.0, 0.05, arm_set.labels)  # passes on every arm
-    radius = [gain_check.SampledLoop(m.physical, 200.0, 0.0).spectral_radius(-good) for m in models]
-    assert max(radius) > 1.0  # positive feedback diverges on some arm: the check must see it
-    with pytest.raises(gain_check.GainError, match="arm .* kg of the set"):
-        robust_compensator.check_static_on_set(models, -good, 200.0, 0.05, arm_set.labels)
+    gain = models[0].gain_to_si(solution.arms[0].result.K.reshape(-1)) * np.array([10.0, 1.0])
+    rates = np.array([-np.log(_sampled_radius(m, gain, 200.0)) * 200.0 for m in models])
+    assert np.all(np.diff(rates) < 0)
+    margin = 0.5 * (rates[-2] + rates[-1])
+    robust_compensator.check_static_on_set(models[:-1], gain, 200.0, margin, arm_set.labels[:-1])
+    with pytest.raises(gain_check.GainError, match="arm 0.4 kg of the set"):
+        robust_compensator.check_static_on_set(models, gain, 200.0, margin, arm_set.labels)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flexarm_ros import arm_model, compensator, design, gain_check, robust, robust_compensator, weights
+from flexarm_ros import compensator, design, gain_check, robust, robust_compensator, weights
 from flexarm_ros.parameters import preset
 
 LIMITS = weights.BrysonLimits(0.05, 0.2, 12.0)
