@@ -3,7 +3,7 @@
 ``compensator.design_for``'s recipe, with one compensator common to every arm: each arm i gets its
 own augmented problem (``compensator.augmented_problem``: its SI plant with the Pade model of the
 camera's delay, augmented by the k compensator states, Bryson weights, the prescribed decay), and
-``robust.common_gain`` minimises the set's f (mean J, or the smooth max) over the augmented gain
+``common_gain.common_gain`` minimises the set's f (mean J, or the smooth max) over the augmented gain
 K_a by Newton's method on the summed exact Hessians. The continuation over the prescribed decays is
 the recipe's (``compensator.DECAYS_PER_S``), with halved steps where the last stage's compensator
 does not stabilise every arm at the next decay (ending at the highest decay reached); the first stage
@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import compensator, design, gain_check
-from .robust import SOFTNESS, common_gain
+from .common_gain import common_gain
+from .robust import SOFTNESS
 from .weights import bryson_weights
 
 

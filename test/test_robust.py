@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from flexarm_ros import design, gain_check, robust, robust_compensator
+from flexarm_ros import common_gain, design, gain_check, robust, robust_compensator
 from flexarm_ros.parameters import preset
 
 PAYLOADS_KG = (0.1, 0.2, 0.3, 0.4)
@@ -49,19 +49,20 @@ def test_given_the_paper_preset_whose_mu_is_stated_when_a_payload_set_is_built_t
 
 def test_given_costs_when_aggregated_then_mean_is_the_mean_and_the_smooth_max_lies_within_m_ln_n_below_the_max():
     costs = np.array([3.0, 5.0, 4.5, 1.0])
-    f, p, curvature = robust.aggregate(costs, "mean", 1.0)
+    f, p, curvature = common_gain.aggregate(costs, "mean", 1.0)
     assert f == pytest.approx(costs.mean()) and np.allclose(p, 0.25) and not curvature.any()
     m = 0.3
-    f, p, curvature = robust.aggregate(costs, "worst", m)
+    f, p, curvature = common_gain.aggregate(costs, "worst", m)
     assert costs.max() - m * np.log(costs.size) <= f <= costs.max()
     assert p.sum() == pytest.approx(1.0) and int(np.argmax(p)) == 1
     h = 1e-6  # weights and curvature are the derivatives of f (central differences)
     for i in range(costs.size):
         e = np.zeros(costs.size)
         e[i] = h
-        fd = (robust.aggregate(costs + e, "worst", m)[0] - robust.aggregate(costs - e, "worst", m)[0]) / (2 * h)
+        plus, minus = common_gain.aggregate(costs + e, "worst", m), common_gain.aggregate(costs - e, "worst", m)
+        fd = (plus[0] - minus[0]) / (2 * h)
         assert fd == pytest.approx(p[i], rel=1e-6, abs=1e-9)
-        dp = (robust.aggregate(costs + e, "worst", m)[1] - robust.aggregate(costs - e, "worst", m)[1]) / (2 * h)
+        dp = (plus[1] - minus[1]) / (2 * h)
         assert np.allclose(dp, curvature[:, i], rtol=1e-5, atol=1e-9)
 
 
@@ -73,11 +74,11 @@ def test_given_a_set_when_the_common_gain_is_found_then_the_summed_gradient_is_t
     _, problems = objective.problems(TAPERED)
 
     def f_of(k):
-        return robust.aggregate([design.evaluate(p, k).J for p in problems], mode, objective.temperature)[0]
+        return common_gain.aggregate([design.evaluate(p, k).J for p in problems], mode, objective.temperature)[0]
 
     k = solution.K + np.array([[0.05, -0.03]])  # away from the optimum, where the gradient is not zero
     summed = sum(w * design.evaluate(p, k).gradient
-                 for w, p in zip(robust.aggregate([design.evaluate(p, k).J for p in problems], mode,
+                 for w, p in zip(common_gain.aggregate([design.evaluate(p, k).J for p in problems], mode,
                                                   objective.temperature)[1], problems))
     h = 1e-2  # J is good to ~2e-9 relative on this plant (||A|| ~ 1e5): smaller steps see its rounding
     for j in range(k.size):
