@@ -87,3 +87,19 @@ def test_given_bad_set_options_when_designing_then_one_line_names_them_and_nothi
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], run.stderr
     assert not out_file.exists()
+
+
+def test_given_payloads_and_order_2_when_designing_then_the_record_carries_one_law_every_arms_check_takes(tmp_path):
+    from flexarm_ros import design_record, gain_check
+
+    out_file = tmp_path / "design.json"
+    run = flexarm("design", "--n", "6", "--payloads-kg", "0.1,0.4", "--order", "2", "--json", "--out", str(out_file))
+    assert run.returncode == 0, run.stderr
+    record = design_record.load(out_file)
+    law, rate_hz, _ = design_record.law_of(record)
+    assert law.order == 2 and rate_hz == 200.0
+    assert len(record["arm_set"]["compensator_J"]) == 2
+    for config in ArmSet.payloads(preset("rig").with_design(n_segments=6), (0.1, 0.4)).configs:
+        model = arm_model.build(config, widths=np.array(record["widths"]))
+        loop = gain_check.SampledLoop(model.physical, rate_hz, 0.05)
+        assert np.max(np.abs(np.linalg.eigvals(loop.closed_loop(law)))) < loop.bound
