@@ -17,7 +17,8 @@ noise seed 0), settling = hub within 2 % AND tip within 2 mm, for good (``move_m
 "spread" is worst/best - 1 of the settling times over the payloads (the target: <= 25 %). Prints
 markdown tables and the machine's load average before and after; the designs' wall times are under
 that load. Not a test: it measures.
-Usage: bench/bench_robust.py [--orders 2,4] [--modes mean,worst] [--duration S] [--seed N]
+Usage: bench/bench_robust.py [--orders 2,4] [--modes mean,worst] [--compensator-modes worst] [--duration S]
+                             [--seed N]
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ def _parse():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--orders", default="2,4", help="compensator orders to compare ('' for none)")
     parser.add_argument("--modes", default="mean,worst", help="set costs to compare")
+    parser.add_argument("--compensator-modes", dest="compensator_modes", default=None,
+                        help="set costs of the compensators (default: --modes; each set compensator of order 4 "
+                             "takes minutes)")
     parser.add_argument("--duration", type=float, default=25.0, help="simulated seconds per move")
     parser.add_argument("--seed", type=int, default=0)
     return parser.parse_args()
@@ -172,7 +176,8 @@ def main():
     rows, designs = static_designs(rig, arm_set, modes, args)
     for line in rows:
         print(line, flush=True)
-    for line in compensator_designs(rig, arm_set, designs, modes, orders, args):
+    compensator_modes = modes if args.compensator_modes is None else [m for m in args.compensator_modes.split(",") if m]
+    for line in compensator_designs(rig, arm_set, designs, compensator_modes, orders, args):
         print(line, flush=True)
     if "worst" in designs:
         designs["worst_costs"] = robust.SetObjective(arm_set, mode="worst").solve(designs["worst"][0]).costs
