@@ -412,12 +412,16 @@ def lqr_projected_gain(problem: Problem) -> np.ndarray | None:
 
 
 def _stabilizing_evaluation(problem: Problem, K0=None, max_evaluations: int | None = None) -> Evaluation:
-    """The cost at a stabilising gain: K0's if it has one, else the LQR-projected gain's, else at the end of a
-    spectral-abscissa search.
+    """The cost at a stabilising gain: K0's if it has one (without K0: the LQR-projected gain's), else at the end
+    of a spectral-abscissa search.
 
-    The LQR gain projected on the outputs (``lqr_projected_gain``) is tried
-    first when K0 is missing or fails: where it stabilises (the rig, FD and
-    FE) it is close to the optimum and costs one Hamiltonian Schur form. Else
+    Without K0, the LQR gain projected on the outputs (``lqr_projected_gain``)
+    is tried first: where it stabilises (the rig, FD and FE) it is close to the
+    optimum and costs one Hamiltonian Schur form. A K0 that is given but fails
+    is searched from, not replaced: a caller's start carries structure the LQR
+    projection does not know (a compensator's continuation from its last stage:
+    replaced by the projection, the set compensator of an augmented problem
+    came out with a closed-loop spectral radius of 2e4 on the sampled loop). Else
     the search minimises the closed-loop spectral abscissa from K0 (or zero)
     with Nelder-Mead (derivative-free: the abscissa is not smooth where
     eigenvalues cross) to a loose tolerance (gain to 1 % of its scale,
@@ -433,7 +437,7 @@ def _stabilizing_evaluation(problem: Problem, K0=None, max_evaluations: int | No
     start = np.zeros(shape) if K0 is None else np.asarray(K0, dtype=float).reshape(shape)
     if not np.all(np.isfinite(start)):
         raise ValueError("K0 has non-finite entries")
-    candidates = ([] if K0 is None else [start]) + [lqr_projected_gain]
+    candidates = [lqr_projected_gain] if K0 is None else [start]
     for candidate in candidates:
         gain = candidate(problem) if callable(candidate) else candidate
         if gain is None:
