@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from . import arm_model, codesign, design, design_record
+from . import arm_model, codesign, design, design_record, sweep_spec
 from .discretization import ModelError
 from .parameters import ConfigError, resolve_config
 from .rig.errors import RigError
@@ -141,7 +141,36 @@ def cmd_record(args) -> int:
 def cmd_reproduce(args) -> int:
     from . import reproduction
 
-    reproduction.main(out_dir=args.out)
+    reproduction.main(out_dir=args.out, workers=args.workers, scheduler=args.scheduler)
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    """Designs over a grid of settings (``sweep``): OUT/sweep.csv, OUT/sweep.json, OUT/sweep.png."""
+    import time
+
+    from . import parallel, sweep, sweep_spec
+
+    base = resolve_config(args.config)
+    grid, points = sweep_spec.load_spec(args.spec) if args.spec else ({}, [])
+    if set(grid) & set(args.grid_items):
+        raise sweep_spec.SweepSpecError(f"grid keys given both in {args.spec} and --grid: "
+                                        f"{sorted(set(grid) & set(args.grid_items))}")
+    points = sweep_spec.points_of({**grid, **args.grid_items}, points)
+    for point in points:  # every point validated before anything runs or is written
+        sweep_spec.case_of(base, point)
+    move = sweep.Move(args.step, args.duration, args.rate, args.noise_seed)
+    start = time.perf_counter()
+    with parallel.Engine(workers=args.workers, scheduler=args.scheduler) as engine:
+        rows = sweep.run_sweep(base, points, engine, move)
+        ran_on = engine.description
+    wall_s = time.perf_counter() - start
+    about = {"config_source": args.config, "config": base.model_dump(mode="json"), "move": vars(move),
+             "points": len(rows), "engine": ran_on, "wall_s": wall_s}
+    written = sweep.write_outputs(rows, args.out, about)
+    failed = sum(bool(row["error"]) for row in rows)
+    print(f"{len(rows)} designs ({failed} failed, {sum(row['pareto'] for row in rows)} on the Pareto front) in "
+          f"{wall_s:.1f} s on {ran_on}: {', '.join(str(p) for p in written)}")
     return 0
 
 
@@ -201,9 +230,29 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--rate", type=float, default=200.0, help="control rate the compensator is discrete at [Hz]")
     d.set_defaults(run=cmd_design)
 
+    def engine_options(sp):
+        sp.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+        sp.add_argument("--scheduler", help="run on this Dask distributed scheduler instead, e.g. tcp://HOST:8786")
+
     r = sub.add_parser("reproduce", help="regenerate docs/reproduction.md and its figures")
     r.add_argument("--out", default="docs")
+    engine_options(r)
     r.set_defaults(run=cmd_reproduce)
+
+    w = sub.add_parser("sweep", help="independent designs over a grid of settings: a table, a figure, the Pareto "
+                                     "front in settling time, peak voltage and beam mass")
+    w.add_argument("--config", default="rig", help="the base config (file or preset) the points change")
+    w.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a setting and its values; repeated: the Cartesian product (keys: "
+                        + ", ".join(sweep_spec.SETTINGS) + ")")
+    w.add_argument("--spec", help="a YAML file with grid: {KEY: [values]} and/or points: [{KEY: value}, ...]")
+    w.add_argument("--out", default="results/sweep", help="directory of sweep.csv, sweep.json, sweep.png")
+    w.add_argument("--step", type=float, default=0.5, help="hub step every design is moved by [rad]")
+    w.add_argument("--duration", type=float, default=12.0, help="length of the move [s]")
+    w.add_argument("--rate", type=float, default=200.0, help="control rate [Hz]")
+    w.add_argument("--noise-seed", type=int, default=0, dest="noise_seed", help="seed of the sensors' noise")
+    engine_options(w)
+    w.set_defaults(run=cmd_sweep)
 
     b = sub.add_parser("record", help="record the rig's topics (a live rig's drivers, or the emulator) into a "
                                       "rosbag2 (MCAP) until Ctrl-C")
@@ -238,11 +287,15 @@ def parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     try:
         args = parser().parse_args(argv)
+        if args.command == "sweep":
+            args.grid_items = sweep_spec.parse_grid(args.grid)
+        if getattr(args, "workers", None) is not None and args.workers < 1:
+            raise UsageError(f"--workers must be at least 1, got {args.workers}")
         return args.run(args)
     except UsageError as err:
         print(f"flexarm: usage error: {err} (see flexarm --help)", file=sys.stderr)
         return 2
-    except (ConfigError, ModelError, design.DesignError, design_record.DesignFileError, ValueError) as err:
+    except (ConfigError, ModelError, design.DesignError, design_record.DesignFileError, ValueError, OSError) as err:
         print(f"flexarm: error: {err}", file=sys.stderr)
         return 1
     except RigError as err:  # a node's log tail may follow the message: one line, its parts joined

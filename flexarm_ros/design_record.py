@@ -44,14 +44,17 @@ def plain(value, nonfinite_as_null: bool = False):
     return value
 
 
-def _write_temporary(path: Path, data) -> str:
-    """``data`` as JSON in a synced temporary file next to ``path``; its name."""
+def _json(data, nonfinite_as_null: bool = False) -> str:
+    return json.dumps(plain(data, nonfinite_as_null), indent=2, allow_nan=False) + "\n"
+
+
+def _write_temporary(path: Path, text: str) -> str:
+    """``text`` in a synced temporary file next to ``path``; its name."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(plain(data), f, indent=2, allow_nan=False)
-            f.write("\n")
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
     except BaseException:
@@ -72,9 +75,16 @@ def _install(tmp: str, path: Path, previous: Path | None = None) -> Path:
     return path
 
 
-def write_json_atomic(path: str | Path, data) -> Path:
+def write_json_atomic(path: str | Path, data, nonfinite_as_null: bool = False) -> Path:
+    """``data`` as JSON in ``path``, atomically (a synced temporary file, then a rename); NaN/inf as null if asked."""
     path = Path(path)
-    return _install(_write_temporary(path, data), path)
+    return _install(_write_temporary(path, _json(data, nonfinite_as_null)), path)
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """``text`` in ``path``, atomically (a synced temporary file, then a rename)."""
+    path = Path(path)
+    return _install(_write_temporary(path, text), path)
 
 
 def previous_path(path: str | Path) -> Path:
@@ -90,7 +100,7 @@ def write_keeping_previous(path: str | Path, data) -> Path:
     writing touches neither file; an older ``.previous`` is replaced.
     """
     path = Path(path)
-    return _install(_write_temporary(path, data), path, previous_path(path))
+    return _install(_write_temporary(path, _json(data)), path, previous_path(path))
 
 
 def record(config: ArmConfig, result: CodesignResult, config_source: str = "") -> dict:

@@ -206,3 +206,40 @@ def rig_step_figure(path: Path, traj: dict, offline, step_rad: float, title: str
     fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def sweep_figure(path: Path, settling_s, peak_voltage_v, beam_mass_kg, on_front, title: str) -> Path:
+    """A design sweep: settling time against peak voltage, coloured by beam mass, the Pareto front ringed.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG to write.
+    settling_s, peak_voltage_v, beam_mass_kg : array_like
+        One value per design [s, V, kg]; a design with a NaN is not drawn (failed, or never settled).
+    on_front : array_like of bool
+        The designs on the Pareto front.
+    title : str
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    x, y, m = (np.asarray(a, dtype=float) for a in (settling_s, peak_voltage_v, beam_mass_kg))
+    front = np.asarray(on_front, dtype=bool)
+    drawn = np.isfinite(x) & np.isfinite(y) & np.isfinite(m)
+    fig, ax = plt.subplots(figsize=(7, 4.8))
+    points = ax.scatter(x[drawn], y[drawn], c=m[drawn], cmap="viridis", s=36, zorder=2)
+    ax.scatter(x[front & drawn], y[front & drawn], s=150, facecolors="none", edgecolors="C3", linewidths=1.5,
+               label="Pareto front (settling, voltage, mass)", zorder=3)
+    if drawn.any():
+        fig.colorbar(points, ax=ax, label="beam mass [kg]")
+    ax.set_xlabel("settling time (hub 2 %, tip 2 mm) [s]")
+    ax.set_ylabel("peak |voltage| [V]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(textwrap.fill(title, 80), fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
