@@ -107,7 +107,7 @@ class Engine:
         if self.scheduler:
             from distributed import as_completed
 
-            return as_completed(futures)
+            return as_completed(futures, loop=self._pool.loop)  # this client's, not a default one
         return cf.as_completed(futures)
 
     def map(self, fn: Callable, items: Iterable, desc: str = "tasks") -> list:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import arm_model, codesign, design, dimensionless, reproduction_report, simulation
+from . import arm_model, codesign, design, design_record, dimensionless, reproduction_report, simulation
 from .discretization import ModelError
 from .paper_printed import (BOTH, FEEDBACK_LABEL, PAPER, PRINTED_CONSTANTS, PRINTED_WIDTH_LIMITS,  # noqa: F401
                             TABLE1, TABLE23_CASES, TABLE45_CASES, THETA, Printed, paper_cells, printed_gain)
@@ -273,52 +273,6 @@ def _solve(config: ArmConfig, with_ihr: bool) -> Outcome:
     return Outcome(grad, ihr)
 
 
-def run_paper_study(base: ArmConfig) -> dict:
-    """The paper's cases under both readings.
-
-    Parameters
-    ----------
-    base : ArmConfig
-        The paper's constants (with damping: the printed plant refuses, see ``as_printed_refusal``).
-
-    Returns
-    -------
-    dict
-        (reading, feedback, n, Q) -> Outcome for Tables 2-5's cases; IHR too at n = 4.
-    """
-    results = {}
-    for reading in READINGS:
-        for fb, n, q in TABLE23_CASES + TABLE45_CASES:
-            results[reading, fb, n, q] = _solve(case_config(base, reading, fb, n, q), with_ihr=n == 4)
-    return results
-
-
-def run_rig_study(rig: ArmConfig, paper_motor: ArmConfig, ns=(4, 6, 12)) -> dict:
-    """The rig, and the rig with the paper's motor, co-designed under reading B.
-
-    Parameters
-    ----------
-    rig : ArmConfig
-        The rig preset.
-    paper_motor : ArmConfig
-        A configuration whose motor replaces the rig's in the second study.
-    ns : sequence of int, optional
-        The numbers of segments.
-
-    Returns
-    -------
-    dict
-        (motor, feedback, n) -> Outcome, motor "rig" or "paper motor".
-    """
-    results = {}
-    for motor_name, cfg in (("rig", rig), ("paper motor", with_motor(rig, paper_motor))):
-        for fb in (THETA, BOTH):
-            for n in ns:
-                results[motor_name, fb, n] = _solve(cfg.with_design(n_segments=n, feedback=fb, **READINGS["B"]),
-                                                    with_ihr=False)
-    return results
-
-
 @dataclass(frozen=True)
 class StepResponse:
     """A simulated hub step of one design: the response, its figures and the gain that produced it."""
@@ -407,7 +361,7 @@ def step_comparison(outcome: Outcome, outputs, config: ArmConfig, rate_hz: float
 class Settings:
     """What the study ran with: the readings, the damping added, the optimisers' options, the steps simulated.
 
-    A record of the module's constants for the report (``run_paper_study`` and ``_solve`` read ``READINGS``,
+    A record of the module's constants for the report (``_independent_tasks`` and ``_solve`` read ``READINGS``,
     ``GRADIENT_OPTIONS`` and ``IHR_OPTIONS`` themselves), not a way to change them.
     """
 
@@ -490,57 +444,109 @@ def _as_printed(paper: ArmConfig) -> AsPrinted:
                      least_damping=least_damping_ratio(m4.dimensionless.A))
 
 
-def _weight_steps(rig: ArmConfig, s: Settings) -> dict:
-    """Deflection weight 1 and the rig's: co-designed, then the demo's step."""
-    steps = {}
-    for weight in sorted({1.0, rig.design.deflection_weight}):
-        sol = codesign.codesign(rig.with_design(deflection_weight=weight), shape="gradient").solution
-        steps[weight] = step_response(sol, rig.design.feedback, rig, s.demo_duration_s, s.demo_rate_hz,
-                                      s.demo_step_rad)
-    return steps
+def _weight_step(rig: ArmConfig, weight: float, s: Settings) -> StepResponse:
+    """Deflection weight ``weight``: co-designed, then the demo's step."""
+    sol = codesign.codesign(rig.with_design(deflection_weight=weight), shape="gradient").solution
+    return step_response(sol, rig.design.feedback, rig, s.demo_duration_s, s.demo_rate_hz, s.demo_step_rad)
 
 
-def _mesh(rig: ArmConfig, ns) -> list:
-    """The rig's uniform beam, {theta}, as the mesh is refined, FD and FE: (disc, n, J, first frequency)."""
-    rows = []
-    for disc in ("fd", "fe"):
-        for n in ns:
-            sol = codesign.codesign(rig.with_design(n_segments=n, discretization=disc, feedback=THETA), shape="uniform")
-            rows.append((disc, n, sol.solution.J, float(sol.solution.model.frequencies_hz[0])))
-    return rows
+def _mesh_row(rig: ArmConfig, disc: str, n: int) -> tuple:
+    """The rig's uniform beam, {theta}, at one mesh: (disc, n, J, first frequency [Hz])."""
+    sol = codesign.codesign(rig.with_design(n_segments=n, discretization=disc, feedback=THETA), shape="uniform")
+    return disc, n, sol.solution.J, float(sol.solution.model.frequencies_hz[0])
 
 
-def run_study() -> Study:
-    """Everything docs/reproduction.md reports, for the paper and the rig presets (a few minutes).
+_TASKS = {"solve": _solve, "as printed": _as_printed, "weight": _weight_step, "mesh": _mesh_row,
+          "steps": step_comparison}
+
+
+def _task(task: tuple):
+    """One independent computation of the study, as an engine's worker runs it: (kind, args) -> its result."""
+    kind, args = task
+    return _TASKS[kind](*args)
+
+
+def _computed(engine, tasks: dict, desc: str, first=None) -> dict:
+    """{key: (kind, args)} -> {key: result} in the same order, computed on ``engine``, submitted by ``first(key)``."""
+    keys = sorted(tasks, key=first) if first else list(tasks)
+    results = dict(zip(keys, engine.map(_task, [tasks[k] for k in keys], desc=desc)))
+    return {k: results[k] for k in tasks}
+
+
+def _longest_first(key: tuple):
+    """The cases with IHR (the paper's, n = 4) first, then by n, largest first; the rest (short) after."""
+    if key[0] in ("paper", "rig"):
+        return key[0] != "paper" or key[3] != 4, -key[3]
+    return True, 0
+
+
+def _independent_tasks(s: Settings, paper: ArmConfig, rig: ArmConfig, damped: ArmConfig) -> dict:
+    """Every computation that needs no other: the co-designs of both studies, the refusals, weights and meshes.
+
+    The longest first (the cases with IHR, n = 4, then the finest meshes), so that two workers end together.
+    """
+    paper_cases = {("paper", reading, fb, n, q): ("solve", (case_config(damped, reading, fb, n, q), n == 4))
+                   for reading in READINGS for fb, n, q in TABLE23_CASES + TABLE45_CASES}
+    rig_cases = {("rig", motor, fb, n): ("solve", (cfg.with_design(n_segments=n, feedback=fb, **READINGS["B"]), False))
+                 for motor, cfg in (("rig", rig), ("paper motor", with_motor(rig, paper)))
+                 for fb in (THETA, BOTH) for n in s.rig_ns}
+    others = {("as printed",): ("as printed", (paper,))}
+    others.update({("weight", w): ("weight", (rig, w, s)) for w in sorted({1.0, rig.design.deflection_weight})})
+    others.update({("mesh", disc, n): ("mesh", (rig, disc, n)) for disc in ("fd", "fe") for n in s.mesh_ns})
+    return {**paper_cases, **rig_cases, **others}
+
+
+def run_study(engine=None) -> Study:
+    """Everything docs/reproduction.md reports, for the paper and the rig presets.
+
+    Parameters
+    ----------
+    engine : parallel.Engine, optional
+        Entered; runs the study's independent computations (default: a local one on every core).
 
     Returns
     -------
     Study
         With the ``Settings`` it ran with.
     """
+    if engine is None:
+        from .parallel import Engine
+
+        with Engine() as local:
+            return run_study(local)
     s = Settings()
     paper, rig = preset("paper"), preset("rig")
     damped = with_damping(paper, s.damping)
-    paper_results = run_paper_study(damped)
-    rig_results = run_rig_study(rig, paper, s.rig_ns)
+    done = _computed(engine, _independent_tasks(s, paper, rig, damped), "reproduce: co-designs", _longest_first)
+    paper_results = {key[1:]: v for key, v in done.items() if key[0] == "paper"}
+    rig_results = {key[1:]: v for key, v in done.items() if key[0] == "rig"}
+    steps = _computed(engine, {
+        **{("paper", r): ("steps", (paper_results[r, BOTH, 4, 100.0], BOTH, damped, s.paper_rate_hz))
+           for r in s.readings},
+        **{("rig", fb): ("steps", (rig_results["rig", fb, 12], fb, rig, s.rig_rate_hz)) for fb in (THETA, BOTH)},
+    }, "reproduce: step responses")
     return Study(
-        settings=s, paper=paper, rig=rig, damped=damped, setup=_setup(paper, rig), as_printed=_as_printed(paper),
+        settings=s, paper=paper, rig=rig, damped=damped, setup=_setup(paper, rig), as_printed=done["as printed",],
         paper_results=paper_results,
         slowest_b_s=slowest_time_constant_s(paper_results["B", THETA, 4, 100.0].uniform, THETA),
-        paper_steps={r: step_comparison(paper_results[r, BOTH, 4, 100.0], BOTH, damped, s.paper_rate_hz)
-                     for r in s.readings},
+        paper_steps={r: steps["paper", r] for r in s.readings},
         rig_results=rig_results,
-        rig_steps={fb: step_comparison(rig_results["rig", fb, 12], fb, rig, s.rig_rate_hz) for fb in (THETA, BOTH)},
-        weight_steps=_weight_steps(rig, s), mesh=_mesh(rig, s.mesh_ns))
+        rig_steps={fb: steps["rig", fb] for fb in (THETA, BOTH)},
+        weight_steps={key[1]: v for key, v in done.items() if key[0] == "weight"},
+        mesh=[v for key, v in done.items() if key[0] == "mesh"])
 
 
-def main(out_dir: str | Path = "docs") -> Path:
-    """Compute the study, write docs/reproduction.md and its figures.
+def main(out_dir: str | Path = "docs", workers: int | None = None, scheduler: str | None = None) -> Path:
+    """Compute the study, write docs/reproduction.md and its figures; on every core, or on a Dask cluster.
 
     Parameters
     ----------
     out_dir : str or Path, optional
         Where reproduction.md and the PNGs go (created if missing).
+    workers : int, optional
+        Local worker processes (default: one per core).
+    scheduler : str, optional
+        A ``dask.distributed`` scheduler's address: run there instead (``parallel.Engine``).
 
     Returns
     -------
@@ -550,12 +556,14 @@ def main(out_dir: str | Path = "docs") -> Path:
     start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    study = run_study()
-    reproduction_report.write_figures(study, out)
+    from .parallel import Engine
+
+    with Engine(workers=workers, scheduler=scheduler) as engine:
+        study = run_study(engine)
+        reproduction_report.write_figures(study, out, engine)
     sections = reproduction_report.sections(study)
-    path = out / "reproduction.md"
-    path.write_text(reproduction_report.document(sections, time.perf_counter() - start))
-    return path
+    return design_record.write_text_atomic(out / "reproduction.md",
+                                           reproduction_report.document(sections, time.perf_counter() - start))
 
 
 if __name__ == "__main__":

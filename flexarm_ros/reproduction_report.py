@@ -166,7 +166,14 @@ def _improvement_figure(study, out: Path) -> Path:
         "Same beam, hub and tip (rig preset, reading B, Q = 100 I): the shape pays only with a small motor")
 
 
-def write_figures(study, out: Path) -> list[Path]:
+def _figure_task(task: tuple) -> list[Path]:
+    """One group of figures, as an engine's worker draws it: (draw, study, out) -> the files written."""
+    draw, study, out = task
+    written = draw(study, out)
+    return written if isinstance(written, list) else [written]
+
+
+def write_figures(study, out: Path, engine=None) -> list[Path]:
     """The report's six PNGs in ``out``.
 
     Parameters
@@ -175,13 +182,17 @@ def write_figures(study, out: Path) -> list[Path]:
         The computed study.
     out : Path
         The directory of reproduction.md.
+    engine : parallel.Engine, optional
+        Entered: draws the groups of figures in its workers (default: here, one after another).
 
     Returns
     -------
     list of Path
         The files written.
     """
-    return _shape_figures(study, out) + _step_figures(study, out) + [_improvement_figure(study, out)]
+    tasks = [(draw, study, out) for draw in (_shape_figures, _step_figures, _improvement_figure)]
+    groups = engine.map(_figure_task, tasks, desc="reproduce: figures") if engine else map(_figure_task, tasks)
+    return [path for group in groups for path in group]
 
 
 # --- Sections ------------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ fails with one line naming the key and the value (``SweepSpecError``).
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,15 +23,21 @@ class SweepSpecError(ValueError):
 
 
 def _number(value) -> float:
-    if isinstance(value, bool):
-        raise ValueError("a number, not a boolean")
-    return float(value)
+    try:
+        if isinstance(value, bool):
+            raise ValueError
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError("expected a number") from None
+    if not math.isfinite(number):
+        raise ValueError("expected a finite number")
+    return number
 
 
 def _integer(value) -> int:
     number = _number(value)
     if number != int(number):
-        raise ValueError("a whole number")
+        raise ValueError("expected a whole number")
     return int(number)
 
 
@@ -43,7 +50,7 @@ def _feedback(value) -> tuple[str, ...]:
 def _choice(*allowed):
     def parse(value) -> str:
         if str(value) not in allowed:
-            raise ValueError(f"one of {', '.join(allowed)}")
+            raise ValueError(f"expected one of {', '.join(allowed)}")
         return str(value)
     return parse
 
@@ -75,7 +82,7 @@ def parse_value(key: str, value):
     try:
         return SETTINGS[key][0](value)
     except (TypeError, ValueError) as err:
-        raise SweepSpecError(f"sweep setting {key}={value!r}: must be {err}") from None
+        raise SweepSpecError(f"sweep setting {key}={value!r}: {err}") from None
 
 
 def parse_grid(texts: list[str]) -> dict[str, list]:

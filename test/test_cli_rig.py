@@ -167,12 +167,16 @@ def test_given_demo_options_when_parsed_then_they_reach_rig_demo(monkeypatch, ar
     assert spy.calls == [((), expected)]
 
 
-@pytest.mark.parametrize("argv, out_dir", [((), "docs"), (("--out", "elsewhere"), "elsewhere")])
-def test_given_reproduce_options_when_parsed_then_the_out_dir_reaches_reproduction_main(monkeypatch, argv, out_dir):
+@pytest.mark.parametrize("argv, expected", [
+    ((), {"out_dir": "docs", "workers": None, "scheduler": None}),
+    (("--out", "elsewhere", "--workers", "1", "--scheduler", "tcp://127.0.0.1:8786"),
+     {"out_dir": "elsewhere", "workers": 1, "scheduler": "tcp://127.0.0.1:8786"}),
+])
+def test_given_reproduce_options_when_parsed_then_they_reach_reproduction_main(monkeypatch, argv, expected):
     spy = Spy()
     monkeypatch.setattr(reproduction, "main", spy)
     assert run_cli("reproduce", *argv)[0] == 0
-    assert spy.calls == [((), {"out_dir": out_dir})]
+    assert spy.calls == [((), expected)]
 
 
 def test_given_the_demo_when_run_then_it_prints_the_readme_headline_and_steps_the_rig_as_documented(
