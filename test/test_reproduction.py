@@ -105,3 +105,32 @@ def test_printed_value_keeps_its_digits_but_computes_as_a_float():
     assert f"{x:.1f}" == "-335.4" and x == -335.37
     derived = x / 10
     assert type(derived) is float and str(derived) == "-33.537"
+
+
+class _RecordingEngine:
+    """An engine that runs the tasks here, one after another, and records the order they were submitted in."""
+
+    def __init__(self):
+        self.submitted = []
+
+    def map(self, fn, items, desc=""):
+        self.submitted += list(items)
+        return [fn(item) for item in items]
+
+
+def test_given_the_study_when_its_tasks_run_on_an_engine_then_the_longest_go_first_and_results_keep_their_keys(
+        monkeypatch):
+    """Submission order is for load balance only: each result must come back under its own key, in the study's
+    order, whatever order the engine ran them in."""
+    s = reproduction.Settings()
+    paper, rig = preset("paper"), preset("rig")
+    tasks = reproduction._independent_tasks(s, paper, rig, reproduction.with_damping(paper, s.damping))
+    assert len(tasks) == 2 * 10 + 2 * 2 * 3 + 1 + 2 + 6  # both readings' cases, both motors' cases, the rest
+    monkeypatch.setitem(reproduction._TASKS, "echo", lambda key: key)
+    engine = _RecordingEngine()
+    done = reproduction._computed(engine, {key: ("echo", (key,)) for key in tasks}, "test",
+                                  reproduction._longest_first)
+    assert list(done) == list(tasks) and all(done[key] == key for key in tasks)
+    first = [args[0] for _, args in engine.submitted]
+    with_ihr = [key for key in tasks if key[0] == "paper" and key[3] == 4]  # the n = 4 cases also run IHR
+    assert set(first[:len(with_ihr)]) == set(with_ihr) and first != list(tasks)
