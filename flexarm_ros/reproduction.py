@@ -456,8 +456,14 @@ def _mesh_row(rig: ArmConfig, disc: str, n: int) -> tuple:
     return disc, n, sol.solution.J, float(sol.solution.model.frequencies_hz[0])
 
 
-_TASKS = {"solve": _solve, "as printed": _as_printed, "weight": _weight_step, "mesh": _mesh_row,
-          "steps": step_comparison}
+def _solve_and_step(config: ArmConfig, with_ihr: bool, outputs, plant: ArmConfig, rate_hz: float) -> tuple:
+    """A case whose step responses the report shows: (Outcome, step_comparison), in one task."""
+    outcome = _solve(config, with_ihr)
+    return outcome, step_comparison(outcome, outputs, plant, rate_hz)
+
+
+_TASKS = {"solve": _solve, "solve and step": _solve_and_step, "as printed": _as_printed, "weight": _weight_step,
+          "mesh": _mesh_row}
 
 
 def _task(task: tuple):
@@ -481,15 +487,22 @@ def _longest_first(key: tuple):
 
 
 def _independent_tasks(s: Settings, paper: ArmConfig, rig: ArmConfig, damped: ArmConfig) -> dict:
-    """Every computation that needs no other: the co-designs of both studies, the refusals, weights and meshes.
+    """Every computation that needs no other: {key: (kind of ``_TASKS``, args)}.
 
-    The longest first (the cases with IHR, n = 4, then the finest meshes), so that two workers end together.
+    The co-designs of both studies (the four cases whose step responses the report shows with their steps), the
+    refusals of the plant as printed, the deflection weights and the meshes.
     """
     paper_cases = {("paper", reading, fb, n, q): ("solve", (case_config(damped, reading, fb, n, q), n == 4))
                    for reading in READINGS for fb, n, q in TABLE23_CASES + TABLE45_CASES}
     rig_cases = {("rig", motor, fb, n): ("solve", (cfg.with_design(n_segments=n, feedback=fb, **READINGS["B"]), False))
                  for motor, cfg in (("rig", rig), ("paper motor", with_motor(rig, paper)))
                  for fb in (THETA, BOTH) for n in s.rig_ns}
+    for r in s.readings:  # Figs 9-10 analogues
+        paper_cases["paper", r, BOTH, 4, 100.0] = ("solve and step", (*paper_cases["paper", r, BOTH, 4, 100.0][1],
+                                                                      BOTH, damped, s.paper_rate_hz))
+    for fb in (THETA, BOTH):  # the rig's step responses
+        rig_cases["rig", "rig", fb, 12] = ("solve and step", (*rig_cases["rig", "rig", fb, 12][1], fb, rig,
+                                                              s.rig_rate_hz))
     others = {("as printed",): ("as printed", (paper,))}
     others.update({("weight", w): ("weight", (rig, w, s)) for w in sorted({1.0, rig.design.deflection_weight})})
     others.update({("mesh", disc, n): ("mesh", (rig, disc, n)) for disc in ("fd", "fe") for n in s.mesh_ns})
@@ -517,21 +530,19 @@ def run_study(engine=None) -> Study:
     s = Settings()
     paper, rig = preset("paper"), preset("rig")
     damped = with_damping(paper, s.damping)
-    done = _computed(engine, _independent_tasks(s, paper, rig, damped), "reproduce: co-designs", _longest_first)
+    tasks = _independent_tasks(s, paper, rig, damped)
+    done = _computed(engine, tasks, "reproduce: co-designs and steps", _longest_first)
+    steps = {key: done[key][1] for key, (kind, _) in tasks.items() if kind == "solve and step"}
+    done.update({key: done[key][0] for key in steps})
     paper_results = {key[1:]: v for key, v in done.items() if key[0] == "paper"}
     rig_results = {key[1:]: v for key, v in done.items() if key[0] == "rig"}
-    steps = _computed(engine, {
-        **{("paper", r): ("steps", (paper_results[r, BOTH, 4, 100.0], BOTH, damped, s.paper_rate_hz))
-           for r in s.readings},
-        **{("rig", fb): ("steps", (rig_results["rig", fb, 12], fb, rig, s.rig_rate_hz)) for fb in (THETA, BOTH)},
-    }, "reproduce: step responses")
     return Study(
         settings=s, paper=paper, rig=rig, damped=damped, setup=_setup(paper, rig), as_printed=done["as printed",],
         paper_results=paper_results,
         slowest_b_s=slowest_time_constant_s(paper_results["B", THETA, 4, 100.0].uniform, THETA),
-        paper_steps={r: steps["paper", r] for r in s.readings},
+        paper_steps={r: steps["paper", r, BOTH, 4, 100.0] for r in s.readings},
         rig_results=rig_results,
-        rig_steps={fb: steps["rig", fb] for fb in (THETA, BOTH)},
+        rig_steps={fb: steps["rig", "rig", fb, 12] for fb in (THETA, BOTH)},
         weight_steps={key[1]: v for key, v in done.items() if key[0] == "weight"},
         mesh=[v for key, v in done.items() if key[0] == "mesh"])
 

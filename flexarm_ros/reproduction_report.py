@@ -117,60 +117,64 @@ def _responses(responses: dict) -> dict:
     return {shape: r.trajectory for shape, r in responses.items()}
 
 
-def _shape_figures(study, out: Path) -> list[Path]:
-    """The optimal shapes: Figs 1-8 analogues per reading, and the rig's."""
+def _shape_figures(study, out: Path) -> list[tuple]:
+    """The optimal shapes: Figs 1-8 analogues per reading, and the rig's (``_figure_jobs``)."""
     s, paper_results = study.settings, study.paper_results
     lo, hi = study.paper.beam.min_width_ratio, study.paper.beam.max_width_ratio
-    written = []
+    jobs = []
     for reading in s.readings:
         panels = [(f"Fig {i + 1}: {_case_label(fb, n, q)}", paper_results[reading, fb, n, q].best.widths)
                   for i, (fb, n, q) in enumerate(FIGURE_CASES)]
-        written.append(plotting.shape_figure(
+        jobs.append((plotting.shape_figure, (
             out / f"fig_shapes_paper_{reading}.png", panels, lo, hi,
             f"Optimal widths, paper's constants + {100 * s.damping:g} % damping, reading {reading} "
-            "(solid: optimal, dashed: uniform, grey: below the minimum width)"))
-    written.append(plotting.shape_figure(
+            "(solid: optimal, dashed: uniform, grey: below the minimum width)"), {}))
+    jobs.append((plotting.shape_figure, (
         out / "fig_shapes_rig.png",
         [(f"rig, {_case_label(fb, 12, 100.0)}", study.rig_results["rig", fb, 12].best.widths) for fb in (THETA, BOTH)],
-        lo, hi, "Optimal widths, rig preset, reading B (solid: optimal, dashed: uniform)", ncols=2))
-    return written
+        lo, hi, "Optimal widths, rig preset, reading B (solid: optimal, dashed: uniform)"), {"ncols": 2}))
+    return jobs
 
 
-def _step_figures(study, out: Path) -> list[Path]:
-    """The step responses: Figs 9-10 analogues, and the rig's."""
+def _step_figures(study, out: Path) -> list[tuple]:
+    """The step responses: Figs 9-10 analogues, and the rig's (``_figure_jobs``)."""
     s = study.settings
     return [
-        plotting.step_figure(
+        (plotting.step_figure, (
             out / "fig_step_paper.png",
             [(f"reading {reading}", _responses(r)) for reading, r in study.paper_steps.items()],
             f"Figs 9-10 analogues: {s.step_rad:g} rad step of the hub reference, {{θ, w}}, n = 4, Q = 100 I, "
-            f"paper's constants + {100 * s.damping:g} % damping (physical time, ZOH at {s.paper_rate_hz:g} Hz)"),
-        plotting.step_figure(
+            f"paper's constants + {100 * s.damping:g} % damping (physical time, ZOH at {s.paper_rate_hz:g} Hz)"), {}),
+        (plotting.step_figure, (
             out / "fig_step_rig.png",
             [(f"rig, feedback {FEEDBACK_LABEL[fb]}, n = 12", _responses(r)) for fb, r in study.rig_steps.items()],
             f"Rig: {s.step_rad:g} rad step of the hub reference, Q = 100 I, reading B (ZOH at {s.rig_rate_hz:g} Hz, "
-            f"±{study.rig.motor.max_voltage_v:g} V)"),
+            f"±{study.rig.motor.max_voltage_v:g} V)"), {}),
     ]
 
 
-def _improvement_figure(study, out: Path) -> Path:
-    """The rig's improvement with its motor and with the paper's, per feedback and n."""
+def _improvement_figure(study, out: Path) -> list[tuple]:
+    """The rig's improvement with its motor and with the paper's, per feedback and n (``_figure_jobs``)."""
     ns, st = study.settings.rig_ns, study.setup
     motors = {"rig": f"{st.jm_rig:.3g} kg m²", "paper motor": f"{st.jm_reflected:.0f} kg m²"}
     panels = [(f"feedback {FEEDBACK_LABEL[fb]}",
                {f"{m} (J_m/r² = {label})": [100 * study.rig_results[m, fb, n].improvement for n in ns]
                 for m, label in motors.items()})
               for fb in (THETA, BOTH)]
-    return plotting.improvement_figure(
+    return [(plotting.improvement_figure, (
         out / "fig_improvement_rig_vs_paper_motor.png", panels, ns,
-        "Same beam, hub and tip (rig preset, reading B, Q = 100 I): the shape pays only with a small motor")
+        "Same beam, hub and tip (rig preset, reading B, Q = 100 I): the shape pays only with a small motor"), {})]
 
 
-def _figure_task(task: tuple) -> list[Path]:
-    """One group of figures, as an engine's worker draws it: (draw, study, out) -> the files written."""
-    draw, study, out = task
-    written = draw(study, out)
-    return written if isinstance(written, list) else [written]
+def _figure_jobs(study, out: Path) -> list[tuple]:
+    """(plotting function, args, kwargs) of each of the report's six PNGs: the numbers to draw, picked here."""
+    return _shape_figures(study, out) + _step_figures(study, out) + _improvement_figure(study, out)
+
+
+def _draw(job: tuple) -> Path:
+    """One figure, as an engine's worker draws it: (plotting function, args, kwargs) -> the file written."""
+    draw, args, kwargs = job
+    return draw(*args, **kwargs)
 
 
 def write_figures(study, out: Path, engine=None) -> list[Path]:
@@ -183,16 +187,15 @@ def write_figures(study, out: Path, engine=None) -> list[Path]:
     out : Path
         The directory of reproduction.md.
     engine : parallel.Engine, optional
-        Entered: draws the groups of figures in its workers (default: here, one after another).
+        Entered: draws the figures in its workers, one a task (default: here, one after another).
 
     Returns
     -------
     list of Path
         The files written.
     """
-    tasks = [(draw, study, out) for draw in (_shape_figures, _step_figures, _improvement_figure)]
-    groups = engine.map(_figure_task, tasks, desc="reproduce: figures") if engine else map(_figure_task, tasks)
-    return [path for group in groups for path in group]
+    jobs = _figure_jobs(study, out)
+    return engine.map(_draw, jobs, desc="reproduce: figures") if engine else [_draw(job) for job in jobs]
 
 
 # --- Sections ------------------------------------------------------------------------------------
