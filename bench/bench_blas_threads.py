@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Benchmark: the plant's per-step expm (27 x 27) with OpenBLAS at its default threads against one thread.
 
-What it backs: flexarm_ros/nodes/common.py (``single_threaded_blas``) makes every loaded OpenBLAS
-single-threaded in each node, because on a loaded two-core machine waking BLAS threads costs
-milliseconds per call. The matrix is the one the plant exponentiates for a zero-order-hold step
+What it backs: flexarm_ros/blas_threads.py (``single_threaded_blas``; the nodes call it through
+nodes/common.py, the workers of parallel.Engine too) makes every loaded OpenBLAS single-threaded in each
+node, because on a loaded two-core machine waking BLAS threads costs milliseconds per call.
+The matrix is the one the plant exponentiates for a zero-order-hold step
 (simulation.py: expm([A B; 0 0] dt), the rig's FD n = 12 model: 26 states + 1 input), dt = 5 ms.
 Both settings run in this process, alternating in blocks, ``--calls`` calls each; optionally beside
 ``--burners`` CPU-bound processes (busy loops) that load the machine as a busy rig host would.
