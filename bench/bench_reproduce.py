@@ -4,9 +4,11 @@
 Each run is ``reproduction.main(out_dir=a temporary directory, workers=W)``, the whole of ``flexarm reproduce``
 (the study, the six figures, reproduction.md) in this process, the engine's start-up included. W alternates
 1, 2, 1, 2, ... for ``--rounds`` rounds. Target (issue 10): 2 workers <= 0.6x the 32 s that the serial
-``flexarm reproduce`` took before it ran on the engine (docs/benchmarks.md). The load average is printed before
-and after every run. Also checked: every run writes the same reproduction.md (its header's date and run time
-aside) and the same figures, byte for byte.
+``flexarm reproduce`` took before it ran on the engine (issue 10). The load average is printed before
+and after every run, and the CPU seconds of this process and of each worker: on a loaded machine the wall time
+says how much of the cores the run got, the CPU seconds how the work was shared (the wall time an idle 2-core
+machine would take is about the parent's CPU plus the busiest worker's). Also checked: every run writes the same
+reproduction.md (its header's date and run time aside) and the same figures, byte for byte.
 Not a test: it measures. Usage: bench/bench_reproduce.py [--rounds 1]
 """
 
@@ -22,6 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
 
+from cpu_watch import CpuWatch  # noqa: E402
 from flexarm_ros import reproduction  # noqa: E402
 
 SERIAL_BEFORE_S = 32.0  # issue 10: flexarm reproduce before the engine, on this 2-core machine
@@ -45,20 +48,22 @@ def main() -> int:
     print(f"$ {' '.join([Path(sys.executable).name, *sys.argv])}")
     print(f"# bench_reproduce: python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} CPUs, "
           f"{time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}, load average {_load()} at the start")
-    print("| round | workers | wall s | vs 32 s before | load before | load after |")
-    print("|---:|---:|---:|---:|---|---|")
+    print("| round | workers | wall s | vs 32 s before | CPU s: parent, workers | load before | load after |")
+    print("|---:|---:|---:|---:|---|---|---|")
     walls: dict[int, list[float]] = {1: [], 2: []}
     outputs = []
     for round_ in range(1, args.rounds + 1):
         for workers in (1, 2):
             before = _load()
             with tempfile.TemporaryDirectory() as tmp:
-                t0 = time.perf_counter()
-                reproduction.main(out_dir=tmp, workers=workers)
-                walls[workers].append(time.perf_counter() - t0)
+                with CpuWatch() as cpu:
+                    t0 = time.perf_counter()
+                    reproduction.main(out_dir=tmp, workers=workers)
+                    walls[workers].append(time.perf_counter() - t0)
                 outputs.append(_outputs(Path(tmp)))
+            cpus = f"{cpu.own_s:.1f}; " + ", ".join(f"{c:.1f}" for c in cpu.busy())
             print(f"| {round_} | {workers} | {walls[workers][-1]:.1f} | {walls[workers][-1] / SERIAL_BEFORE_S:.2f}x | "
-                  f"{before} | {_load()} |", flush=True)
+                  f"{cpus} | {before} | {_load()} |", flush=True)
     best = {w: min(v) for w, v in walls.items()}
     same = all(o == outputs[0] for o in outputs)
     print(f"best wall time: 1 worker {best[1]:.1f} s, 2 workers {best[2]:.1f} s ({best[2] / best[1]:.2f}x of 1 worker, "
