@@ -49,3 +49,32 @@ class CpuWatch:
     def busy(self, min_s: float = 0.5) -> list[float]:
         """The CPU seconds of each descendant that used at least ``min_s`` (the workers), largest first."""
         return sorted((s for s in self.workers_s.values() if s >= min_s), reverse=True)
+
+
+def _burn(seconds: float, queue) -> None:
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+    queue.put(time.process_time())
+
+
+def two_process_ceiling(seconds: float = 2.0) -> tuple[float, float]:
+    """CPU seconds that 1 busy loop, then 2 side by side, got in ``seconds`` of wall time: (one, two summed).
+
+    two / one is the most any 2-worker pool can gain over 1 worker on the machine as it is now: on an idle
+    2-core machine 2, under load from other sessions less (with autogroup scheduling, a session's processes share
+    one session's share of the CPUs).
+    """
+    import multiprocessing
+
+    context = multiprocessing.get_context("forkserver")
+    got = []
+    for n in (1, 2):
+        queue = context.Queue()
+        procs = [context.Process(target=_burn, args=(seconds, queue)) for _ in range(n)]
+        for p in procs:
+            p.start()
+        got.append(sum(queue.get() for _ in procs))
+        for p in procs:
+            p.join()
+    return got[0], got[1]
