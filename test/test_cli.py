@@ -290,7 +290,7 @@ def _readme_command_lines():
 
 def test_given_the_readme_command_lines_then_every_option_they_show_is_accepted_by_that_subcommand():
     lines = _readme_command_lines()
-    assert {words[1] for words in lines} == {"model", "design", "reproduce", "rig", "record", "demo"}
+    assert {words[1] for words in lines} == {"model", "design", "reproduce", "sweep", "rig", "record", "demo"}
     subparsers = next(a for a in cli.parser()._actions if a.dest == "command").choices
     for words in lines:
         known = {opt for action in subparsers[words[1]]._actions for opt in action.option_strings}

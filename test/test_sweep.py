@@ -42,7 +42,8 @@ def local_rows():
 def test_given_a_small_sweep_when_run_on_two_local_processes_and_on_a_dask_cluster_then_the_tables_agree(local_rows):
     """Each point is an independent, deterministic design: where it ran must not change a number of it."""
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1, processes=False, protocol="tcp",
+    # worker processes of their own (each sets its BLAS threads; pytest's process keeps its own), on 127.0.0.1 only
+    with distributed.LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None, scheduler_port=0) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
         with parallel.Engine(scheduler=cluster.scheduler_address, progress=False) as engine:
