@@ -14,8 +14,10 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "pydantic>=2", "opencv-python-headless", "matplotlib"],
-    extras_require={"test": ["pytest", "hypothesis"]},
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "pydantic>=2", "opencv-python-headless", "matplotlib",
+                      "tqdm"],
+    # flexarm sweep / reproduce --scheduler: a Dask distributed cluster (local runs need only the standard library)
+    extras_require={"test": ["pytest", "hypothesis"], "cluster": ["dask[distributed]"]},
     zip_safe=True,
     maintainer="flexarm developers",
     maintainer_email="dev@flexarm.invalid",
