@@ -142,7 +142,17 @@ def run_sweep(base: ArmConfig, points: list[dict], engine, move: Move = Move()) 
 
 
 def columns(rows: list[dict]) -> list[str]:
-    """The table's columns: index, every setting any point names (in order of appearance), the results, pareto."""
+    """The table's columns: index, every setting any point names (in order of appearance), the results, pareto.
+
+    Parameters
+    ----------
+    rows : list of dict
+        ``run_sweep``'s.
+
+    Returns
+    -------
+    list of str
+    """
     names = ["index"]
     for row in rows:
         names += [k for k in row if k not in names and k not in RESULTS and k != "pareto"]
@@ -150,7 +160,17 @@ def columns(rows: list[dict]) -> list[str]:
 
 
 def csv_text(rows: list[dict]) -> str:
-    """The rows as CSV (NaN as an empty cell)."""
+    """The rows as CSV, one line a design (NaN as an empty cell).
+
+    Parameters
+    ----------
+    rows : list of dict
+        ``run_sweep``'s.
+
+    Returns
+    -------
+    str
+    """
     out = io.StringIO()
     writer = csv.DictWriter(out, columns(rows), restval="", lineterminator="\n")
     writer.writeheader()

@@ -76,7 +76,24 @@ DEFAULTS = {"order": 0, "shape": "gradient", "seed": 0, "hub_error_rad": 0.05, "
 
 
 def parse_value(key: str, value):
-    """One setting's value, parsed; SweepSpecError naming the key and the value if it is not one."""
+    """One setting's value, parsed.
+
+    Parameters
+    ----------
+    key : str
+        One of ``SETTINGS``.
+    value : str or number or list
+        As written on the command line or in a spec file.
+
+    Returns
+    -------
+    float, int, str or tuple of str
+
+    Raises
+    ------
+    SweepSpecError
+        Naming the key and the value.
+    """
     if key not in SETTINGS:
         raise SweepSpecError(f"unknown sweep setting {key!r} (known: {', '.join(SETTINGS)})")
     try:
@@ -117,6 +134,17 @@ def parse_grid(texts: list[str]) -> dict[str, list]:
 def points_of(grid: dict | None = None, points: list | None = None) -> list[dict]:
     """The grid's Cartesian product (first key slowest), then the listed points; each value parsed.
 
+    Parameters
+    ----------
+    grid : dict, optional
+        {key: [values]} (a single value counts as a list of one).
+    points : list of dict, optional
+        Points of their own.
+
+    Returns
+    -------
+    list of dict
+
     Raises
     ------
     SweepSpecError
@@ -134,7 +162,23 @@ def points_of(grid: dict | None = None, points: list | None = None) -> list[dict
 
 
 def load_spec(path: str | Path) -> tuple[dict, list]:
-    """(grid, points) of a YAML (or JSON) spec file with ``grid:`` (key: [values]) and/or ``points:`` (a list)."""
+    """The grid and the points of a spec file.
+
+    Parameters
+    ----------
+    path : str or Path
+        YAML (or JSON) with ``grid:`` (key: [values]) and/or ``points:`` (a list of mappings).
+
+    Returns
+    -------
+    (dict, list)
+        For ``points_of``.
+
+    Raises
+    ------
+    SweepSpecError
+        An unreadable file, or one of another layout.
+    """
     import yaml
 
     try:
@@ -161,6 +205,17 @@ class Case:
 
 def case_of(base: ArmConfig, point: dict) -> Case:
     """The design case of ``point`` on ``base`` (validated as a config is).
+
+    Parameters
+    ----------
+    base : ArmConfig
+        The config the point changes.
+    point : dict
+        Parsed settings (``points_of``); the others keep ``DEFAULTS`` or the config's values.
+
+    Returns
+    -------
+    Case
 
     Raises
     ------
