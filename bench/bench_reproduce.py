@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
 
-from cpu_watch import CpuWatch, two_process_ceiling  # noqa: E402
+from cpu_watch import CpuWatch, ceiling_line  # noqa: E402
 from flexarm_ros import reproduction  # noqa: E402
 
 SERIAL_BEFORE_S = 32.0  # issue 10: flexarm reproduce before the engine, on this 2-core machine
@@ -64,9 +64,7 @@ def main() -> int:
             cpus = f"{cpu.own_s:.1f}; " + ", ".join(f"{c:.1f}" for c in cpu.busy())
             print(f"| {round_} | {workers} | {walls[workers][-1]:.1f} | {walls[workers][-1] / SERIAL_BEFORE_S:.2f}x | "
                   f"{cpus} | {before} | {_load()} |", flush=True)
-    one, two = two_process_ceiling()
-    print(f"control: in 2 s of wall time 1 busy loop got {one:.2f} CPU s, 2 side by side {two:.2f} (a ceiling of "
-          f"{two / one:.2f}x for any 2-worker pool on the machine as it is now; 2 on an idle one)")
+    print(ceiling_line())
     best = {w: min(v) for w, v in walls.items()}
     same = all(o == outputs[0] for o in outputs)
     print(f"best wall time: 1 worker {best[1]:.1f} s, 2 workers {best[2]:.1f} s ({best[2] / best[1]:.2f}x of 1 worker, "

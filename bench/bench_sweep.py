@@ -23,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
 
-from cpu_watch import CpuWatch, two_process_ceiling  # noqa: E402
+from cpu_watch import CpuWatch, ceiling_line  # noqa: E402
 from flexarm_ros import parallel, sweep, sweep_spec  # noqa: E402
 from flexarm_ros.parameters import preset  # noqa: E402
 
@@ -69,9 +69,7 @@ def main() -> int:
             failed = sum(bool(r["error"]) for r in rows)
             print(f"| {round_} | {workers} | {startup_s:.2f} | {sweep_s:.2f} | {rates[workers][-1]:.3f} | "
                   f"{', '.join(f'{c:.1f}' for c in cpus)} | {failed} | {before} | {_load()} |", flush=True)
-    one, two = two_process_ceiling()
-    print(f"control: in 2 s of wall time 1 busy loop got {one:.2f} CPU s, 2 side by side {two:.2f} (a ceiling of "
-          f"{two / one:.2f}x for any 2-worker pool on the machine as it is now; 2 on an idle one)")
+    print(ceiling_line())
     best = {w: max(r) for w, r in rates.items()}
     same = str(tables[1]) == str(tables[2])  # NaN prints alike; a changed number does not
     print(f"best designs/s: 1 worker {best[1]:.3f}, 2 workers {best[2]:.3f}: {best[2] / best[1]:.2f}x "

@@ -78,3 +78,10 @@ def two_process_ceiling(seconds: float = 2.0) -> tuple[float, float]:
         for p in procs:
             p.join()
     return got[0], got[1]
+
+
+def ceiling_line(seconds: float = 2.0) -> str:
+    """``two_process_ceiling`` as the benchmarks print it."""
+    one, two = two_process_ceiling(seconds)
+    return (f"control: in {seconds:g} s of wall time 1 busy loop got {one:.2f} CPU s, 2 side by side {two:.2f} (a "
+            f"ceiling of {two / one:.2f}x for any 2-worker pool on the machine as it is now; 2 on an idle one)")
