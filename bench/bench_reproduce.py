@@ -5,7 +5,8 @@ Each run is ``reproduction.main(out_dir=a temporary directory, workers=W)``, the
 (the study, the six figures, reproduction.md) in this process, the engine's start-up included. W alternates
 1, 2, 1, 2, ... for ``--rounds`` rounds. Target (issue 10): 2 workers <= 0.6x the 32 s that the serial
 ``flexarm reproduce`` took before it ran on the engine (issue 10). The load average is printed before
-and after every run, and the CPU seconds of this process and of each worker: on a loaded machine the wall time
+and after every run, and the CPU seconds of this process and of each worker, and the cores the run used (all its CPU
+seconds over its wall time): on a loaded machine the wall time
 says how much of the cores the run got, the CPU seconds how the work was shared (the wall time an idle 2-core
 machine would take is about the parent's CPU plus the busiest worker's). Also checked: every run writes the same
 reproduction.md (its header's date and run time aside) and the same figures, byte for byte.
@@ -48,8 +49,9 @@ def main() -> int:
     print(f"$ {' '.join([Path(sys.executable).name, *sys.argv])}")
     print(f"# bench_reproduce: python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} CPUs, "
           f"{time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}, load average {_load()} at the start")
-    print("| round | workers | wall s | vs 32 s before | CPU s: parent, workers | load before | load after |")
-    print("|---:|---:|---:|---:|---|---|---|")
+    print("| round | workers | wall s | vs 32 s before | CPU s: parent; workers | cores used | load before | "
+          "load after |")
+    print("|---:|---:|---:|---:|---|---:|---|---|")
     walls: dict[int, list[float]] = {1: [], 2: []}
     outputs = []
     for round_ in range(1, args.rounds + 1):
@@ -62,8 +64,9 @@ def main() -> int:
                     walls[workers].append(time.perf_counter() - t0)
                 outputs.append(_outputs(Path(tmp)))
             cpus = f"{cpu.own_s:.1f}; " + ", ".join(f"{c:.1f}" for c in cpu.busy())
+            cores = (cpu.own_s + sum(cpu.workers_s.values())) / walls[workers][-1]  # what the machine gave the run
             print(f"| {round_} | {workers} | {walls[workers][-1]:.1f} | {walls[workers][-1] / SERIAL_BEFORE_S:.2f}x | "
-                  f"{cpus} | {before} | {_load()} |", flush=True)
+                  f"{cpus} | {cores:.2f} | {before} | {_load()} |", flush=True)
     print(ceiling_line())
     best = {w: min(v) for w, v in walls.items()}
     same = all(o == outputs[0] for o in outputs)

@@ -56,8 +56,9 @@ def main() -> int:
     print(f"# bench_sweep: python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} CPUs, "
           f"{time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}, load average {_load()} at the start; "
           f"{len(points)} designs: grid {' '.join(GRID)}, {args.duration:g} s step each")
-    print("| round | workers | start-up s | sweep s | designs/s | worker CPU s | failed | load before | load after |")
-    print("|---:|---:|---:|---:|---:|---|---:|---|---|")
+    print("| round | workers | start-up s | sweep s | designs/s | worker CPU s | cores used | failed | load before | "
+          "load after |")
+    print("|---:|---:|---:|---:|---:|---|---:|---:|---|---|")
     rates: dict[int, list[float]] = {1: [], 2: []}
     tables = {}
     for round_ in range(1, args.rounds + 1):
@@ -68,7 +69,8 @@ def main() -> int:
             tables[workers] = [{k: v for k, v in r.items() if k not in sweep.TIMINGS} for r in rows]
             failed = sum(bool(r["error"]) for r in rows)
             print(f"| {round_} | {workers} | {startup_s:.2f} | {sweep_s:.2f} | {rates[workers][-1]:.3f} | "
-                  f"{', '.join(f'{c:.1f}' for c in cpus)} | {failed} | {before} | {_load()} |", flush=True)
+                  f"{', '.join(f'{c:.1f}' for c in cpus)} | {sum(cpus) / sweep_s:.2f} | {failed} | {before} | "
+                  f"{_load()} |", flush=True)
     print(ceiling_line())
     best = {w: max(r) for w, r in rates.items()}
     same = str(tables[1]) == str(tables[2])  # NaN prints alike; a changed number does not
