@@ -91,6 +91,11 @@ class Engine:
         self._pool = None
 
     @property
+    def shares_files(self) -> bool:
+        """Whether the workers see this process's files (local processes do; a cluster's workers may be elsewhere)."""
+        return not self.scheduler
+
+    @property
     def description(self) -> str:
         """'N local worker processes' or 'Dask cluster at ADDRESS (N workers)'."""
         if self.scheduler:

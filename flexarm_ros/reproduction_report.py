@@ -187,15 +187,18 @@ def write_figures(study, out: Path, engine=None) -> list[Path]:
     out : Path
         The directory of reproduction.md.
     engine : parallel.Engine, optional
-        Entered: draws the figures in its workers, one a task (default: here, one after another).
+        Entered: draws the figures in its workers, one a task, if they write to this machine's files (local
+        processes); otherwise (a cluster's workers, or none given) here, one after another.
 
     Returns
     -------
     list of Path
         The files written.
     """
-    jobs = _figure_jobs(study, out)
-    return engine.map(_draw, jobs, desc="reproduce: figures") if engine else [_draw(job) for job in jobs]
+    jobs = _figure_jobs(study, Path(out).resolve())  # a worker's working directory need not be ours
+    if engine is not None and engine.shares_files:
+        return engine.map(_draw, jobs, desc="reproduce: figures")
+    return [_draw(job) for job in jobs]
 
 
 # --- Sections ------------------------------------------------------------------------------------
