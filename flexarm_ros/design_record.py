@@ -44,9 +44,9 @@ def plain(value, nonfinite_as_null: bool = False):
     return value
 
 
-def _write_temporary(path: Path, data) -> str:
-    """``data`` as JSON in a synced temporary file next to ``path``; its name."""
-    return _write_temporary_text(path, json.dumps(plain(data), indent=2, allow_nan=False) + "\n")
+def _write_temporary(path: Path, data, nonfinite_as_null: bool = False) -> str:
+    """``data`` as JSON in a synced temporary file next to ``path``; its name (NaN/inf as null if asked)."""
+    return _write_temporary_text(path, json.dumps(plain(data, nonfinite_as_null), indent=2, allow_nan=False) + "\n")
 
 
 def _write_temporary_text(path: Path, text: str) -> str:
@@ -76,9 +76,10 @@ def _install(tmp: str, path: Path, previous: Path | None = None) -> Path:
     return path
 
 
-def write_json_atomic(path: str | Path, data) -> Path:
+def write_json_atomic(path: str | Path, data, nonfinite_as_null: bool = False) -> Path:
+    """``data`` as JSON in ``path``, atomically (a synced temporary file, then a rename); NaN/inf as null if asked."""
     path = Path(path)
-    return _install(_write_temporary(path, data), path)
+    return _install(_write_temporary(path, data, nonfinite_as_null), path)
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
