@@ -265,10 +265,35 @@ def test_given_the_end_of_the_signal_then_0_v_and_the_guard_did_not_trip():
     assert law.stop_reason.startswith(excitation_guard.END) and not law.guard_tripped
 
 
-def test_given_a_lowered_max_voltage_then_the_signal_is_clipped_to_it(prbs_law):
+def test_given_a_lowered_max_voltage_then_the_signal_is_clipped_to_it_with_its_sign(prbs_law):
     prbs_law.max_voltage_v = 0.4
     loop = Loop(prbs_law, resume_hold_s=0.0)
-    assert {abs(loop.sample(0.0)) for _ in range(50)} == {0.4}
+    volts = [loop.sample(0.0) for _ in range(200)]
+    expected = [0.4 * math.copysign(1.0, prbs_law.signal.value(k * STEP_NS)) for k in range(200)]
+    assert volts == expected and {-0.4, 0.4} <= set(volts)  # both signs occur, each clipped to its own side
+
+
+def test_given_an_excitation_not_started_then_its_output_is_0_v():
+    law = ExcitationLaw(make_signal("prbs", 1.0, (0.1, 10.0), 20.0, VMAX, RATE_HZ), 0.2, VMAX)
+    assert law.output(0.0, 0.0, 123) == 0.0 and law.state == "waiting"
+
+
+def test_given_a_stop_then_it_is_stamped_with_the_time_of_the_sample_or_safe_state_that_stopped_it(prbs_law):
+    """The stop's time is what the controller reports (excitation_stopped_s): the instant the rule acted."""
+    loop = Loop(prbs_law, resume_hold_s=0.0, encoder_timeout_s=0.05)
+    for _ in range(10):
+        loop.sample(0.0)
+    loop.sample(0.0, dt_ns=60_000_000, fresh=False)  # stale: the monitor's 0 V at this instant
+    assert prbs_law.state == "stopped" and prbs_law.stop_ns == loop.t_ns
+    restarted = ExcitationLaw(prbs_law.signal, 0.2, VMAX)
+    restarted.restart(0.0, 1_000)
+    restarted.restart(0.0, 7_000)  # a second start is a stop, at its time
+    assert restarted.stop_reason == excitation_guard.SAFE_STATE and restarted.stop_ns == 7_000
+
+
+def test_given_an_unchanged_reading_past_the_still_limit_then_the_reason_says_for_how_long():
+    reason = guard_violation(0.0, 1_000_000_000, 0.2, 20.0, still_ns=600_000_000, still_limit_s=0.5)
+    assert reason.startswith(excitation_guard.STILL) and "for 0.600 s (limit 0.5 s)" in reason
 
 
 # --------------------------------------------------------------------------- preflight and the replica
