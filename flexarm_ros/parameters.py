@@ -269,8 +269,16 @@ def config_dir() -> Path:
     return Path(get_package_share_directory("flexarm_ros")) / "config"
 
 
+NOT_ARM_CONFIGS = {"rig_params"}  # config/ files that are not arm configs (the nodes' ROS parameters)
+
+
+def preset_names() -> list[str]:
+    """The shipped presets' names (``rig``, ``paper``, ...): the arm configs in ``config_dir()``."""
+    return sorted(p.stem for p in config_dir().glob("*.yaml") if p.stem not in NOT_ARM_CONFIGS)
+
+
 def preset(name: str) -> ArmConfig:
-    """A shipped preset by name: ``rig`` or ``paper``.
+    """A shipped preset by name: ``rig``, ``paper`` or another of ``preset_names()``.
 
     Parameters
     ----------
@@ -279,7 +287,15 @@ def preset(name: str) -> ArmConfig:
     Returns
     -------
     ArmConfig
+
+    Raises
+    ------
+    ConfigError
+        An unknown name: the message lists the presets there are.
     """
+    if name not in preset_names():
+        raise ConfigError(f"unknown config preset {name!r}: the presets are {', '.join(preset_names())}, or give "
+                          f"the path of a .yaml file")
     return load_config(config_dir() / f"{name}.yaml")
 
 

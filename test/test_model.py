@@ -128,3 +128,15 @@ def test_given_the_paper_constants_when_built_then_the_printed_values_are_used_a
     expected_k0 = m.rotor_inertia_kg_m2 / m.gear_ratio**2 * beam.length_m / (beam.bending_rigidity_n_m2 * given.c_s**2)
     assert consts.k0 == pytest.approx(expected_k0)
     assert dataclasses.asdict(consts)["k0"] > 900  # the motor dwarfs the arm (eta = 0.022)
+
+
+def test_given_an_unknown_preset_name_then_the_error_lists_the_presets_there_are():
+    from flexarm_ros.parameters import config_dir, resolve_config
+
+    shipped = sorted(p.stem for p in config_dir().glob("*.yaml") if p.stem != "rig_params")
+    with pytest.raises(ConfigError) as err:
+        resolve_config("rigg")
+    assert "'rigg'" in str(err.value) and all(name in str(err.value) for name in shipped)
+    assert "rig_params" not in str(err.value)  # the nodes' parameters are not an arm
+    with pytest.raises(ConfigError):
+        preset("rig_params")
