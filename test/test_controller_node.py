@@ -581,6 +581,17 @@ def test_given_a_stale_tip_when_a_fresh_one_comes_then_the_motor_waits_for_the_r
         assert pytest.approx(-0.2) in volts and bench.report()["state"] == "running"
 
 
+def test_given_simulated_time_then_the_report_gives_no_latency_rather_than_a_meaningless_one(rig):
+    """On simulated time a sample's age at its command is the lag of /clock behind the stamps (negative in lockstep):
+    given commands from samples on sim time, then latency_median_ms and latency_p95_ms are nan."""
+    bench = ControllerBench(rig, [2.0, 0.0], sim_time=True)
+    volts = [bench.step(0.1, dt_s=0.005)[-1] for _ in range(20)]
+    assert volts == pytest.approx([-0.2] * 20, abs=1e-12)  # running: every sample commanded
+    values = bench.report()
+    assert int(values["commands"]) >= 20
+    assert math.isnan(float(values["latency_median_ms"])) and math.isnan(float(values["latency_p95_ms"]))
+
+
 def test_given_a_running_loop_then_diagnostics_on_the_topic_report_rate_latency_and_the_gain(rig):
     """Given a running loop, then the periodic report on /diagnostics (flexarm/controller) says running, the gain, a
     rate and a latency median <= p95."""

@@ -152,6 +152,9 @@ class Controller(LifecycleNode):
         window = self.get_parameter("latency_window").value
         self._latency_s = np.full(window, np.nan)
         self._latency_i = 0
+        # on simulated time a sample's age at its command says nothing (a lockstep plant's clock stands still while
+        # the loop answers, and /clock lags the stamps): no latency then (nan), rather than a negative one
+        self._measures_latency = not self.get_parameter("use_sim_time").value
         self._rate_mark = (0, None)  # (commands, ns) at the last diagnostics report
         self._rate_hz = 0.0
 
@@ -405,7 +408,7 @@ class Controller(LifecycleNode):
         echo.position = [self._theta, self._w]
         echo.effort = [v, 0.0]
         self._echo_pub.publish(echo)
-        if from_encoder and not decision.safe:
+        if from_encoder and not decision.safe and self._measures_latency:
             self._latency_s[self._latency_i % self._latency_s.size] = (self._now_ns() - self._encoder_ns) * 1e-9
             self._latency_i += 1
 
