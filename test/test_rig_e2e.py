@@ -175,8 +175,9 @@ def test_given_a_lockstep_run_then_its_bag_holds_every_message_and_an_independen
         lockstep_runs):
     """The rig's bag (OUT/bag, rosbag2 in MCAP) has as many ground-truth batches (published reliable) as the rig's
     own recorder received, and the mcap packages (not rosbags, which wrote it) decode ground-truth rows equal, to
-    the bit, to the recording's, stamps included. (Best-effort topics are counted, not checked: a recorder that
-    lags on a loaded machine may miss some, as ros2 bag record may.)"""
+    the bit, to the recording's, stamps included. With the bag recorder in the container (the first run), the
+    best-effort echoes are all there too, one for every step at least; a recorder of its own (the second run) may
+    miss some on a loaded machine, as ros2 bag record may, so they are only counted there."""
     from pathlib import Path
 
     from mcap.reader import make_reader
@@ -188,7 +189,10 @@ def test_given_a_lockstep_run_then_its_bag_holds_every_message_and_an_independen
     bag = summary["bag"]
     assert bag["complete"], bag["checked"]
     assert set(bag["checked"]) == {"plant/ground_truth_series"}
-    assert bag["counts"]["/controller/gain"] >= 1 and bag["counts"]["/hub/joint_states"] >= 1  # counted, no more
+    assert bag["counts"]["/controller/gain"] >= 1 and bag["counts"]["/hub/joint_states"] >= 1
+    assert "bag_recorder" in " ".join(" ".join(c) for c in summary["commands"] if "container" in " ".join(c))
+    assert bag["counts"]["/controller/command"] >= RECORD_S * RATE_HZ  # in one process: none dropped
+    assert lockstep_runs[1]["bag"]["complete"]  # the separate recorder: the reliable ones, all
     [mcap_file] = Path(bag["path"]).glob("*.mcap")
     rows = []
     with open(mcap_file, "rb") as f:

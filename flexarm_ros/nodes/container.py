@@ -1,6 +1,6 @@
 """container: several of the rig's nodes in one process, spun by one executor (a component container's job).
 
-``container plant tip_tracker controller --ros-args --params-file FILE`` creates the named nodes in one
+``container plant tip_tracker controller [bag_recorder] --ros-args --params-file FILE`` creates the named nodes in one
 context and spins them together; each node keeps its name, topics, parameters (a params file keyed by node
 name gives each its own) and services, so to its peers the rig looks as with one process a node. What it
 buys is time in lockstep: a message between nodes of one process is delivered inside that process (Fast DDS
@@ -16,9 +16,10 @@ import sys
 
 import rclpy
 
-from . import common, controller, plant, tip_tracker
+from . import bag_recorder, common, controller, plant, tip_tracker
 
-NODE_CLASSES = {"plant": plant.Plant, "tip_tracker": tip_tracker.TipTracker, "controller": controller.Controller}
+NODE_CLASSES = {"plant": plant.Plant, "tip_tracker": tip_tracker.TipTracker, "controller": controller.Controller,
+                "bag_recorder": bag_recorder.BagRecorder}
 
 
 def main(args=None) -> int:

@@ -33,7 +33,7 @@ from .report import report
 from .shm import ShmGuard
 
 NODES = ("designer", "plant", "tip_tracker", "controller")  # start order: the gain is latched before the controller
-CONTAINED = ("plant", "tip_tracker", "controller")  # what RigSettings.container runs in one process
+CONTAINED = ("plant", "tip_tracker", "controller")  # what RigSettings.container runs in one process (+ the bag's)
 CONTAINER = "container"
 BAG_DIR = "bag"
 # the bag recorder takes the rig's topics before the step (latched ones also later: transient local)
@@ -155,6 +155,11 @@ class Rig:
         self.params = node_parameters(settings, self.out_dir)
         self.start_controller = start_controller
         self.nodes = tuple(nodes)
+        # with the container, the bag recorder joins it: inside one process no message is dropped on its way to
+        # the recorder (a separate recorder behind a 7x-real-time loop lost best-effort echoes), and the loop
+        # waits for the recorder's callbacks, which cost it a little time
+        self.contained = () if not settings.container else CONTAINED + (
+            ("bag_recorder",) if "bag_recorder" in self.nodes else ())
         self.children: dict[str, Child] = {}
         self.stopped: set[str] = set()  # stopped on purpose: check_alive does not complain about them
         self.recorder: Recorder | None = None
@@ -175,7 +180,7 @@ class Rig:
                         self.wait_for_gain()
                     if not self.start_controller:
                         continue
-                if self.settings.container and name in CONTAINED:
+                if name in self.contained:
                     if name == "controller":  # all of them once the gain is latched
                         self.start_container()
                     continue
@@ -205,7 +210,7 @@ class Rig:
         return self.children[name]
 
     def start_container(self) -> Child:
-        """Plant, tracker and controller in one process, each with its own parameters (a params file)."""
+        """Plant, tracker and controller (and the bag recorder) in one process, each with its own parameters."""
         import yaml
 
         if CONTAINER in self.children and self.children[CONTAINER].alive:
@@ -213,8 +218,8 @@ class Rig:
         params_file = self.log_dir / "container_params.yaml"
         self.log_dir.mkdir(parents=True, exist_ok=True)
         params_file.write_text(yaml.safe_dump(
-            {name: {"ros__parameters": self.params.get(name, {})} for name in CONTAINED}))
-        cmd = node_command(CONTAINER, self.settings.install_dir, args=CONTAINED,
+            {name: {"ros__parameters": self.params.get(name, {})} for name in self.contained}))
+        cmd = node_command(CONTAINER, self.settings.install_dir, args=self.contained,
                            ros_args=("--params-file", str(params_file)))
         self.children[CONTAINER] = start_process(CONTAINER, cmd, self.env, self.log_dir, cwd=self.out_dir)
         return self.children[CONTAINER]
