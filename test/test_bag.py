@@ -118,3 +118,19 @@ def test_given_a_path_that_is_not_a_bag_or_a_truncated_bag_then_reading_it_names
     mcap_file.write_bytes(mcap_file.read_bytes()[: mcap_file.stat().st_size // 2])
     with pytest.raises(rosbag.BagError, match="unreadable bag"):
         rosbag.read_counts(bag)
+
+
+@pytest.mark.parametrize("in_bag, complete", [(9, False), (10, True), (12, True)])
+def test_given_a_lockstep_bag_then_it_is_complete_when_it_holds_every_ground_truth_batch_the_rig_received(
+        tmp_path, in_bag, complete):
+    """The rig's recorder received 10 batches: a bag with fewer lost some; one with more was stopped later (fine)."""
+    from rclpy.serialization import serialize_message
+
+    from flexarm_ros.rig.runner import _bag_summary
+
+    writer = rosbag.BagWriter(tmp_path / "bag", {"/plant/ground_truth_series": "std_msgs/msg/Float64MultiArray"})
+    for k in range(in_bag):
+        writer.write("/plant/ground_truth_series", k, serialize_message(Float64MultiArray(data=[float(k)])))
+    summary = _bag_summary(writer.close(), {"plant/ground_truth_series": 10}, "sim")
+    assert summary["checked"] == {"plant/ground_truth_series": {"bag": in_bag, "recorder": 10}}
+    assert summary["complete"] is complete

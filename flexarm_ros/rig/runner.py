@@ -494,9 +494,11 @@ def _bag_summary(path: Path, received: dict, clock: str) -> dict:
 
     counts = rosbag.read_counts(path)
     summary = {"path": str(path), "counts": counts}
-    if clock == "sim":  # reliable topics both recorders take from before the step to the pause: none may be lost
+    if clock == "sim":  # reliable topics both recorders take from before the step: none may be lost. The bag may
+        # hold a few more: it is stopped after the rig's recorder is read, and a loaded machine's pause comes late
+        # (seen: 255 batches in the bag, 249 read, the plant 4 s of simulated time past the record at load 4)
         checked = {t: {"bag": counts.get("/" + t, 0), "recorder": n} for t, n in received.items() if t in RELIABLE}
-        summary.update(checked=checked, complete=all(c["bag"] == c["recorder"] for c in checked.values()))
+        summary.update(checked=checked, complete=all(c["bag"] >= c["recorder"] for c in checked.values()))
     return summary
 
 
