@@ -4,8 +4,9 @@ Set here, at import, before any test imports rclpy, and inherited by every
 subprocess a test starts; never taken from the caller's shell (which may share
 its domain with another run). Fast DDS shared-memory files that no live process
 holds (a process killed hard leaves them in /dev/shm) are removed at the start and
-at the end of the session, as ``fastdds shm clean`` does: it only takes segments
-whose lock no process holds, so another run's live files stay.
+at the end of the session: ``fastdds shm clean`` takes segments whose lock no process
+holds, and ``rig.shm.remove_unheld`` the files it leaves (a port file without a lock
+file) that no live process has open or mapped, so another run's live files stay.
 """
 
 import os
@@ -15,6 +16,7 @@ import sys
 from pathlib import Path
 
 from flexarm_ros.rig import choose_domain_id
+from flexarm_ros.rig.shm import remove_unheld
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["ROS_DOMAIN_ID"] = str(choose_domain_id())
@@ -30,7 +32,9 @@ def _fastdds_shm_clean():
 
 def pytest_sessionstart(session):
     _fastdds_shm_clean()
+    remove_unheld()
 
 
 def pytest_sessionfinish(session, exitstatus):
     _fastdds_shm_clean()
+    remove_unheld()

@@ -74,6 +74,32 @@ def test_given_a_domain_another_process_of_this_machine_claimed_then_a_run_here_
     assert processes._claim(claimed)
 
 
+def test_given_fast_dds_shm_files_no_process_holds_then_they_are_removed_and_a_held_one_stays():
+    """A port file without a lock file (what a process killed hard left, and fastdds shm clean keeps) goes with its
+    mutex; one that a live process has open stays."""
+    import subprocess
+    import sys
+
+    from flexarm_ros.rig.shm import SHM_DIR, remove_unheld
+
+    tag = f"{os.getpid()}{time.monotonic_ns() % 1000}"
+    dead, held = f"fastrtps_port9{tag}", f"fastrtps_port8{tag}"
+    for name in (dead, f"sem.{dead}_mutex", held):
+        (SHM_DIR / name).write_bytes(b"\0" * 64)
+    holder = subprocess.Popen([sys.executable, "-c", f"import sys; f = open('/dev/shm/{held}', 'rb'); "
+                               "print('open', flush=True); sys.stdin.read()"],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "open"
+        removed = remove_unheld()
+        assert {dead, f"sem.{dead}_mutex"} <= set(removed) and held not in removed
+        assert not (SHM_DIR / dead).exists() and (SHM_DIR / held).exists()
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=10)
+        (SHM_DIR / held).unlink(missing_ok=True)
+
+
 def test_node_command_without_install_is_python_m_with_ros_args(tmp_path):
     cmd = rig.node_command("plant", tmp_path / "no-install",
                            {"encoder_dropout": True, "rate": 200.0, "config_file": "rig"})

@@ -59,6 +59,27 @@ def _segment(name: str) -> str:
     return base
 
 
+def remove_unheld() -> list[str]:
+    """Remove every Fast DDS shm file whose segment no live process has open or mapped; the names removed.
+
+    ``fastdds shm clean`` judges a segment by its ``_el`` lock file, so it leaves a port file that has none (seen:
+    ``fastrtps_port7000`` and its ``sem.*_mutex``, left for two hours by a process killed hard). A segment still
+    open or mapped anywhere (another run's, live) is kept. For a session's start and end, not during a run:
+    reading every process's maps takes each one's mmap lock.
+    """
+    held = {_segment(n) for n in _shm_mapped_by()}
+    removed = []
+    for name in sorted(_shm_files()):
+        if _segment(name) in held:
+            continue
+        try:
+            (SHM_DIR / name).unlink()
+            removed.append(name)
+        except OSError:
+            continue
+    return removed
+
+
 class ShmGuard:
     """Attributes Fast DDS shm files to a run, and removes those the run leaves behind as zombies.
 
