@@ -73,8 +73,21 @@ class InnerSolution:
         return None if self.modal is None else self.modal.modes
 
 
+class SolvesOrNone:
+    """``try_solve`` of an outer loop's objective (``ShapeObjective`` and its counterparts for a compensator and a
+    set of arms): its ``solve``, or None where that raises DesignError or ModelError (no J for the outer loop),
+    counted in its ``failures``."""
+
+    def try_solve(self, widths):
+        try:
+            return self.solve(widths)
+        except (design.DesignError, arm_model.ModelError):
+            self.failures += 1
+            return None
+
+
 @dataclass
-class ShapeObjective:
+class ShapeObjective(SolvesOrNone):
     """J*(w) for one config and design settings, warm-started from the last good gain."""
 
     config: ArmConfig
@@ -196,13 +209,6 @@ class ShapeObjective:
             self.best = solution
         return solution
 
-    def try_solve(self, widths) -> InnerSolution | None:
-        """``solve``, or None where it raises DesignError or ModelError (no J for the outer loop)."""
-        try:
-            return self.solve(widths)
-        except (design.DesignError, arm_model.ModelError):
-            self.failures += 1
-            return None
 
     def reduced_modes(self, states: int) -> int | None:
         """How many modes the inner loop designs on for a model of ``states`` states: None for the full model.

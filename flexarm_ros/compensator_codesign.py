@@ -68,7 +68,7 @@ def adjoint_shape_derivative(base: design.Problem, plus: design.Problem, minus: 
 
 
 @dataclass
-class CompensatorShapeObjective:
+class CompensatorShapeObjective(codesign.SolvesOrNone):
     """J*(w) of an order-k compensator for the beam of widths w (module docstring); ``codesign``'s objective.
 
     Parameters
@@ -160,14 +160,6 @@ class CompensatorShapeObjective:
         loops = (gain_check.SampledLoop(model.physical, self.rate_hz, 0.0),
                  gain_check.MultiRateLoop(model.physical, self.rate_hz, 0.0, cfg.camera.rate_hz, cfg.camera.latency_s))
         return all(loop.decay_rate_per_s(law) >= self.min_decay_rate_per_s for loop in loops)
-
-    def try_solve(self, widths) -> InnerSolution | None:
-        """``solve``, or None where it raises DesignError or ModelError."""
-        try:
-            return self.solve(widths)
-        except (design.DesignError, arm_model.ModelError):
-            self.failures += 1
-            return None
 
     def shape_gradient(self, solution: InnerSolution, step: float = 1e-6) -> np.ndarray:
         """dJ/dw_k at the solution's gain (``adjoint_shape_derivative``), one per segment."""

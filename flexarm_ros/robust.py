@@ -103,7 +103,7 @@ class SetSolution:
 
 
 @dataclass
-class SetObjective:
+class SetObjective(codesign.SolvesOrNone):
     """f*(w) = min over one common K of f(J_1..J_N): ``codesign.ShapeObjective``'s interface for a set.
 
     ``codesign.gradient_descent(config, objective=SetObjective(...))`` co-designs the beam for the set.
@@ -208,14 +208,6 @@ class SetObjective:
         if self.best is None or solution.J < self.best.J:
             self.best = solution
         return solution
-
-    def try_solve(self, widths) -> SetSolution | None:
-        """``solve``, or None where it raises DesignError or ModelError."""
-        try:
-            return self.solve(widths)
-        except (design.DesignError, arm_model.ModelError):
-            self.failures += 1
-            return None
 
     def certify(self, solution: SetSolution) -> SetSolution:
         """``codesign.ShapeObjective.certify``'s counterpart: a set's arms are designed on their full models."""

@@ -68,10 +68,13 @@ def remove_unheld() -> list[str]:
     reading every process's maps takes each one's mmap lock.
     """
     held = {_segment(n) for n in _shm_mapped_by()}
+    return _remove(n for n in _shm_files() if _segment(n) not in held)
+
+
+def _remove(names) -> list[str]:
+    """Unlink these files of SHM_DIR (sorted); the names removed (one gone already, or refused, is not)."""
     removed = []
-    for name in sorted(_shm_files()):
-        if _segment(name) in held:
-            continue
+    for name in sorted(names):
         try:
             (SHM_DIR / name).unlink()
             removed.append(name)
@@ -113,16 +116,7 @@ class ShmGuard:
         """Remove the run's segments no live process owns; (the run's files, live segments, removed names)."""
         mine = {n for n in _shm_files() - self.before if _segment(n) in self.owned}
         alive = {_segment(n) for n in _shm_mapped_by(fds_only=True) if n.endswith("_el")}
-        removed = []
-        for name in sorted(n for n in mine if _segment(n) not in alive):
-            try:
-                (SHM_DIR / name).unlink()
-                removed.append(name)
-            except FileNotFoundError:
-                pass
-            except OSError:
-                continue
-        return mine, alive, removed
+        return mine, alive, _remove(n for n in mine if _segment(n) not in alive)
 
     def cleanup(self) -> dict:
         self._stop.set()
