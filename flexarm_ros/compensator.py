@@ -88,6 +88,7 @@ class Compensator:
     D: np.ndarray  # (1, 2)
     J: float = float("nan")  # the augmented design's cost
     result: design.OutputFeedbackResult | None = None
+    decay_rate_per_s: float = 0.0  # the prescribed decay it was designed at (its J is on A_a + this I)
 
     @property
     def order(self) -> int:
@@ -161,7 +162,8 @@ def design_compensator(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int
                                     output_delay_s, initial_pole_per_s, initial_state_weight, initial_modes,
                                     initial_mode_tip_m, decay_rate_per_s, start)
     result = design.output_feedback_lqr(problem, K0=k0, method="bfgs", max_iterations=max_iterations)
-    return Compensator.from_augmented_gain(result.K, order, J=result.J, result=result)
+    return Compensator.from_augmented_gain(result.K, order, J=result.J, result=result,
+                                           decay_rate_per_s=decay_rate_per_s)
 
 
 def augmented_problem(model: ArmModel, Q: np.ndarray, R: np.ndarray, order: int, static_gain_si,
@@ -237,6 +239,7 @@ def to_discrete(compensator: Compensator, rate_hz: float) -> control_law.Compens
 DECAYS_PER_S = {1: (0.4,), 2: (0.4,), 3: (0.4, 0.6), 4: (0.4, 0.6)}
 COMPENSATOR_WEIGHT = 0.1
 ITERATIONS = 100
+MIN_STAGE_STEP_PER_S = 0.1  # the continuation's smallest step between prescribed decays (each stage ~1 s)
 
 
 def camera_delay_s(config) -> float:
@@ -244,9 +247,47 @@ def camera_delay_s(config) -> float:
     return config.camera.latency_s + 0.5 / config.camera.rate_hz
 
 
+def rig_decay_rate_per_s(model: ArmModel, config, law: control_law.Compensator, rate_hz: float) -> float:
+    """The slowest decay of ``law``'s loop on ``model`` as the controller checks it and as the rig samples it.
+
+    The smaller of two decay rates: the ZOH loop at ``rate_hz`` with both outputs every step (the
+    controller's check, ``gain_check.SampledLoop``) and with the camera's frames at their rate and
+    latency (``gain_check.MultiRateLoop``). A compensator designed with the Pade model of the delay
+    can pass either one and fail the other (order 4 on the uniform rig beam at decay 0.6 /s: the
+    camera's loop decays at 0.72 /s, the check's grows at 0.15 /s).
+
+    Parameters
+    ----------
+    model : ArmModel
+    config : ArmConfig
+        Gives the camera's rate and latency.
+    law : control_law.Compensator
+        Discrete at ``rate_hz``.
+    rate_hz : float
+
+    Returns
+    -------
+    float
+        [1/s]; negative when a mode grows.
+    """
+    from . import gain_check
+
+    loops = (gain_check.SampledLoop(model.physical, rate_hz, 0.0),
+             gain_check.MultiRateLoop(model.physical, rate_hz, 0.0, config.camera.rate_hz, config.camera.latency_s))
+    return min(loop.decay_rate_per_s(law) for loop in loops)
+
+
 def design_for(model: ArmModel, config, order: int, static_gain_si, limits, rate_hz: float,
-               decays_per_s=None) -> tuple[Compensator, control_law.Compensator]:
+               decays_per_s=None, min_decay_rate_per_s: float = 0.05) -> tuple[Compensator, control_law.Compensator]:
     """An order-k compensator for ``config``'s rig by the recipe above; the design and the law the node runs.
+
+    The continuation's stages are judged where the law will run (``rig_decay_rate_per_s``): a stage
+    whose compensator the rig's loop does not take (or that has no stabilising design) is retried
+    halfway between the last decay reached and its own, down to steps of ``MIN_STAGE_STEP_PER_S``;
+    then the last compensator taken is kept. When the first stage is refused the recipe starts lower
+    (halving the decay, to none). Without this the recipe's fixed decays were hostage to the last
+    digits of the static start (the static design's cold start changed, and order 4 on the uniform
+    rig beam failed the controller's check at 0.6 /s).
 
     Parameters
     ----------
@@ -264,21 +305,49 @@ def design_for(model: ArmModel, config, order: int, static_gain_si, limits, rate
         The control (encoder) rate the law is discrete at.
     decays_per_s : sequence of float, optional
         The continuation's prescribed decays (default ``DECAYS_PER_S[order]``).
+    min_decay_rate_per_s : float
+        A stage is taken when every mode of both loops decays at least this fast (the controller's margin).
 
     Returns
     -------
     (Compensator, control_law.Compensator)
+        The design (its ``decay_rate_per_s`` the stage kept) and its law.
+
+    Raises
+    ------
+    design.DesignError
+        When not even the design without a prescribed decay gives a law the rig's loop takes.
     """
     from .weights import bryson_weights
 
     if order not in DECAYS_PER_S:
         raise ValueError(f"compensator order must be one of {sorted(DECAYS_PER_S)}, got {order}")
     q, r = bryson_weights(model, limits)
-    comp = None
-    for decay in decays_per_s or DECAYS_PER_S[order]:
-        comp = design_compensator(model, q, r, order, static_gain_si, compensator_weight=COMPENSATOR_WEIGHT,
-                                  output_delay_s=camera_delay_s(config), decay_rate_per_s=decay, start=comp,
-                                  max_iterations=ITERATIONS)
+    comp, reached = None, 0.0
+    pending = list(decays_per_s or DECAYS_PER_S[order])
+    while pending:
+        decay = pending[0]
+        try:
+            candidate = design_compensator(model, q, r, order, static_gain_si, compensator_weight=COMPENSATOR_WEIGHT,
+                                           output_delay_s=camera_delay_s(config), decay_rate_per_s=decay,
+                                           start=comp, max_iterations=ITERATIONS)
+            taken = rig_decay_rate_per_s(model, config, to_discrete(candidate, rate_hz), rate_hz) \
+                >= min_decay_rate_per_s
+        except design.DesignError:
+            taken = False
+        if taken:
+            comp, reached = candidate, decay
+            pending.pop(0)
+        elif comp is not None:
+            if decay - reached < 2 * MIN_STAGE_STEP_PER_S - 1e-9:
+                break  # keep the compensator of the highest decay reached
+            pending.insert(0, 0.5 * (reached + decay))
+        elif decay >= MIN_STAGE_STEP_PER_S - 1e-9:
+            pending.insert(0, 0.5 * decay if decay >= 2 * MIN_STAGE_STEP_PER_S - 1e-9 else 0.0)
+        else:
+            raise design.DesignError(f"no order-{order} compensator for this arm that the sampled loop at "
+                                     f"{rate_hz:g} Hz with the camera takes (every mode decaying at "
+                                     f">= {min_decay_rate_per_s:g} /s), not even without a prescribed decay")
     return comp, to_discrete(comp, rate_hz)
 
 

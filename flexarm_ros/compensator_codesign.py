@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import arm_model, codesign, compensator, design, gain_check
+from . import arm_model, codesign, compensator, design
 from .codesign import InnerSolution
 from .parameters import ArmConfig
 from .weights import BrysonLimits, bryson_weights
@@ -153,13 +153,10 @@ class CompensatorShapeObjective(codesign.SolvesOrNone):
         return solution
 
     def runs_on_rig(self, model: arm_model.ArmModel, gain) -> bool:
-        """Whether the law of augmented gain ``gain`` passes the controller's check on ``model`` (``rate_hz``, the
-        margin ``min_decay_rate_per_s``) and decays that fast on the loop as the rig samples it (camera frames)."""
+        """Whether the law of augmented gain ``gain`` decays at ``min_decay_rate_per_s`` on ``model``'s loop as the
+        controller checks it and as the rig samples it (``compensator.rig_decay_rate_per_s``)."""
         law = compensator.to_discrete(compensator.Compensator.from_augmented_gain(gain, self.order), self.rate_hz)
-        cfg = self.config
-        loops = (gain_check.SampledLoop(model.physical, self.rate_hz, 0.0),
-                 gain_check.MultiRateLoop(model.physical, self.rate_hz, 0.0, cfg.camera.rate_hz, cfg.camera.latency_s))
-        return all(loop.decay_rate_per_s(law) >= self.min_decay_rate_per_s for loop in loops)
+        return compensator.rig_decay_rate_per_s(model, self.config, law, self.rate_hz) >= self.min_decay_rate_per_s
 
     def shape_gradient(self, solution: InnerSolution, step: float = 1e-6) -> np.ndarray:
         """dJ/dw_k at the solution's gain (``adjoint_shape_derivative``), one per segment."""
@@ -177,8 +174,8 @@ class CompensatorShapeObjective(codesign.SolvesOrNone):
 
 
 def codesign_compensator(config: ArmConfig, order: int, limits: BrysonLimits, static_gain_si, rate_hz: float = 200.0,
-                         inner_iterations: int = INNER_ITERATIONS, max_iterations: int = 30, tol: float = 1e-3
-                         ) -> codesign.CodesignResult:
+                         inner_iterations: int = INNER_ITERATIONS, max_iterations: int = 30, tol: float = 1e-3,
+                         start: compensator.Compensator | None = None) -> codesign.CodesignResult:
     """Beam shape and order-k compensator together (module docstring).
 
     Parameters
@@ -197,6 +194,9 @@ def codesign_compensator(config: ArmConfig, order: int, limits: BrysonLimits, st
         Of each shape's warm-started inner solve (the first, on the uniform beam, is ``design_for``'s).
     max_iterations, tol : int, float
         SLSQP's (``codesign.gradient_descent``).
+    start : compensator.Compensator, optional
+        The uniform beam's compensator, when the caller has it (else ``design_for``'s); the co-design is done
+        at its prescribed decay.
 
     Returns
     -------
@@ -207,8 +207,9 @@ def codesign_compensator(config: ArmConfig, order: int, limits: BrysonLimits, st
     uniform = np.ones(config.design.n_segments)
     d = config.design
     model = arm_model.build(config, n=d.n_segments, discretization=d.discretization, widths=uniform)
-    start, _ = compensator.design_for(model, config, order, static_gain_si, limits, rate_hz)
-    objective = CompensatorShapeObjective(config, order, limits, start, compensator.DECAYS_PER_S[order][-1],
+    if start is None:
+        start, _ = compensator.design_for(model, config, order, static_gain_si, limits, rate_hz)
+    objective = CompensatorShapeObjective(config, order, limits, start, start.decay_rate_per_s,
                                           max_iterations=inner_iterations, rate_hz=rate_hz)
     return codesign.gradient_descent(config, max_iterations=max_iterations, tol=tol, objective=objective)
 
@@ -217,7 +218,8 @@ def codesigned_record(config: ArmConfig, order: int, limits: BrysonLimits, rate_
                       config_source: str = "") -> dict:
     """The design record of an order-k compensator and the beam designed with it (``flexarm design --order k``).
 
-    Two candidates on the same augmented problem (the weights, the Pade delay, the last prescribed decay):
+    Two candidates on the same augmented problem (the weights, the Pade delay, the lower of the two
+    prescribed decays their continuations reached):
     the beam co-designed with the compensator (``codesign_compensator``) and the compensator designed for
     the static design's co-designed beam (``compensator.design_for``, what ``--order`` did before); the one
     with the lower J is kept, and ``compensator_codesign`` says which and gives both J's. The record's static
@@ -249,15 +251,22 @@ def codesigned_record(config: ArmConfig, order: int, limits: BrysonLimits, rate_
     t = time.perf_counter()
     static = codesign.codesign(config, shape="gradient")
     uniform_gain = static.uniform.model.gain_to_si(static.uniform.result.K.ravel())
-    joint = codesign_compensator(config, order, limits, uniform_gain, rate_hz)
+    start, _ = compensator.design_for(static.uniform.model, config, order, uniform_gain, limits, rate_hz)
+    joint = codesign_compensator(config, order, limits, uniform_gain, rate_hz, start=start)
     joint_s = time.perf_counter() - t
     after, _ = compensator.design_for(static.solution.model, config, order,
                                       static.solution.model.gain_to_si(static.solution.result.K.ravel()), limits,
                                       rate_hz)
-    keep_joint = joint.solution.J <= after.J
+    # each candidate's continuation may stop at another decay: compare them on the same problem, the lower one's
+    decay = min(start.decay_rate_per_s, after.decay_rate_per_s)
+    objective = CompensatorShapeObjective(config, order, limits, start, decay)
+    j_joint = design.evaluate(objective.problem(joint.solution.model), joint.solution.result.K).J
+    j_after = design.evaluate(objective.problem(static.solution.model), after.augmented_gain()).J
+    keep_joint = j_joint <= j_after
     if keep_joint:
         widths, model = joint.widths, joint.solution.model
-        comp = compensator.Compensator.from_augmented_gain(joint.solution.result.K, order, J=joint.solution.J)
+        comp = compensator.Compensator.from_augmented_gain(joint.solution.result.K, order, J=joint.solution.J,
+                                                           decay_rate_per_s=start.decay_rate_per_s)
         beam = codesign.ShapeObjective(config).solve(widths)
         static = codesign.CodesignResult("gradient-compensator", widths, beam, static.uniform,
                                          [(1, static.uniform.J), (2, beam.J)], joint.evaluations,
@@ -268,8 +277,12 @@ def codesigned_record(config: ArmConfig, order: int, limits: BrysonLimits, rate_
     rec["seconds"] = time.perf_counter() - t
     rec["compensator_codesign"] = {
         "order": order, "kept": "co-designed beam" if keep_joint else "static design's beam",
-        "J": comp.J, "J_codesigned_beam": joint.solution.J, "J_static_design_beam": after.J,
-        "J_uniform_beam": joint.uniform.J, "decay_rate_per_s": compensator.DECAYS_PER_S[order][-1],
+        "J": comp.J, "decay_rate_per_s": comp.decay_rate_per_s,
+        "J_codesigned_beam": joint.solution.J, "J_static_design_beam": after.J,
+        "compared_at_decay_rate_per_s": decay,
+        "J_compared": {"codesigned_beam": j_joint, "static_design_beam": j_after},
+        "J_uniform_beam": joint.uniform.J, "codesign_decay_rate_per_s": start.decay_rate_per_s,
+        "static_design_beam_decay_rate_per_s": after.decay_rate_per_s,
         "limits": vars(limits), "evaluations": joint.evaluations, "converged": joint.converged,
         "codesign_seconds": joint_s, "widths_codesigned": joint.widths, "history": joint.history}
     return compensator.record_with_law(rec, model, compensator.to_discrete(comp, rate_hz), rate_hz)

@@ -131,7 +131,7 @@ def design_structures(config: ArmConfig, widths, keys=KEYS, rate_hz: float = 200
             order = int(key[1])
             comp, law = compensator.design_for(model, config, order, k_static, limits, rate_hz)
             out.append(law_structure(key, law, time.perf_counter() - t, comp.J,
-                                     f"J on A + {compensator.DECAYS_PER_S[order][-1]:g} I, "
+                                     f"J on A + {comp.decay_rate_per_s:g} I, "
                                      f"{comp.result.iterations} iterations"))
         elif key in ("observer", "lqr"):
             if lqr is None:

@@ -401,7 +401,9 @@ def test_given_order_2_when_designing_then_the_record_carries_a_compensator_the_
     from flexarm_ros import codesign
 
     c = record["compensator_codesign"]
-    assert c["J"] == min(c["J_codesigned_beam"], c["J_static_design_beam"]) < c["J_uniform_beam"]
+    kept = "codesigned_beam" if c["kept"] == "co-designed beam" else "static_design_beam"
+    assert c["J_compared"][kept] == min(c["J_compared"].values())
+    assert c["J"] in (c["J_codesigned_beam"], c["J_static_design_beam"])
     if c["kept"] == "co-designed beam":
         assert record["widths"] == c["widths_codesigned"]
     assert codesign.ShapeObjective(config).solve(record["widths"]).J == pytest.approx(record["J"], rel=1e-6)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from flexarm_ros import arm_model, codesign, compensator as cp, gain_check, parameters, weights
+from flexarm_ros import arm_model, codesign, compensator as cp, design, gain_check, parameters, weights
 from flexarm_ros.control_law import Compensator, ControlLaw
 from flexarm_ros.emulation import CameraSchedule
 
@@ -124,3 +124,51 @@ def test_second_order_design_stabilises_the_sampled_loop_with_the_camera_delay(r
                                       config.camera.rate_hz, config.camera.latency_s)
     with pytest.raises(gain_check.GainError, match="order-2 compensator .* 30 Hz frames 10 ms late"):
         gain_check.check_compensator(strict, law)
+
+
+@pytest.fixture(scope="module")
+def rig_n12():
+    config = parameters.preset("rig")
+    model = arm_model.build(config)
+    static = codesign.ShapeObjective(config).solve(np.ones(config.design.n_segments))
+    return config, model, model.gain_to_si(static.result.K.ravel())
+
+
+def _rig_decay(config, model, comp):
+    """The slowest decay on both loops, computed here from gain_check's loops (not rig_decay_rate_per_s)."""
+    law = cp.to_discrete(comp, RATE_HZ)
+    return min(gain_check.SampledLoop(model.physical, RATE_HZ, 0.0).decay_rate_per_s(law),
+               gain_check.MultiRateLoop(model.physical, RATE_HZ, 0.0, config.camera.rate_hz,
+                                        config.camera.latency_s).decay_rate_per_s(law))
+
+
+def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_the_kept_stage_is_one_it_takes(rig_n12):
+    # Given the rig's uniform beam (n = 12), whose order-4 compensator at the recipe's 0.6 /s stage, started from its
+    # 0.4 /s stage, the controller's sampled-loop check refuses (a mode grows without the camera's delay)
+    config, model, k_static = rig_n12
+    limits = weights.BrysonLimits(0.05, 0.2, 12.0)
+    q, r = weights.bryson_weights(model, limits)
+    stage = dict(compensator_weight=cp.COMPENSATOR_WEIGHT, output_delay_s=cp.camera_delay_s(config),
+                 max_iterations=cp.ITERATIONS)
+    low = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.4, **stage)
+    high = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.6, start=low, **stage)
+    assert _rig_decay(config, model, high) < 0.05
+    # When the recipe designs order 4 for it
+    comp, law = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.6))
+    # Then it keeps a stage between the two, and the law passes the controller's check with its margin
+    assert 0.4 <= comp.decay_rate_per_s < 0.6
+    assert _rig_decay(config, model, comp) >= 0.05
+    gain_check.check_compensator(gain_check.SampledLoop(model.physical, RATE_HZ, 0.05), law)
+
+
+def test_given_a_first_stage_without_a_design_when_the_recipe_runs_then_it_starts_lower(rig_n12):
+    # Given order 1 on the rig, where no compensator has every pole left of -1 /s (no stabilising design there)
+    config, model, k_static = rig_n12
+    limits = weights.BrysonLimits(0.05, 0.2, 12.0)
+    q, r = weights.bryson_weights(model, limits)
+    with pytest.raises(design.DesignError):
+        cp.design_compensator(model, q, r, 1, k_static, compensator_weight=cp.COMPENSATOR_WEIGHT,
+                              output_delay_s=cp.camera_delay_s(config), decay_rate_per_s=1.0)
+    # When the recipe is asked for that decay alone, then it gives a lower stage the controller takes
+    comp, _ = cp.design_for(model, config, 1, k_static, limits, RATE_HZ, decays_per_s=(1.0,))
+    assert comp.decay_rate_per_s < 1.0 and _rig_decay(config, model, comp) >= 0.05

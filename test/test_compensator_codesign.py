@@ -116,3 +116,23 @@ def test_a_gain_the_sampled_loop_does_not_take_is_not_kept(k2_start):
     # When a beam is solved, then it is refused: neither the descent's gain nor the start passes
     with pytest.raises(design.DesignError, match="sampled loop"):
         objective.solve(np.ones(12))
+
+
+def test_given_the_rig_when_an_order_4_compensator_is_co_designed_with_the_beam_then_the_controller_takes_the_law():
+    # Given the rig (n = 12) and the compensators' Bryson limits; the whole of `flexarm design --order 4`
+    from flexarm_ros import arm_model, design_record
+
+    record = cc.codesigned_record(RIG, 4, structures.COMPENSATOR_LIMITS)
+    c = record["compensator_codesign"]
+    # Then the kept beam is the better of the two by J on one problem (the lower decay either reached)
+    kept = "codesigned_beam" if c["kept"] == "co-designed beam" else "static_design_beam"
+    assert c["J_compared"][kept] == min(c["J_compared"].values())
+    assert c["compared_at_decay_rate_per_s"] == min(c["codesign_decay_rate_per_s"],
+                                                    c["static_design_beam_decay_rate_per_s"])
+    # and the record's law, rebuilt from the record, passes the controller's check on the record's beam
+    law, rate_hz, _ = design_record.law_of(record)
+    assert law.order == 4
+    model = arm_model.build(RIG, n=len(record["widths"]), widths=record["widths"])
+    gain_check.check_compensator(gain_check.SampledLoop(model.physical, rate_hz, 0.05), law)
+    gain_check.check_compensator(gain_check.MultiRateLoop(model.physical, rate_hz, 0.05, RIG.camera.rate_hz,
+                                                          RIG.camera.latency_s), law)

@@ -15,10 +15,10 @@ from flexarm_ros import design_record, parallel, sweep, sweep_spec
 from flexarm_ros.parameters import preset
 
 MOVE = sweep.Move(step_rad=0.5, duration_s=4.0, rate_hz=200.0)
-# n = 4 keeps every design quick; the last point's 1 mV Bryson limit on the voltage weights the voltage so heavily
-# that the order-1 compensator cannot stabilise the sampled loop: the controller's check refuses it (GainError)
+# n = 4 keeps every design quick; the last point's beam, a tenth as thick (EI x 1e-3), has modes no order-1
+# compensator damps on the sampled loop, not even without a prescribed decay: the recipe refuses it (DesignError)
 POINTS = [{"n": 4, "q_scale": 100.0}, {"n": 4, "q_scale": 30.0, "feedback": ("theta",)},
-          {"n": 4, "payload_kg": 0.3, "beam_scale": 1.2}, {"n": 4, "order": 1, "voltage_v": 1e-3}]
+          {"n": 4, "payload_kg": 0.3, "beam_scale": 1.2}, {"n": 4, "order": 1, "beam_scale": 0.1}]
 
 
 def flexarm(*args):
@@ -58,7 +58,7 @@ def test_given_a_small_sweep_when_run_on_two_local_processes_and_on_a_dask_clust
 def test_given_a_point_that_cannot_be_stabilised_when_swept_then_it_is_a_row_with_its_error(local_rows):
     assert [row["index"] for row in local_rows] == list(range(len(POINTS)))
     failed = local_rows[-1]
-    assert failed["error"].startswith("GainError: order-1 compensator does not stabilise")
+    assert failed["error"].startswith("DesignError: no order-1 compensator for this arm that the sampled loop")
     assert math.isnan(failed["settling_time_s"]) and math.isnan(failed["peak_voltage_v"]) and not failed["pareto"]
     for row in local_rows[:-1]:
         assert row["error"] == "" and row["J"] < row["J_uniform"] and 0 < row["peak_voltage_v"] <= 12.0
@@ -114,7 +114,7 @@ def test_given_a_bad_grid_when_swept_then_one_error_line_names_it_and_nothing_is
 
 def test_given_a_spec_file_when_swept_on_one_worker_then_the_table_csv_json_and_figure_are_written(tmp_path):
     spec = tmp_path / "spec.yaml"
-    spec.write_text("points:\n  - {n: 4}\n  - {n: 4, order: 1, voltage_v: 0.001}\n")
+    spec.write_text("points:\n  - {n: 4}\n  - {n: 4, order: 1, beam_scale: 0.1}\n")
     out = tmp_path / "sweep"
     run = flexarm("sweep", "--spec", str(spec), "--duration", "3", "--workers", "1", "--out", str(out))
     assert run.returncode == 0, run.stderr
@@ -124,7 +124,7 @@ def test_given_a_spec_file_when_swept_on_one_worker_then_the_table_csv_json_and_
     data = json.loads((out / "sweep.json").read_text())
     assert [r["index"] for r in rows] == ["0", "1"] and data["points"] == 2 and len(data["rows"]) == 2
     assert rows[1]["settling_time_s"] == "" and data["rows"][1]["settling_time_s"] is None  # NaN: empty / null
-    assert rows[1]["error"].startswith("GainError")
+    assert rows[1]["error"].startswith("DesignError: no order-1 compensator")
 
 
 def test_given_an_existing_table_when_a_rewrite_fails_midway_then_the_old_table_is_intact(tmp_path, monkeypatch):
