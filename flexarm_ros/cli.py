@@ -112,6 +112,8 @@ def cmd_design(args) -> int:
         rec = design_record.record(config, result, config_source=args.config)
         if args.order:  # the compensator designed for the beam of the static design
             rec = _with_compensator(rec, config, result, args)
+    if args.plan_moves:
+        rec = _with_move_plans(rec, config, args)
     if args.out:
         design_record.write_json_atomic(args.out, rec)
     problem = result.solution.problem if result is not None else _static_problem(config, rec["widths"])
@@ -141,10 +143,26 @@ def cmd_design(args) -> int:
     for key in ("compensator", "compensator_codesign", "tuning"):
         if key in rec:
             out[key] = rec[key]
+    if "move_plans" in rec:  # the table's summary: the arrays are in the design file
+        plans = rec["move_plans"]
+        out["move_plans"] = {k: plans[k] for k in ("rate_hz", "max_voltage_v", "max_tip_m", "design_step_rad")}
+        out["move_plans"]["durations_s"] = [p["duration_s"] for p in plans["plans"]]
     if args.out:
         out["design_file"] = args.out
     _print(out, args.json)
     return 0
+
+
+def _with_move_plans(rec: dict, config, args) -> dict:
+    """The record with planned moves for its beam (``move_plan.plan_for_design``) at the law's rate."""
+    from . import arm_model, move_plan
+
+    d = config.design
+    model = arm_model.build(config, n=len(rec["widths"]), discretization=d.discretization, widths=rec["widths"])
+    rate_hz = rec.get("compensator", {}).get("rate_hz", args.rate)
+    durations = move_plan.DURATIONS_S if args.moves_s is None else args.moves_s
+    plans = move_plan.plan_for_design(config, model, rate_hz, args.step, durations)
+    return design_record.with_move_plans(rec, plans, args.step)
 
 
 def _limits(args, config):
@@ -207,6 +225,16 @@ def _payloads(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"payloads must be comma-separated masses in kg, got {text!r}") from None
     if not all(np.isfinite(v) and v >= 0 for v in values):
         raise argparse.ArgumentTypeError(f"payloads must be finite masses >= 0 kg, got {text!r}")
+    return values
+
+
+def _durations(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"move durations must be comma-separated seconds, got {text!r}") from None
+    if not all(np.isfinite(v) and v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"move durations must be finite and > 0 s, got {text!r}")
     return values
 
 
@@ -406,7 +434,14 @@ def parser() -> argparse.ArgumentParser:
                    help="spec-driven: find Bryson limits with which the step settles (hub 2 %%, tip 2 mm) within this "
                         "on the sampled, saturated loop with |V| <= --voltage-v (default the motor's), for the "
                         "structure of --order; exit 1 naming the closest when it cannot")
-    d.add_argument("--step", type=float, default=0.5, help="with --settle-s: the hub step [rad]")
+    d.add_argument("--step", type=float, default=0.5, help="with --settle-s: the hub step [rad]; with "
+                   "--plan-moves: the largest step every plan serves within its bounds")
+    d.add_argument("--plan-moves", action="store_true", dest="plan_moves",
+                   help="also plan rest-to-rest moves for the beam (the controller follows them, planned_moves): "
+                        "within 5/6 of the motor's voltage and half the deflection the camera tracks")
+    d.add_argument("--moves-s", type=_durations, dest="moves_s",
+                   help="with --plan-moves: the candidate move durations [s], e.g. 1.5,2,3 (default "
+                        "1.25,1.4,1.5,1.75,2,2.5)")
     d.add_argument("--payloads-kg", type=_payloads, dest="payloads_kg",
                    help="design for this set of tip payloads at once, e.g. 0.1,0.2,0.3,0.4 (one gain and beam)")
     d.add_argument("--robust", choices=("mean", "worst"),

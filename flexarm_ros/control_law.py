@@ -15,9 +15,13 @@ designs' saturated step unsettled, bench/bench_fast_move.py). After the safe sta
 the measurements: state 0 and a shaped move from the measured hub angle to the setpoint, so the
 voltage starts from what the error is, not from an integrator that ran on stale samples.
 
-The reference's shaper is ``shaping.Shaper`` (its design lives there). An optional feedforward
-voltage u_ff (u = u_ff - (C x + D y), saturated as a whole; the anti-windup pulls toward the whole) lets the
-offline evaluation (``move_evaluation``) run this law along a planned move; the node passes none (0).
+The reference's shaper is ``shaping.Shaper`` (its design lives there). With a table of planned moves
+(``move_plan.MovePlans``) each change of setpoint is instead a planned rest-to-rest move, when one fits:
+the law follows ``move_plan.PlannedReference``, y = [theta - theta_ref, w - w_ref] and
+u = u_ff - (C x + D y), saturated as a whole (the anti-windup pulls toward the whole); a step that no
+plan fits takes the shaper. w_ref is a frame's, at its capture time: the caller subtracts
+``tip_reference_m(capture_ns)`` from the deflection it passes. An extra feedforward voltage lets the
+offline evaluation (``move_evaluation``) run this law along a reference of its own; the node passes none.
 
 No ROS here: the controller node, the one-process replica (``emulated_loop``) and the offline
 evaluation run this code.
@@ -30,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .arm_model import OUTPUTS
+from .move_plan import MovePlans, PlannedReference
 from .shaping import Shaper
 
 
@@ -110,8 +115,10 @@ class ControlLaw:
     """
 
     def __init__(self, compensator: Compensator, shaper: Shaper = Shaper(), max_voltage_v: float = np.inf,
-                 tracking: float = TRACKING_PER_SAMPLE):
+                 tracking: float = TRACKING_PER_SAMPLE, plans: MovePlans | None = None):
         self.compensator, self.shaper, self.max_voltage_v = compensator, shaper, max_voltage_v
+        self.plans = plans
+        self._planned = PlannedReference(plans, shaper) if plans is not None else None
         c = compensator.c[0]
         cc = float(c @ c)
         # back-calculation: x += pull (v_sat - v) moves C x by -tracking (v_sat - v), u toward v_sat
@@ -121,25 +128,39 @@ class ControlLaw:
         self.restart(0.0, 0)
 
     def restart(self, theta_rad: float, now_ns: int):
-        """From the measurements: state 0, and a shaped move from ``theta_rad`` to the setpoint from now."""
+        """From the measurements: state 0, and a (planned or shaped) move from ``theta_rad`` to the setpoint now."""
         self._x = np.zeros(self.compensator.order)
         self._error = None  # the error in force since the last sample: what the state integrates (and, being
         # None, the first sample steps nothing: the excess of the output before the restart is never used)
         self._move = (theta_rad, now_ns)
+        if self._planned is not None:
+            self._planned.restart(theta_rad, self.setpoint_rad, now_ns)
 
     def on_safe_state(self, decision, now_ns: int):
         """The safe state's 0 V went out instead of this law's command: nothing to do (it restarts on leaving)."""
 
     def set_setpoint(self, setpoint_rad: float, now_ns: int):
-        """A new target: the shaped move starts from where the reference is now."""
+        """A new target: the move starts from where the reference is now (planned: at the next sample)."""
         self._move = (self.reference_rad(now_ns), now_ns)
         self.setpoint_rad = setpoint_rad
+        if self._planned is not None:
+            self._planned.move_to(setpoint_rad)
 
     def reference_rad(self, now_ns: int) -> float:
+        if self._planned is not None:
+            return self._planned.current()[0]
         start, since_ns = self._move
         if start == self.setpoint_rad:
             return start
         return start + self.shaper.fraction((now_ns - since_ns) * 1e-9) * (self.setpoint_rad - start)
+
+    def tip_reference_m(self, capture_ns: int) -> float:
+        """w_ref of a frame captured at ``capture_ns`` (0 without planned moves)."""
+        return self._planned.tip_at(capture_ns) if self._planned is not None else 0.0
+
+    @property
+    def planned(self) -> PlannedReference | None:
+        return self._planned
 
     def on_sample(self, theta_rad: float, w_m: float, now_ns: int, feedforward_v: float = 0.0) -> float:
         """An encoder sample: advance the state over the interval that ended, then the voltage (saturated)."""
@@ -148,10 +169,16 @@ class ControlLaw:
             self._x = comp.a @ self._x + comp.b @ self._error
             if self._excess:
                 self._x = self._x + self._pull * self._excess
+        if self._planned is not None:
+            self._planned.on_sample(now_ns)
         return self.output(theta_rad, w_m, now_ns, feedforward_v)
 
     def output(self, theta_rad: float, w_m: float, now_ns: int, feedforward_v: float = 0.0) -> float:
-        """The voltage for the newest readings (saturated); the state does not move (a deflection between samples)."""
+        """The voltage for the newest readings (saturated); the state does not move (a deflection between samples).
+
+        ``w_m`` is the deflection's error from its reference (``tip_reference_m``; the deflection itself without
+        planned moves).
+        """
         comp = self.compensator
         error = (theta_rad - self.reference_rad(now_ns), w_m)
         d = comp.d[0]
@@ -159,6 +186,8 @@ class ControlLaw:
         if comp.order:
             v -= float(comp.c[0] @ self._x)
             self._error = np.array(error)
+        if self._planned is not None:
+            v += self._planned.current()[2]
         if feedforward_v:
             v += feedforward_v
         vmax = self.max_voltage_v

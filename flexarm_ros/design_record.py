@@ -20,6 +20,7 @@ import numpy as np
 from .arm_model import OUTPUTS
 from .codesign import CodesignResult
 from .control_law import Compensator, LawError, Shaper
+from .move_plan import MovePlans, from_record as plans_from_record, to_record as plans_to_record
 from .parameters import ArmConfig
 
 FORMAT = "flexarm_ros/design/1"
@@ -181,6 +182,7 @@ def load(path: str | Path) -> dict:
         raise DesignFileError(f"{path}: gain_si must be {len(OUTPUTS)} finite numbers [V/rad, V/m], got {gain_si!r}")
     try:
         law_of(data)
+        move_plans_of(data)
     except (LawError, TypeError, ValueError) as err:
         raise DesignFileError(f"{path}: {err}") from None
     widths = data.get("widths")
@@ -223,3 +225,31 @@ def law_of(record: dict) -> tuple[Compensator, float | None, Shaper | None]:
     if shaper is not None:
         shaper = Shaper(tuple(shaper["times_s"]), tuple(shaper["amplitudes"]))
     return compensator, rate_hz, shaper
+
+
+def with_move_plans(record: dict, plans: MovePlans, design_step_rad: float) -> dict:
+    """``record`` with a table of planned moves for its beam (``move_plan``), which the controller follows."""
+    return dict(record, move_plans=plans_to_record(plans, design_step_rad))
+
+
+def move_plans_of(record: dict) -> MovePlans | None:
+    """The record's planned moves, or None; ``move_plan.MovePlanError`` when the entry is malformed."""
+    entry = record.get("move_plans")
+    return None if entry is None else plans_from_record(entry)
+
+
+def move_plans_in(path: str | Path, rate_hz: float) -> MovePlans | None:
+    """The planned moves of the design file at ``path`` ('' : none) for a controller sampling at ``rate_hz``.
+
+    Raises
+    ------
+    DesignFileError
+        An unreadable or malformed file, or plans sampled at another rate than the controller's.
+    """
+    if not str(path):
+        return None
+    plans = move_plans_of(load(path))
+    if plans is not None and abs(plans.rate_hz - rate_hz) > 1e-9 * rate_hz:
+        raise DesignFileError(f"{path}: its move_plans are sampled at {plans.rate_hz:g} Hz, the controller checks "
+                              f"at {rate_hz:g} Hz (check_rate_hz)")
+    return plans

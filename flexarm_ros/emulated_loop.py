@@ -25,6 +25,7 @@ from . import vision
 from .arm_model import ArmModel
 from .control_law import Compensator, ControlLaw, safe_command
 from .emulation import STEP_GRID_NS, CameraSchedule, EmulatedArm
+from .move_plan import MovePlans
 from .parameters import ArmConfig
 from .safety import SafetyLimits, SafetyMonitor
 from .shaping import Shaper
@@ -108,13 +109,15 @@ class ControllerNode:
         self.monitor.active, self.monitor.has_gain = True, True
         self.monitor.uses_tip = law.compensator.reads_tip if uses_tip is None else uses_tip
         self.safe = True  # whether the last command was the safe state's 0 V
-        self.w_m = 0.0
+        self.w_m, self.w_capture_ns = 0.0, 0  # the newest deflection and its frame's capture time
 
     def _command(self, reading: float, now_ns: int, from_encoder: bool) -> float:
-        law, theta, w, u_ff = self.law, reading, self.w_m, 0.0
+        law, theta, u_ff = self.law, reading, 0.0
+        w = self.w_m - tip_reference_m(law, self.w_capture_ns)
         if self.offsets is not None:
             theta_ref, u_ff = self.offsets.hub(now_ns)
             theta -= theta_ref
+            w -= self.offsets.tip(self.w_capture_ns)
         v, decision = safe_command(law, self.monitor, theta, w, now_ns, from_encoder, self.safe, u_ff)
         self.safe = decision.safe
         return v
@@ -124,16 +127,22 @@ class ControllerNode:
         self.monitor.encoder(reading, t_ns)
         v = self._command(reading, t_ns, True)
         for capture_ns, w_m in detections:
-            self.w_m = w_m if self.offsets is None else w_m - self.offsets.tip(capture_ns)
+            self.w_m, self.w_capture_ns = w_m, capture_ns
             self.monitor.tip(capture_ns)
             v = self._command(reading, t_ns, False)  # the controller re-commands on a fresh deflection
         return min(max(v, -self.vmax), self.vmax)
 
 
+def tip_reference_m(law, capture_ns: int) -> float:
+    """The law's w_ref for a frame captured at ``capture_ns`` (a law without planned moves, or none: 0)."""
+    reference = getattr(law, "tip_reference_m", None)
+    return reference(capture_ns) if reference is not None else 0.0
+
+
 def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad: float, duration_s: float,
                       rate_hz: float, seed: int = 0, limits: SafetyLimits | None = None,
                       max_voltage_v: float | None = None, shaper: Shaper = Shaper(),
-                      camera_clutter: str = "none") -> LoopRecord:
+                      camera_clutter: str = "none", plans: MovePlans | None = None) -> LoopRecord:
     """The lockstep loop from rest at 0 rad, the setpoint in force from t = 0.
 
     Parameters
@@ -154,6 +163,8 @@ def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad:
         The controller's reference shaper (default: none).
     camera_clutter : str, optional
         What else the camera sees, as the plant's parameter of that name (its scene drawn from ``seed``).
+    plans : move_plan.MovePlans, optional
+        The controller's planned moves (default: none, the shaped step).
 
     Returns
     -------
@@ -161,7 +172,7 @@ def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad:
     """
     compensator = gain_si if isinstance(gain_si, Compensator) else Compensator.static(gain_si)
     vmax = config.motor.max_voltage_v if max_voltage_v is None else max_voltage_v
-    law = ControlLaw(compensator, shaper, vmax)
+    law = ControlLaw(compensator, shaper, vmax, plans=plans)
     law.setpoint_rad = setpoint_rad
     return _record(model, config, ControllerNode(law, limits, vmax), duration_s, rate_hz, seed, camera_clutter)
 

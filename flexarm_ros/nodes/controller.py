@@ -43,8 +43,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from .. import excitation, excitation_guard, excitation_preflight, gain_check, safety
+from .. import design_record, excitation, excitation_guard, excitation_preflight, gain_check, safety
 from ..control_law import Compensator, ControlLaw, safe_command
+from ..emulated_loop import tip_reference_m
 from ..shaping import Shaper, ShaperError
 from ..safety import NOT_ACTIVE, SafetyLimits, SafetyMonitor
 from . import common
@@ -109,6 +110,9 @@ class Controller(LifecycleNode):
                        "(first 0; [0.0] with amplitudes [1.0] = no shaping)", read_only=True)
         common.declare(self, "shaper_amplitudes", [1.0], "input shaper: the step's fraction at each impulse time "
                        "(sum 1)", read_only=True)
+        common.declare(self, "planned_moves", True, "follow the design_file's planned rest-to-rest moves (its "
+                       "move_plans) for a setpoint step that one fits; otherwise, and when false, the shaped step",
+                       read_only=True)
         common.declare(self, "latency_window", 500, "samples in the rolling latency/rate window", read_only=True,
                        range=(10, 100000))
         common.declare(self, "mode", "feedback", "'feedback': the law on controller/gain; 'excitation': the open-loop "
@@ -121,6 +125,7 @@ class Controller(LifecycleNode):
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._loop = None
+        self._plans = None  # the design_file's planned moves (configure)
         self._pub = None
         self._entities = []
         self._diagnostics = None
@@ -141,7 +146,7 @@ class Controller(LifecycleNode):
         self._setpoint = 0.0
         self._theta = 0.0
         self._encoder_ns = None
-        self._w = 0.0
+        self._w, self._tip_ns = 0.0, 0
         self._decision = safety.Decision(safe=True, reasons=(NOT_ACTIVE,))
         self._commands = 0
         self._safe_commands = 0
@@ -187,6 +192,14 @@ class Controller(LifecycleNode):
                                   tuple(self.get_parameter("shaper_amplitudes").value))
         except ShaperError as err:
             self.get_logger().error(f"configure failed: shaper_times_s/shaper_amplitudes: {err}")
+            return TransitionCallbackReturn.FAILURE
+        try:
+            self._plans = None
+            if self.get_parameter("planned_moves").value:
+                self._plans = design_record.move_plans_in(self.get_parameter("design_file").value,
+                                                          self.get_parameter("check_rate_hz").value)
+        except (OSError, ValueError) as err:
+            self.get_logger().error(f"configure failed: design_file's move_plans: {err}")
             return TransitionCallbackReturn.FAILURE
         self._reset_state()
         if self.get_parameter("mode").value != "feedback":
@@ -309,8 +322,8 @@ class Controller(LifecycleNode):
         if not math.isfinite(w):
             self._ignored_tip += 1
             return
-        self._w = w
-        self._safety.tip(common.stamp_ns(msg.header.stamp))
+        self._w, self._tip_ns = w, common.stamp_ns(msg.header.stamp)
+        self._safety.tip(self._tip_ns)
         if self._encoder_ns is not None:
             self._command(from_encoder=False)  # the fresh deflection acts at once, not a sample later
 
@@ -329,8 +342,8 @@ class Controller(LifecycleNode):
                                     f"rad; keeping {self._setpoint} rad")
             return
         self._setpoint = msg.data
-        if self._law is not None:
-            self._law.set_setpoint(msg.data, self._now_ns())
+        if self._law is not None:  # at the newest sample's time at the earliest, as _command judges (lockstep)
+            self._law.set_setpoint(msg.data, max(self._now_ns(), self._encoder_ns or 0))
         self._diagnostics.publish()
 
     def _on_gain(self, msg: Float64MultiArray, info=None):
@@ -359,7 +372,7 @@ class Controller(LifecycleNode):
         self._gain = (float(compensator.d[0, 0]), float(compensator.d[0, 1]))
         self._gain_source_ns = source_ns
         # a new law starts from the measurements, as after the safe state
-        self._law = ControlLaw(compensator, self._shaper, self._vmax)
+        self._law = ControlLaw(compensator, self._shaper, self._vmax, plans=self._plans)
         self._law.setpoint_rad = self._setpoint
         self._law.restart(self._theta, self._now_ns())
         self._safety.has_gain = True
@@ -389,7 +402,8 @@ class Controller(LifecycleNode):
         if self._law is not None:
             self._law.max_voltage_v = self._vmax
         before = self._excitation.state if self._excitation is not None else None
-        v, decision = safe_command(self._law, self._safety, self._theta, self._w, now_ns, from_encoder,
+        w_error = self._w - tip_reference_m(self._law, self._tip_ns)  # a planned move's w_ref at the frame's capture
+        v, decision = safe_command(self._law, self._safety, self._theta, w_error, now_ns, from_encoder,
                                    self._decision.safe)
         if self._excitation is not None and self._excitation.state != before:
             self._excitation_changed()
@@ -512,6 +526,9 @@ class Controller(LifecycleNode):
             "max_voltage_v": self._vmax,
             "max_setpoint_rad": self._max_setpoint,
             "mode": "feedback" if ex is None else "excitation",
+            "planned_moves_s": "" if self._plans is None else
+            ", ".join(f"{p.duration_s:g}" for p in self._plans.plans),
+            "last_move_planned_s": _last_plan_s(self._law),
         }
         if ex is not None:
             values.update(excitation_state=ex.state, excitation_stop_reason=ex.stop_reason or "",
@@ -520,6 +537,13 @@ class Controller(LifecycleNode):
         if reason:
             return common.WARN, f"commanding 0 V: {reason}", values
         return common.OK, "running", values
+
+
+def _last_plan_s(law) -> float:
+    """The duration of the newest move's plan [s]; NaN when it took the shaped step or there are no plans."""
+    planned = getattr(law, "planned", None)
+    plan = planned.last_plan if planned is not None else None
+    return math.nan if plan is None else plan.duration_s
 
 
 def _excitation_parameters(vmax: float):

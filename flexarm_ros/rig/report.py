@@ -58,6 +58,15 @@ def _static_lines(summary: dict) -> list[str]:
             + ", ".join(f"{k} {_fmt(m.get(k))} (this run {_fmt(ran.get(k))})" for k in keys)]
 
 
+def _first_command_lines(summary: dict) -> list[str]:
+    """Lockstep: the move starts at the controller's first command (its resume hold at start-up), not at t = 0."""
+    first = summary.get("from_first_command") or {}
+    if first.get("first_command_s") is None:
+        return []
+    return [f"the controller's first command at {first['first_command_s']:.3f} s (0 V until its samples were fresh "
+            f"for its resume hold); settled {_fmt(first.get('settling_time_s'), unit=' s')} after it"]
+
+
 def report(summary: dict) -> str:
     """The summary of a rig run as text: the metric table, the clock's figures, the safe state, the files.
 
@@ -77,6 +86,7 @@ def report(summary: dict) -> str:
         f"safe-state (0 V) commands during the record: {safe['zero_commands']} of {safe['commands']} in "
         f"{safe['episodes']} episode(s) {safe['reasons_in_diagnostics'] or ''}",
         f"agrees with offline: {summary['agrees_with_offline']}",
+        *_first_command_lines(summary),
         *_static_lines(summary),
         f"files: {summary['files']['plot']}, {Path(summary['files']['plot']).with_name('summary.json')}, "
         f"{summary['files']['csv']}, logs in {summary['files']['logs']}",

@@ -477,6 +477,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         "bag": bag_summary,
         "recorder_cross_check": cross,
         "safe_state_during_record": safe,
+        "from_first_command": _from_first_command(compared["traj"], compared["emulated"]) if clock == "sim" else None,
         "samples": {k: int(len(v)) for k, v in data.items()},
         "shutdown": rig.stop_report,
         "files": files,
@@ -485,6 +486,21 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
     summary = design_record.plain(summary, nonfinite_as_null=True)  # null: not reached within the record
     design_record.write_json_atomic(out_dir / "summary.json", summary)
     return summary
+
+
+def _from_first_command(traj: dict, emulated: dict) -> dict:
+    """Lockstep: when the controller first commanded a voltage, and the times from then.
+
+    The setpoint is in force from t = 0, but the controller commands 0 V until its samples have been
+    fresh for its resume hold (``resume_hold_s``): the move starts then, not at t = 0.
+    """
+    moving = np.flatnonzero(np.asarray(traj["voltage"]) != 0.0)
+    if not moving.size:
+        return {"first_command_s": None}
+    first_s = float(traj["t"][moving[0]])
+    settled = emulated.get("settling_time_s")
+    return {"first_command_s": first_s,
+            "settling_time_s": settled - first_s if isinstance(settled, float) and math.isfinite(settled) else None}
 
 
 def _bag_summary(path: Path, received: dict, clock: str) -> dict:
@@ -516,9 +532,11 @@ def _compare_lockstep(config, design, data, t0, step_rad, duration_s, rate_hz, s
 
     traj = lockstep_trajectory(data)
     compensator, _, shaper = design_record.law_of(design)
+    planned = status.get("planned_moves_s") not in (None, "", "nan")  # the controller follows the record's plans
     replica = emulated_loop.simulate_lockstep(_model_of(config, design), config, compensator, step_rad,
                                               duration_s, rate_hz, **({"shaper": shaper} if shaper else {}),
-                                              camera_clutter=camera_clutter)
+                                              camera_clutter=camera_clutter,
+                                              plans=design_record.move_plans_of(design) if planned else None)
     samples = lockstep_agreement(traj, replica)
     emu = simulation.step_metrics(trajectory_of(traj), step_rad).as_dict()
     off = simulation.step_metrics(replica, step_rad).as_dict()
@@ -534,9 +552,10 @@ def _compare_wall(config, design, data, t0, step_rad, duration_s, rate_hz, statu
     """Wall clock: against the ideal sampled loop, within a bound for what the real-time loop adds."""
     from .. import simulation
 
-    if "compensator" in design or "shaper" in design:
-        raise RigError("the wall-clock comparison is with the ideal loop of a static gain; run a compensator or a "
-                       "shaped reference with --clock sim (compared with the replica of the same loop)")
+    if "compensator" in design or "shaper" in design or "move_plans" in design:
+        raise RigError("the wall-clock comparison is with the ideal loop of a static gain; run a compensator, a "
+                       "shaped reference or planned moves with --clock sim (compared with the replica of the same "
+                       "loop)")
     gain_si = np.asarray(design["gain_si"], dtype=float)
     traj = emulated_trajectory(data, t0)
     emu = simulation.step_metrics(trajectory_of(traj), step_rad, traj["start_rad"])
@@ -592,22 +611,29 @@ FAST_LIMITS = (0.05, 0.2, 12.0)  # Bryson: hub error [rad], tip deflection [m], 
 
 def fast_design(config_name: str, record: dict, out_dir: Path, step_rad: float = 0.5, duration_s: float = 12.0,
                 rate_hz: float = 200.0) -> tuple[Path, dict]:
-    """The demo's best design the node runs: an order-4 compensator for the co-designed beam (docs/fast_moves.md).
+    """The demo's best design the node runs: an order-4 compensator for the co-designed beam and planned moves.
+
+    The compensator is ``compensator.record_with_compensator``'s, the plans ``move_plan.plan_for_design``'s
+    (docs/fast_moves.md).
 
     Returns the record's path and the static design's figures on the same loop (the one-process replica), for
     the summary beside the compensator's.
     """
-    from .. import compensator, emulated_loop, simulation
+    from .. import compensator, emulated_loop, move_plan, simulation
     from ..weights import BrysonLimits
 
     config = resolve_config(str(config_name))
     model = _model_of(config, record)
     started = time.monotonic()
     fast = compensator.record_with_compensator(record, config, model, FAST_ORDER, BrysonLimits(*FAST_LIMITS), rate_hz)
+    plans = move_plan.plan_for_design(config, model, rate_hz, step_rad)
+    fast = design_record.with_move_plans(fast, plans, step_rad)
     path = Path(out_dir) / "design_compensator.json"
     design_record.write_json_atomic(path, fast)
     print(f"order-{FAST_ORDER} compensator for that beam (Bryson limits {FAST_LIMITS[0]} rad, {FAST_LIMITS[1]} m, "
-          f"{FAST_LIMITS[2]} V) in {time.monotonic() - started:.1f} s; design in {path}")
+          f"{FAST_LIMITS[2]} V) and planned moves of {', '.join(f'{p.duration_s:g}' for p in plans.plans)} s "
+          f"(within {plans.max_voltage_v:g} V and {plans.max_tip_m:.3g} m of tip for steps up to {step_rad:g} rad) "
+          f"in {time.monotonic() - started:.1f} s; design in {path}")
     replica = emulated_loop.simulate_lockstep(model, config, record["gain_si"], step_rad, duration_s, rate_hz)
     static = {"gain_si": list(record["gain_si"]), "J": record["J"], "design_file": str(Path(out_dir) / "design.json"),
               "metrics": simulation.step_metrics(replica, step_rad).as_dict(),
