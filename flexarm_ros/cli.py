@@ -15,6 +15,7 @@ import numpy as np
 
 from . import arm_model, codesign, design, design_record, excitation, sweep_spec
 from .discretization import ModelError
+from .blas_threads import single_threaded_blas
 from .camera_clutter import CLUTTER_KINDS
 from .parameters import ConfigError, resolve_config
 from .rig.errors import RigError
@@ -550,6 +551,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    # one arithmetic everywhere: the nodes and the parallel workers run OpenBLAS single-threaded, and the design's
+    # optimisers end on flat surfaces where the rounding of 2 threads sends them elsewhere (an order-4 compensator
+    # that settles with 1 thread fell into a +-12 V limit cycle with 2): the command computes as they do
+    single_threaded_blas()
     try:
         args = parser().parse_args(argv)
         if args.command == "sweep":

@@ -1,5 +1,7 @@
 """Test-session set-up: every rclpy process of the suite stays on this machine, on a domain of its own.
 
+OpenBLAS runs one thread here and in every subprocess, as in the nodes and the ``flexarm`` command.
+
 Set here, at import, before any test imports rclpy, and inherited by every
 subprocess a test starts; never taken from the caller's shell (which may share
 its domain with another run). Fast DDS shared-memory files that no live process
@@ -15,11 +17,18 @@ import subprocess
 import sys
 from pathlib import Path
 
+import scipy.linalg  # noqa: F401 - loads scipy's OpenBLAS, so that single_threaded_blas sets it too
+
+from flexarm_ros.blas_threads import single_threaded_blas
 from flexarm_ros.rig import choose_domain_id
 from flexarm_ros.rig.shm import remove_unheld
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["ROS_DOMAIN_ID"] = str(choose_domain_id())
+# one BLAS thread in the suite's process and its subprocesses, as in the nodes, the workers and the flexarm command:
+# a result must not depend on which test ran first (a node built in-process made the rest single-threaded)
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+single_threaded_blas()
 
 
 def _fastdds_shm_clean():

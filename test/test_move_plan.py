@@ -1,0 +1,177 @@
+"""Planned moves the controller follows (``flexarm_ros.move_plan``, ``control_law`` with plans), without ROS.
+
+Expectations are independent of the planner: the arm's response to a plan's voltage is simulated here
+with scipy's exact ZOH discretisation (``scipy.signal.cont2discrete``, ``dlsim``) of the model's SI
+state space; the bounds are the ones the plans were asked for; the settling rule is the physics of a
+planned move (at rest at the target when the plan ends).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+import scipy.signal as sig
+
+from flexarm_ros import arm_model, design_record, emulated_loop, move_evaluation, move_plan, parameters
+from flexarm_ros.control_law import Compensator, ControlLaw
+from flexarm_ros.shaping import Shaper
+
+RATE_HZ = 200.0
+STEP_NS = 5_000_000
+CONFIG = parameters.preset("rig").with_design(n_segments=4)
+VMAX_FF, TIP_MAX = 10.0, 0.29
+
+
+@pytest.fixture(scope="module")
+def model():
+    return arm_model.build(CONFIG)
+
+
+@pytest.fixture(scope="module")
+def plans(model):
+    return move_plan.plan_moves(model, RATE_HZ, (1.0, 1.5, 2.0, 3.0), 0.5, VMAX_FF, TIP_MAX)
+
+
+def _response(model, voltage: np.ndarray) -> np.ndarray:
+    """(theta, w) of the model from rest under ``voltage`` held over each sample: scipy's ZOH, not the planner's."""
+    ss = model.physical
+    system = sig.cont2discrete((ss.A, ss.B, ss.C, np.zeros((2, 1))), 1.0 / RATE_HZ, method="zoh")
+    return sig.dlsim(system, voltage)[1]
+
+
+def test_given_a_plan_when_its_voltage_drives_the_model_then_it_follows_the_plan_and_ends_at_rest(model, plans):
+    # Given each plan of the table, per radian of step
+    for plan in plans.plans:
+        # When its voltage, and then 0 V for a second, drives the model from rest (scipy's ZOH)
+        u = np.concatenate((plan.voltage_v, np.zeros(int(RATE_HZ))))
+        y = _response(model, u)
+        # Then the hub and tip follow the plan's references, and the arm stays at 1 rad with the tip at rest
+        assert np.allclose(y[:plan.steps + 1, 0], plan.theta_rad, atol=1e-7)
+        assert np.allclose(y[:plan.steps + 1, 1], plan.tip_m, atol=1e-7)
+        assert np.allclose(y[plan.steps:, 0], 1.0, atol=1e-6) and np.max(np.abs(y[plan.steps:, 1])) < 1e-6
+
+
+def test_given_the_table_when_a_step_is_chosen_then_the_plan_is_the_shortest_within_both_bounds(plans):
+    assert [p.duration_s for p in plans.plans] == sorted(p.duration_s for p in plans.plans)
+    for step in (0.05, 0.2, 0.5, -0.5, 0.8, 2.0):
+        chosen = plans.choose(step)
+        fits = [p for p in plans.plans if abs(step) * p.peak_voltage_v <= VMAX_FF * (1 + 1e-9)
+                and abs(step) * p.peak_tip_m <= TIP_MAX * (1 + 1e-9)]
+        assert chosen is (fits[0] if fits else None)
+        if chosen is not None:  # the scaled plan keeps the bounds it was chosen for
+            assert abs(step) * chosen.peak_voltage_v <= VMAX_FF * (1 + 1e-9)
+            assert abs(step) * chosen.peak_tip_m <= TIP_MAX * (1 + 1e-9)
+    # the design's step fits some plan (that is what it was planned for), a far larger one none
+    assert plans.choose(0.5) is not None and plans.choose(20.0) is None
+
+
+def test_given_a_plan_per_radian_when_scaled_then_it_is_the_plan_of_the_larger_step(model, plans):
+    # The LP is homogeneous: the plan of 0.5 rad within 10 V / 0.29 m is half the plan of 1 rad within 20 V / 0.58 m
+    duration = (plans.plans[0].duration_s,)
+    half = move_plan.plan_moves(model, RATE_HZ, duration, 0.5, VMAX_FF, TIP_MAX).plans[0]
+    unit = move_plan.plan_moves(model, RATE_HZ, duration, 1.0, 2 * VMAX_FF, 2 * TIP_MAX).plans[0]
+    assert np.allclose(half.voltage_v, unit.voltage_v, atol=1e-6 * np.abs(unit.voltage_v).max())
+
+
+def _follow(plans, events, steps):
+    """A PlannedReference sampled each step; events: {step: new target}, set between samples."""
+    ref = move_plan.PlannedReference(plans)
+    out = np.empty((steps, 3))
+    for k in range(steps):
+        if k in events:
+            ref.move_to(events[k])
+        ref.on_sample(k * STEP_NS)
+        out[k] = ref.current()
+    return out
+
+
+def test_given_a_new_setpoint_during_a_move_when_followed_then_the_reference_is_the_models_response_and_ends_there(
+        model, plans):
+    # Given a move to 0.4 rad and, 0.6 s into it, a new setpoint of -0.1 rad
+    steps = int(6.0 * RATE_HZ)
+    refs = _follow(plans, {0: 0.4, int(0.6 * RATE_HZ): -0.1}, steps)
+    # Then the hub and tip references are the model's response to the summed feedforward (superposition)
+    y = _response(model, refs[:, 2])
+    assert np.allclose(refs[:, 0], y[:, 0], atol=1e-6) and np.allclose(refs[:, 1], y[:, 1], atol=1e-6)
+    # and it ends at rest at the new target, the feedforward off
+    assert refs[-1, 0] == pytest.approx(-0.1, abs=1e-6) and abs(refs[-1, 1]) < 1e-6 and refs[-1, 2] == 0.0
+
+
+def test_given_a_step_no_plan_fits_when_followed_then_it_is_the_shaped_step_without_feedforward(plans):
+    shaper = Shaper((0.0, 0.25), (0.5, 0.5))
+    ref = move_plan.PlannedReference(plans, shaper)
+    ref.move_to(20.0)  # beyond every plan's bounds
+    assert ref.last_plan is None
+    got = []
+    for k in range(80):
+        ref.on_sample(k * STEP_NS)
+        got.append(ref.current())
+    got = np.array(got)
+    assert np.all(got[:, 1:] == 0.0)  # no tip reference, no feedforward
+    assert got[0, 0] == pytest.approx(10.0) and got[-1, 0] == pytest.approx(20.0)  # the shaper's two impulses
+
+
+def test_given_the_arm_and_its_plans_when_the_lockstep_loop_steps_then_it_settles_when_the_plan_ends(model, plans):
+    # Given the arm's own static gain and planned moves; the emulated loop (sensor noise, camera latency)
+    from flexarm_ros import codesign
+
+    static = codesign.ShapeObjective(CONFIG).solve(np.ones(4))
+    gain = model.gain_to_si(static.result.K.ravel())
+    planned = emulated_loop.simulate_lockstep(model, CONFIG, gain, 0.5, 5.0, RATE_HZ, plans=plans)
+    plain = emulated_loop.simulate_lockstep(model, CONFIG, gain, 0.5, 5.0, RATE_HZ)
+    # When the 0.5 rad step runs, the move starting at the controller's first command
+    first = planned.t[np.flatnonzero(planned.voltage)[0]]
+    metrics = move_evaluation.move_metrics(planned, 0.5)
+    plan = plans.choose(0.5)
+    # Then it is settled (hub 2 %, tip 2 mm) by the time the plan ends, within the feedforward's voltage budget
+    # plus what the feedback adds to it, and the tip within the plan's bound plus that of the noise
+    assert metrics.settling_time_s <= first + plan.duration_s + 1.0 / RATE_HZ
+    assert np.max(np.abs(planned.voltage)) <= VMAX_FF + 0.5
+    assert metrics.peak_tip_m <= TIP_MAX + 0.01
+    # and far sooner than the plain step with the same gain
+    assert not move_evaluation.move_metrics(plain, 0.5).settling_time_s <= 2 * metrics.settling_time_s  # nan: never
+
+
+def test_given_a_law_with_plans_when_it_leaves_the_safe_state_then_the_voltage_starts_from_the_plan_not_a_jump(plans):
+    # Given a static law with plans, the setpoint 0.5 rad, restarted from a measured 0.3 rad at rest
+    law = ControlLaw(Compensator.static([5.0, 0.0]), max_voltage_v=12.0, plans=plans)
+    law.setpoint_rad = 0.5
+    law.restart(0.3, 0)
+    v0 = law.output(0.3, 0.0, 0)
+    # Then the first command is the plan's first feedforward for the 0.2 rad left, the feedback adding nothing (its
+    # error is zero: the reference starts where the arm is), not the 5 V/rad x 0.2 rad of a step
+    plan = plans.choose(0.2)
+    assert v0 == pytest.approx(0.2 * plan.voltage_v[0], abs=1e-12) and law.reference_rad(0) == 0.3
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda e: e["plans"][0].update(voltage_v=e["plans"][0]["voltage_v"][:-1]), "N + 1 theta_rad"),
+    (lambda e: e["plans"][0]["theta_rad"].__setitem__(-1, 0.9), "must end at 1 rad per rad"),
+    (lambda e: e["plans"][0]["tip_m"].__setitem__(3, float("nan")), "tip_m has non-finite"),
+    (lambda e: e.update(rate_hz=-5.0), "rate_hz must be a positive"),
+    (lambda e: e.update(max_voltage_v=0.0), "max_voltage_v must be a positive"),
+    (lambda e: e.pop("plans"), "lacks 'plans'"),
+    (lambda e: e.update(plans=[]), "at least one plan"),
+])
+def test_given_a_malformed_move_plans_entry_when_a_design_file_is_loaded_then_the_error_names_it(
+        tmp_path, plans, edit, words):
+    entry = json.loads(json.dumps(move_plan.to_record(plans, 0.5)))
+    edit(entry)
+    record = {"format": design_record.FORMAT, "gain_si": [1.0, -5.0], "widths": [1.0] * 4, "move_plans": entry}
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps(record))
+    with pytest.raises(design_record.DesignFileError, match=re.escape(words)):
+        design_record.load(path)
+
+
+def test_given_plans_at_another_rate_when_the_controller_takes_them_then_it_refuses_naming_both(tmp_path, plans):
+    record = {"format": design_record.FORMAT, "gain_si": [1.0, -5.0], "widths": [1.0] * 4}
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps(design_record.plain(design_record.with_move_plans(record, plans, 0.5))))
+    assert design_record.move_plans_in(path, RATE_HZ).plans[0].duration_s == plans.plans[0].duration_s
+    with pytest.raises(design_record.DesignFileError, match="sampled at 200 Hz, the controller checks at 500 Hz"):
+        design_record.move_plans_in(path, 500.0)
+    assert design_record.move_plans_in("", RATE_HZ) is None
