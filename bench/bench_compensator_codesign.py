@@ -37,6 +37,9 @@ from flexarm_ros import compensator_codesign, parameters, structures  # noqa: E4
 
 
 def main() -> int:
+    from flexarm_ros.blas_threads import single_threaded_blas
+
+    single_threaded_blas()  # computes as the flexarm command does (its designs depend on the rounding)
     config = parameters.preset("rig")
     print(f"rig preset, n = {config.design.n_segments}, Bryson limits {structures.COMPENSATOR_LIMITS}")
     print("| order | record wall [s] | record CPU [s] | co-design wall [s] | evaluations | J co-designed beam | "

@@ -114,6 +114,9 @@ def perturbed(config, stiffness_error: float, tip_mass_error: float):
 
 
 def main() -> int:
+    from flexarm_ros.blas_threads import single_threaded_blas
+
+    single_threaded_blas()  # computes as the flexarm command does (its designs depend on the rounding)
     args = ARGS
     load_before = os.getloadavg()
     config = parameters.preset("rig")

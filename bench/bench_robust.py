@@ -163,6 +163,9 @@ def with_ratio_gain(result, rig, ratio):
 
 
 def main():
+    from flexarm_ros.blas_threads import single_threaded_blas
+
+    single_threaded_blas()  # computes as the flexarm command does (its designs depend on the rounding)
     args = _parse()
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     rig = parameters.preset("rig")
