@@ -276,6 +276,35 @@ def test_given_a_compensator_and_a_shaper_then_the_lockstep_rig_runs_them_as_the
 
 
 @pytest.mark.e2e
+def test_given_planned_moves_in_the_design_then_the_lockstep_rig_follows_them_as_the_one_process_loop(design, tmp_path):
+    """The controller node takes the record's move_plans: the step is a planned move, sample-exact as control_law's."""
+    from flexarm_ros import move_plan
+
+    _, record = design
+    config = preset(CONFIG)
+    model = arm_model.build(config, n=config.design.n_segments, discretization=config.design.discretization,
+                            widths=record["widths"])
+    plans = move_plan.plan_for_design(config, model, RATE_HZ, STEP_RAD)
+    chosen = plans.choose(STEP_RAD)
+    path = tmp_path / "planned.json"
+    design_record.write_json_atomic(path, design_record.with_move_plans(record, plans, STEP_RAD))
+    summary = rig.run(CONFIG, step_rad=STEP_RAD, duration_s=4.0, out_dir=tmp_path / "run", install_dir=INSTALL_DIR,
+                      control_rate_hz=RATE_HZ, design_file=path, clock="sim", bag=False)
+    # Then the node says it followed the plan the table gives this step, and the rig is the replica sample by sample
+    assert float(summary["controller_diagnostics"]["last_move_planned_s"]) == pytest.approx(chosen.duration_s)
+    samples = summary["samples_agreement"]
+    assert samples["steps_missing"] == 0 and samples["same_times"], samples
+    for key, row in samples["samples"].items():
+        assert row["max_abs_difference"] <= 1e-12, (key, row)
+    # and, the move starting at the controller's first command, the arm is settled when the plan ends
+    first = summary["from_first_command"]
+    assert first["settling_time_s"] <= chosen.duration_s + 1.0 / RATE_HZ
+    with np.load(summary["files"]["npz"]) as f:
+        peak_v = float(np.max(np.abs(f["ground_truth"][1:, 6])))
+    assert peak_v <= plans.max_voltage_v + 1.0  # the plan's budget and the little feedback beside it
+
+
+@pytest.mark.e2e
 def test_given_a_cluttered_camera_then_the_lockstep_rig_runs_as_the_one_process_loop_with_that_camera(
         design, tmp_path):
     """Glints, a lamp and a cable in view (--camera-clutter all): the tracker on the rig sees the frames the
