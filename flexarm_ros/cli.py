@@ -363,8 +363,12 @@ def cmd_rig(args) -> int:
         for option in ("amplitude_v", "band_hz", "guard_rad", "seed"):
             if getattr(args, option) is not None:
                 raise UsageError(f"--{option.replace('_', '-')} is an option of --excitation")
+        if args.step_at_s and args.clock != "sim":
+            raise UsageError("--step-at-s is a lockstep option (--clock sim): on the wall clock the step is made on "
+                             "the running loop anyway")
         summary = rig.run(args.config, step_rad=0.5 if args.step is None else args.step,
-                          duration_s=12.0 if args.duration is None else args.duration, **common)
+                          duration_s=12.0 if args.duration is None else args.duration, step_at_s=args.step_at_s,
+                          **common)
     else:
         from .rig.excitation_run import run_excitation
 
@@ -535,6 +539,10 @@ def parser() -> argparse.ArgumentParser:
                    "the designer and the controller assume): a mismatch run")
     g.add_argument("--container", action=argparse.BooleanOptionalAction, default=None,
                    help="plant, tracker and controller in one process (default: with --clock sim), or a process each")
+    g.add_argument("--step-at-s", type=float, default=0.0, dest="step_at_s",
+                   help="lockstep: make the step on the running loop at this simulated time [s, a multiple of the "
+                        "control period] (default 0: the setpoint in force from the start, before the controller "
+                        "runs); the record and metrics are then from the step")
     g.add_argument("--camera-clutter", choices=CLUTTER_KINDS, default="none", dest="camera_clutter",
                    help="what else the emulated camera sees besides the marker (glints, a lamp, a cable)")
     g.add_argument("--no-bag", action="store_true", dest="no_bag", help="do not record OUT/bag (rosbag2, MCAP)")

@@ -142,8 +142,9 @@ def tip_reference_m(law, capture_ns: int) -> float:
 def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad: float, duration_s: float,
                       rate_hz: float, seed: int = 0, limits: SafetyLimits | None = None,
                       max_voltage_v: float | None = None, shaper: Shaper = Shaper(),
-                      camera_clutter: str = "none", plans: MovePlans | None = None) -> LoopRecord:
-    """The lockstep loop from rest at 0 rad, the setpoint in force from t = 0.
+                      camera_clutter: str = "none", plans: MovePlans | None = None, step_at_s: float = 0.0
+                      ) -> LoopRecord:
+    """The lockstep loop from rest at 0 rad, the setpoint in force from t = 0 (or from ``step_at_s``).
 
     Parameters
     ----------
@@ -165,6 +166,9 @@ def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad:
         What else the camera sees, as the plant's parameter of that name (its scene drawn from ``seed``).
     plans : move_plan.MovePlans, optional
         The controller's planned moves (default: none, the shaped step).
+    step_at_s : float, optional
+        A step on the running loop: the setpoint 0 until the sample at this time [s, a multiple of the
+        period] has been answered, then ``setpoint_rad`` (the rig's lockstep pause there, ``Rig.run_lockstep``).
 
     Returns
     -------
@@ -173,8 +177,29 @@ def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad:
     compensator = gain_si if isinstance(gain_si, Compensator) else Compensator.static(gain_si)
     vmax = config.motor.max_voltage_v if max_voltage_v is None else max_voltage_v
     law = ControlLaw(compensator, shaper, vmax, plans=plans)
-    law.setpoint_rad = setpoint_rad
-    return _record(model, config, ControllerNode(law, limits, vmax), duration_s, rate_hz, seed, camera_clutter)
+    side = ControllerNode(law, limits, vmax)
+    if step_at_s > 0:
+        side = SetpointAt(side, setpoint_rad, int(round(step_at_s * 1e9)))
+    else:
+        law.setpoint_rad = setpoint_rad
+    return _record(model, config, side, duration_s, rate_hz, seed, camera_clutter)
+
+
+class SetpointAt:
+    """A controller side whose setpoint steps once the sample at ``at_ns`` is answered (the node's ``_on_setpoint``).
+
+    The lockstep rig pauses simulated time after that sample and its frames have been answered, publishes the
+    setpoint and resumes: the controller takes it at the sample's time, before the next sample.
+    """
+
+    def __init__(self, side: ControllerNode, setpoint_rad: float, at_ns: int):
+        self.side, self.setpoint_rad, self.at_ns, self.done = side, setpoint_rad, at_ns, False
+
+    def __call__(self, t_ns: int, reading: float, detections) -> float:
+        if not self.done and t_ns > self.at_ns:
+            self.side.law.set_setpoint(self.setpoint_rad, self.at_ns)
+            self.done = True
+        return self.side(t_ns, reading, detections)
 
 
 def _record(model: ArmModel, config: ArmConfig, side: ControllerNode, duration_s: float, rate_hz: float,

@@ -288,20 +288,22 @@ def test_given_planned_moves_in_the_design_then_the_lockstep_rig_follows_them_as
     chosen = plans.choose(STEP_RAD)
     path = tmp_path / "planned.json"
     design_record.write_json_atomic(path, design_record.with_move_plans(record, plans, STEP_RAD))
+    # When the step is made on the running loop, 1 s into the run (the plant pausing there for it)
     summary = rig.run(CONFIG, step_rad=STEP_RAD, duration_s=4.0, out_dir=tmp_path / "run", install_dir=INSTALL_DIR,
-                      control_rate_hz=RATE_HZ, design_file=path, clock="sim", bag=False)
+                      control_rate_hz=RATE_HZ, design_file=path, clock="sim", bag=False, step_at_s=1.0)
     # Then the node says it followed the plan the table gives this step, and the rig is the replica sample by sample
+    # over the whole run, before and after the step
     assert float(summary["controller_diagnostics"]["last_move_planned_s"]) == pytest.approx(chosen.duration_s)
     samples = summary["samples_agreement"]
     assert samples["steps_missing"] == 0 and samples["same_times"], samples
+    assert samples["steps_recorded"] == int(5.0 * RATE_HZ) + 1
     for key, row in samples["samples"].items():
         assert row["max_abs_difference"] <= 1e-12, (key, row)
-    # and, the move starting at the controller's first command, the arm is settled when the plan ends
-    first = summary["from_first_command"]
-    assert first["settling_time_s"] <= chosen.duration_s + 1.0 / RATE_HZ
-    with np.load(summary["files"]["npz"]) as f:
-        peak_v = float(np.max(np.abs(f["ground_truth"][1:, 6])))
-    assert peak_v <= plans.max_voltage_v + 1.0  # the plan's budget and the little feedback beside it
+    # and the arm is settled (hub 2 %, tip 2 mm) when the plan ends, the plan starting at the sample after the step
+    assert summary["step_at_s"] == 1.0
+    assert summary["emulated"]["settling_time_s"] <= chosen.duration_s + 1.0 / RATE_HZ
+    assert summary["emulated"]["peak_voltage_v"] <= plans.max_voltage_v + 1.0  # the budget and a little feedback
+    assert summary["safe_state_during_record"]["zero_commands"] == 0  # the controller ran through the step
 
 
 @pytest.mark.e2e

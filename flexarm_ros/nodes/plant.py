@@ -35,6 +35,7 @@ from functools import partial
 import numpy as np
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -48,6 +49,12 @@ from . import common
 
 
 RESEND_NS = 100_000_000  # lockstep: an unanswered encoder sample is sent again after 0.1 s of wall time
+
+
+
+def _pause_at_ns(pause_at_s: float) -> int | None:
+    """``pause_at_s`` in ns, None when negative (never)."""
+    return None if pause_at_s < 0 else int(round(pause_at_s * 1e9))
 
 
 class Plant(Node):
@@ -73,6 +80,10 @@ class Plant(Node):
                                         "false = wall-clock time", read_only=True)
         self._paused = common.declare(self, "paused", False, "lockstep only: hold simulated time (e.g. until "
                                       "every node is up)")
+        self._pause_at_ns = _pause_at_ns(common.declare(
+            self, "pause_at_s", -1.0, "lockstep only: set paused once simulated time reaches this, s, with the sample "
+            "there and its frames answered (a step on the running loop: Rig.run_lockstep); negative = never",
+            range=(-1.0, 1e6)))
         # The description's "~0.3 ms" per wakeup: bench/bench_executor_wakeup.py, CPU per sample on EventsExecutor
         # (what the nodes spin), measured 0.22-0.33 ms for a bare node and 0.38-0.65 ms for the
         # controller at load average 3.6-9.0 (2026-12-15, three sessions; docs/benchmarks.md, Executors);
@@ -215,6 +226,8 @@ class Plant(Node):
             if p.name in self._faults:
                 self._faults[p.name] = p.value
                 self.get_logger().warning(f"fault injection: {p.name} = {p.value}")
+            elif p.name == "pause_at_s":
+                self._pause_at_ns = _pause_at_ns(p.value)
             elif p.name in ("max_voltage_v", "command_timeout_s", "paused"):
                 setattr(self, {"max_voltage_v": "_vmax", "command_timeout_s": "_command_timeout_s",
                                "paused": "_paused"}[p.name], p.value)
@@ -278,6 +291,10 @@ class Plant(Node):
         if not self._started:  # t = 0: the arm at rest, published once the run starts (the loop is up)
             self._started = True
             self._publish_step(self._sim_ns)
+            return
+        if self._pause_at_ns is not None and self._sim_ns >= self._pause_at_ns:  # answered: hold time here
+            self._pause_at_ns = None
+            self.set_parameters([Parameter("paused", Parameter.Type.BOOL, True)])  # reported as the rig's pause is
             return
         wall_ns = time.monotonic_ns()
         if self._step_wall_ns is not None:

@@ -112,6 +112,37 @@ def lockstep_trajectory(data: dict) -> dict:
             "voltage_t": t, "voltage_v": voltage, "stamps_ns": stamps}
 
 
+def from_step(trajectory, step_s: float):
+    """A lockstep trajectory from the step on, its time from the step: a ``lockstep_trajectory`` dict or a LoopRecord.
+
+    Parameters
+    ----------
+    trajectory : dict or emulated_loop.LoopRecord
+        Rows at the physics steps, times ``t`` [s] from the run's start.
+    step_s : float
+        The step's time [s] (0: the trajectory as it is).
+
+    Returns
+    -------
+    dict or LoopRecord
+        The same kind, the rows with t >= step_s, t - step_s.
+    """
+    if step_s <= 0:
+        return trajectory
+    if isinstance(trajectory, dict):
+        keep = np.asarray(trajectory["t"]) >= step_s - 1e-12
+        out = {k: (np.asarray(v)[keep] if isinstance(v, np.ndarray) and v.shape[:1] == keep.shape else v)
+               for k, v in trajectory.items()}
+        out["t"] = out["t"] - step_s
+        if "voltage_t" in out:
+            out["voltage_t"] = out["voltage_t"] - step_s
+        return out
+    keep = trajectory.t >= step_s - 1e-12
+    fields = {name: getattr(trajectory, name)[keep] for name in trajectory.__dataclass_fields__}
+    fields["t"] = fields["t"] - step_s
+    return type(trajectory)(**fields)
+
+
 def safe_episodes(data: dict, diag_events, t0_ns: int) -> dict:
     """How often the controller fell back to 0 V during the record, and why (from its diagnostics).
 

@@ -20,13 +20,19 @@ def _metric_lines(summary: dict) -> list[str]:
     return lines
 
 
+def _step_at(summary: dict) -> str:
+    step_at = summary.get("step_at_s") or 0.0
+    return f" (the step at {step_at:g} s, on the running loop; the record from it)" if step_at else ""
+
+
 def _lockstep_lines(summary: dict) -> list[str]:
     """Lockstep: simulated against wall time, and the sample-by-sample comparison with the replica."""
     samples = summary["samples_agreement"]
     worst = ", ".join(f"{k} {r['max_abs_difference']:.3g}" for k, r in samples["samples"].items())
     timeouts = {k: v for k, v in summary["plant_diagnostics"].items() if k.startswith("lockstep_timeouts")}
     return [
-        f"clock: lockstep (simulated time); {summary['duration_s']} s simulated in "
+        f"clock: lockstep (simulated time); {summary.get('simulated_s') or summary['duration_s']:g} s simulated"
+        f"{_step_at(summary)} in "
         f"{_fmt(summary['lockstep_wall_time_s'], unit=' s')} of wall time "
         f"({_fmt(summary['real_time_factor'], unit='x')} real time); plant timeouts {timeouts}",
         f"sample by sample against the one-process replica: {samples['steps_recorded']} of "

@@ -21,8 +21,8 @@ import numpy as np
 from .. import design_record
 from ..parameters import resolve_config
 from ..agreement import agreement_tolerance, compare, lockstep_agreement, lockstep_tolerance
-from .analysis import (emulated_trajectory, lockstep_trajectory, recorder_latency, safe_episodes, save_recording,
-                       trajectory_of)
+from .analysis import (emulated_trajectory, from_step, lockstep_trajectory, recorder_latency, safe_episodes,
+                       save_recording, trajectory_of)
 from .errors import RigError
 from .processes import (FRESH_PARTICIPANT_IDS, Child, _signal_group, choose_domain_id, default_install_dir,
                         fresh_participant_environment, node_command, package_prefix, ros_environment, stale_install,
@@ -304,22 +304,25 @@ class Rig:
             return False
         return True
 
-    def run_lockstep(self, duration_s: float, setpoint_rad: float | None, timeout_s: float = 120.0
-                     ) -> tuple[dict, int]:
+    def run_lockstep(self, duration_s: float, setpoint_rad: float | None, timeout_s: float = 120.0,
+                     step_at_s: float = 0.0) -> tuple[dict, int]:
         """Lockstep: the setpoint in force from t = 0, then ``duration_s`` of simulated time; arrays and t0 = 0.
 
         Simulated time starts (the plant unpaused) once the controller reports the gain and the setpoint (or,
         ``setpoint_rad`` None, its excitation armed) and every node is wired to its peers, so that the run does
-        not depend on when each process came up.
+        not depend on when each process came up. With ``step_at_s`` > 0 (a multiple of the control period) the
+        step is made on the running loop: the setpoint 0 until then, the plant pausing there with that sample
+        answered (its ``pause_at_s``), the setpoint published and taken, time resumed; t0 is then the step's time.
         """
         rec = self.recorder
         if setpoint_rad is None:
             rec.wait_for(lambda r: (r.controller or {}).get("excitation_state") == "waiting", 60.0,
                          "the controller to report its excitation armed", alive=self.check_alive)
         else:
-            self.step(setpoint_rad)
-            rec.wait_for(lambda r: _has_setpoint(r, setpoint_rad), 60.0,
-                         f"the controller to report a gain and the setpoint {setpoint_rad} rad", alive=self.check_alive)
+            first = 0.0 if step_at_s > 0 else setpoint_rad
+            self.step(first)
+            rec.wait_for(lambda r: _has_setpoint(r, first), 60.0,
+                         f"the controller to report a gain and the setpoint {first} rad", alive=self.check_alive)
         rec.wait_for(lambda r: r.wired(LOCKSTEP_WIRING), 60.0, "every node wired to its lockstep peers",
                      alive=self.check_alive)
         # and the plant's own view: it waits only for peers whose answers it hears (diagnostics, every second)
@@ -327,8 +330,12 @@ class Rig:
                      "the plant to hear the controller's and the tracker's answers", alive=self.check_alive)
         rec.start_recording()
         started = time.monotonic()
-        self.set_plant(paused=False)
-        end_ns = int(round(duration_s * 1e9))
+        step_ns = int(round(step_at_s * 1e9)) if setpoint_rad is not None and step_at_s > 0 else 0
+        if step_ns:
+            self._step_on_the_running_loop(setpoint_rad, step_ns, timeout_s)
+        else:
+            self.set_plant(paused=False)
+        end_ns = step_ns + int(round(duration_s * 1e9))
         rec.wait_for(lambda r: r.last_gt_ns is not None and r.last_gt_ns > end_ns, timeout_s,
                      f"{duration_s} s of simulated time", alive=self.check_alive)
         self.set_plant(paused=True)
@@ -336,18 +343,32 @@ class Rig:
         # the plant's report of the pause: its step times then cover the run
         rec.wait_for(lambda r: (r.plant or {}).get("paused") == "True", 10.0, "the plant to report the pause",
                      alive=self.check_alive)
-        step_ns = int(round(1e9 / self.settings.control_rate_hz))
+        period_ns = int(round(1e9 / self.settings.control_rate_hz))
         # every step up to one past the end: a reliable batch lost in transport comes again, but only after the
         # writer's next heartbeat, which may be after the last batch; the comparison counts any still missing
-        expected = end_ns // step_ns + 2
+        expected = end_ns // period_ns + 2
         try:
-            rec.wait_for(lambda r: sum(1 for row in r.gt if row[0] <= end_ns + step_ns) >= expected, 30.0,
+            rec.wait_for(lambda r: sum(1 for row in r.gt if row[0] <= end_ns + period_ns) >= expected, 30.0,
                          "every ground-truth step of the record")
         except RigError:
             pass
         data = rec.stop_recording()
         # ground truth one step past the end: a row carries the voltage held over the step before it
-        return {k: v[v[:, 0] <= end_ns + (step_ns if k == "gt" else 0)] for k, v in data.items()}, 0
+        return {k: v[v[:, 0] <= end_ns + (period_ns if k == "gt" else 0)] for k, v in data.items()}, step_ns
+
+    def _step_on_the_running_loop(self, setpoint_rad: float, step_ns: int, timeout_s: float):
+        """Run to ``step_ns`` (the plant pauses there, that sample answered), step the setpoint, resume."""
+        rec = self.recorder
+        self.set_plant(pause_at_s=step_ns * 1e-9)
+        self.set_plant(paused=False)
+        # the plant's own report of this pause (its time there): the sample at step_ns is answered, none later sent
+        rec.wait_for(lambda r: (r.plant or {}).get("paused") == "True"
+                     and (_float((r.plant or {}).get("time_s")) or 0.0) >= step_ns * 1e-9 - 1e-12, timeout_s,
+                     f"the plant to pause at {step_ns * 1e-9:g} s for the step", alive=self.check_alive)
+        self.step(setpoint_rad)
+        rec.wait_for(lambda r: _has_setpoint(r, setpoint_rad), 60.0,
+                     f"the controller to report the setpoint {setpoint_rad} rad", alive=self.check_alive)
+        self.set_plant(paused=False)
 
     def record(self, duration_s: float, setpoint_rad: float | None = None) -> tuple[dict, int]:
         """Record for ``duration_s``, publishing the setpoint at the start when given; returns arrays and t0 [ns]."""
@@ -377,8 +398,11 @@ def design_from(config_name: str, out_path: Path):
 def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_dir="results/rig", install_dir=None,
         control_rate_hz: float = 200.0, design_file=None, clock: str = "sim", bag: bool = True,
         bag_images: bool = False, plant_config=None, container: bool | None = None,
-        camera_clutter: str = "none") -> dict:
+        camera_clutter: str = "none", step_at_s: float = 0.0) -> dict:
     """Design (unless ``design_file``), run the emulated rig, apply the step, compare with offline; summary.json.
+
+    ``step_at_s`` (lockstep): the step on the running loop at this simulated time (``Rig.run_lockstep``);
+    the record, the metrics and the files are then from the step, the sample comparison over the whole run.
 
     ``bag``: record the rig's topics into ``out_dir/bag`` (rosbag2, MCAP; ``bag_images``: the camera's too).
     ``plant_config``: the arm the plant emulates when it is not ``config_path``'s, which the designer and the
@@ -412,7 +436,7 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         if bag:
             rig.wait_for_bag_wiring()
         if clock == "sim":
-            data, t0 = rig.run_lockstep(duration_s, step_rad)
+            data, t0 = rig.run_lockstep(duration_s, step_rad, step_at_s=step_at_s)
         else:
             rig.wait_running()
             data, t0 = rig.record(duration_s, setpoint_rad=step_rad)
@@ -471,13 +495,16 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
         "latency_median_ms": _float(status.get("latency_median_ms")) if clock == "wall" else None,
         "latency_p95_ms": _float(status.get("latency_p95_ms")) if clock == "wall" else None,
         "lockstep_wall_time_s": lockstep_wall_s,
-        "real_time_factor": duration_s / lockstep_wall_s if lockstep_wall_s else None,
+        "simulated_s": t0 * 1e-9 + duration_s if clock == "sim" else None,  # with the run before a mid-run step
+        "real_time_factor": (t0 * 1e-9 + duration_s) / lockstep_wall_s if lockstep_wall_s else None,
         "controller_diagnostics": status,
         "plant_diagnostics": plant_status,
         "bag": bag_summary,
         "recorder_cross_check": cross,
         "safe_state_during_record": safe,
-        "from_first_command": _from_first_command(compared["traj"], compared["emulated"]) if clock == "sim" else None,
+        "step_at_s": t0 * 1e-9 if clock == "sim" else None,
+        "from_first_command": _from_first_command(compared["traj"], compared["emulated"])
+        if clock == "sim" and t0 == 0 else None,
         "samples": {k: int(len(v)) for k, v in data.items()},
         "shutdown": rig.stop_report,
         "files": files,
@@ -530,14 +557,17 @@ def _compare_lockstep(config, design, data, t0, step_rad, duration_s, rate_hz, s
     """Lockstep: against the one-process replica of the same loop, sample by sample and per metric."""
     from .. import emulated_loop, simulation
 
-    traj = lockstep_trajectory(data)
+    whole = lockstep_trajectory(data)
     compensator, _, shaper = design_record.law_of(design)
     planned = status.get("planned_moves_s") not in (None, "", "nan")  # the controller follows the record's plans
+    step_s = t0 * 1e-9
     replica = emulated_loop.simulate_lockstep(_model_of(config, design), config, compensator, step_rad,
-                                              duration_s, rate_hz, **({"shaper": shaper} if shaper else {}),
+                                              step_s + duration_s, rate_hz, **({"shaper": shaper} if shaper else {}),
                                               camera_clutter=camera_clutter,
-                                              plans=design_record.move_plans_of(design) if planned else None)
-    samples = lockstep_agreement(traj, replica)
+                                              plans=design_record.move_plans_of(design) if planned else None,
+                                              step_at_s=step_s)
+    samples = lockstep_agreement(whole, replica)
+    traj, replica = from_step(whole, step_s), from_step(replica, step_s)
     emu = simulation.step_metrics(trajectory_of(traj), step_rad).as_dict()
     off = simulation.step_metrics(replica, step_rad).as_dict()
     rows = compare(emu, off, lockstep_tolerance(off, rate_hz))
@@ -597,7 +627,8 @@ def demo(out_dir="results/demo", config="rig", install_dir=None, clock: str = "s
     if why_not and package_prefix(install_dir) is not None:
         print(f"not using the colcon install {install_dir}: {why_not}; running the nodes from the source tree")
     summary = run(config, step_rad=0.5, duration_s=12.0, out_dir=out_dir, control_rate_hz=200.0,
-                  design_file=run_file, install_dir=None if why_not else install_dir, clock=clock)
+                  design_file=run_file, install_dir=None if why_not else install_dir, clock=clock,
+                  step_at_s=DEMO_STEP_AT_S if clock == "sim" else 0.0)
     if static is not None:
         summary["static_design"] = static
         design_record.write_json_atomic(out_dir / "summary.json", summary)
@@ -605,6 +636,7 @@ def demo(out_dir="results/demo", config="rig", install_dir=None, clock: str = "s
     return summary
 
 
+DEMO_STEP_AT_S = 1.0  # lockstep: the step on the running loop, the controller up since its 0.2 s resume hold
 FAST_ORDER = 4
 FAST_LIMITS = (0.05, 0.2, 12.0)  # Bryson: hub error [rad], tip deflection [m], voltage [V]
 
@@ -634,7 +666,9 @@ def fast_design(config_name: str, record: dict, out_dir: Path, step_rad: float =
           f"{FAST_LIMITS[2]} V) and planned moves of {', '.join(f'{p.duration_s:g}' for p in plans.plans)} s "
           f"(within {plans.max_voltage_v:g} V and {plans.max_tip_m:.3g} m of tip for steps up to {step_rad:g} rad) "
           f"in {time.monotonic() - started:.1f} s; design in {path}")
-    replica = emulated_loop.simulate_lockstep(model, config, record["gain_si"], step_rad, duration_s, rate_hz)
+    replica = from_step(emulated_loop.simulate_lockstep(model, config, record["gain_si"], step_rad,
+                                                        DEMO_STEP_AT_S + duration_s, rate_hz,
+                                                        step_at_s=DEMO_STEP_AT_S), DEMO_STEP_AT_S)
     static = {"gain_si": list(record["gain_si"]), "J": record["J"], "design_file": str(Path(out_dir) / "design.json"),
               "metrics": simulation.step_metrics(replica, step_rad).as_dict(),
               "metrics_are": "flexarm_ros.emulated_loop.simulate_lockstep: the lockstep loop in one process"}
