@@ -64,7 +64,7 @@ def test_given_no_rig_options_when_parsed_then_rig_run_gets_the_documented_defau
     monkeypatch.setattr(rig, "run", spy)
     code, _, err = run_cli("rig")
     assert code == 0, err
-    assert spy.calls == [(("rig",), {"step_rad": 0.5, "duration_s": 12.0, "out_dir": "results/rig",
+    assert spy.calls == [(("rig",), {"step_rad": 0.5, "duration_s": 12.0, "step_at_s": 0.0, "out_dir": "results/rig",
                                      "install_dir": None, "control_rate_hz": 200.0, "design_file": None,
                                      "clock": "sim", "bag": True, "bag_images": False, "plant_config": None,
                                      "container": None, "camera_clutter": "none"})]
@@ -78,11 +78,22 @@ def test_given_every_rig_option_when_parsed_then_each_reaches_rig_run_and_json_p
                              "--json", "--no-bag", "--bag-images", "--plant-config", "heavy.yaml", "--no-container",
                              "--camera-clutter", "glints")
     assert code == 0, err
-    assert spy.calls == [(("paper",), {"step_rad": 0.25, "duration_s": 3.0, "out_dir": "o", "install_dir": "inst",
+    assert spy.calls == [(("paper",), {"step_rad": 0.25, "duration_s": 3.0, "step_at_s": 0.0, "out_dir": "o",
+                                       "install_dir": "inst",
                                        "control_rate_hz": 150.0, "design_file": "d.json", "clock": "wall",
                                        "bag": False, "bag_images": True, "plant_config": "heavy.yaml",
                                        "container": False, "camera_clutter": "glints"})]
     assert json.loads(out) == FAKE_SUMMARY
+
+
+def test_given_a_step_at_time_when_parsed_then_lockstep_takes_it_and_the_wall_clock_refuses_it(monkeypatch):
+    spy = Spy(FAKE_SUMMARY)
+    monkeypatch.setattr(rig, "run", spy)
+    code, _, err = run_cli("rig", "--step-at-s", "1.0")
+    assert code == 0, err
+    assert spy.calls[0][1]["step_at_s"] == 1.0
+    code, _, err = run_cli("rig", "--clock", "wall", "--step-at-s", "1.0")
+    assert code == 2 and "--step-at-s is a lockstep option" in err and len(spy.calls) == 1
 
 
 def test_given_rig_without_json_when_run_then_it_prints_one_key_value_line_per_summary_entry(monkeypatch):
