@@ -240,6 +240,7 @@ DECAYS_PER_S = {1: (0.4,), 2: (0.4,), 3: (0.4, 0.6), 4: (0.4, 0.6)}
 COMPENSATOR_WEIGHT = 0.1
 ITERATIONS = 100
 MIN_STAGE_STEP_PER_S = 0.1  # the continuation's smallest step between prescribed decays (each stage ~1 s)
+SATURATED_STEP_S = 12.0  # a stage's law must settle the design's step on the saturated loop within this
 
 
 def camera_delay_s(config) -> float:
@@ -277,12 +278,33 @@ def rig_decay_rate_per_s(model: ArmModel, config, law: control_law.Compensator, 
     return min(loop.decay_rate_per_s(law) for loop in loops)
 
 
+def settles_saturated_step(model: ArmModel, config, law: control_law.Compensator, rate_hz: float,
+                           step_rad: float, duration_s: float = SATURATED_STEP_S) -> bool:
+    """Whether ``law`` settles a ``step_rad`` hub step on the emulated, saturated loop (hub 2 %, tip 2 mm).
+
+    The linear checks cannot see the voltage limit: an order-4 compensator for the uniform rig beam passes
+    both and falls into a +-12 V limit cycle on the 0.5 rad step (docs/fast_moves.md). The loop is
+    ``move_evaluation.simulate_move``'s (encoder counts, the camera's frames and tracker, the safety rules,
+    the law's anti-windup), noise seed 0; True when the config has no encoder or camera to emulate.
+    """
+    from . import move_evaluation, shaping
+
+    if config.encoder is None or config.camera is None:
+        return True
+    run = move_evaluation.simulate_move(model, config, control_law.ControlLaw(law, max_voltage_v=
+                                        config.motor.max_voltage_v),
+                                        shaping.step_reference(step_rad, rate_hz, duration_s))
+    return bool(np.isfinite(move_evaluation.move_metrics(run, step_rad).settling_time_s))
+
+
 def design_for(model: ArmModel, config, order: int, static_gain_si, limits, rate_hz: float,
-               decays_per_s=None, min_decay_rate_per_s: float = 0.05) -> tuple[Compensator, control_law.Compensator]:
+               decays_per_s=None, min_decay_rate_per_s: float = 0.05, step_rad: float | None = 0.5
+               ) -> tuple[Compensator, control_law.Compensator]:
     """An order-k compensator for ``config``'s rig by the recipe above; the design and the law the node runs.
 
-    The continuation's stages are judged where the law will run (``rig_decay_rate_per_s``): a stage
-    whose compensator the rig's loop does not take (or that has no stabilising design) is retried
+    The continuation's stages are judged where the law will run (``rig_decay_rate_per_s``, and the
+    design's step on the saturated loop): a stage whose compensator the rig's loop does not take, that
+    limit-cycles at the voltage limit, or that has no stabilising design, is retried
     halfway between the last decay reached and its own, down to steps of ``MIN_STAGE_STEP_PER_S``;
     then the last compensator taken is kept. When the first stage is refused the recipe starts lower
     (halving the decay, to none). Without this the recipe's fixed decays were hostage to the last
@@ -307,6 +329,8 @@ def design_for(model: ArmModel, config, order: int, static_gain_si, limits, rate
         The continuation's prescribed decays (default ``DECAYS_PER_S[order]``).
     min_decay_rate_per_s : float
         A stage is taken when every mode of both loops decays at least this fast (the controller's margin).
+    step_rad : float or None
+        ... and its law settles this hub step on the saturated loop (``settles_saturated_step``); None: not judged.
 
     Returns
     -------
@@ -331,8 +355,9 @@ def design_for(model: ArmModel, config, order: int, static_gain_si, limits, rate
             candidate = design_compensator(model, q, r, order, static_gain_si, compensator_weight=COMPENSATOR_WEIGHT,
                                            output_delay_s=camera_delay_s(config), decay_rate_per_s=decay,
                                            start=comp, max_iterations=ITERATIONS)
-            taken = rig_decay_rate_per_s(model, config, to_discrete(candidate, rate_hz), rate_hz) \
-                >= min_decay_rate_per_s
+            law = to_discrete(candidate, rate_hz)
+            taken = rig_decay_rate_per_s(model, config, law, rate_hz) >= min_decay_rate_per_s and (
+                step_rad is None or settles_saturated_step(model, config, law, rate_hz, step_rad))
         except design.DesignError:
             taken = False
         if taken:
@@ -347,8 +372,13 @@ def design_for(model: ArmModel, config, order: int, static_gain_si, limits, rate
         else:
             raise design.DesignError(f"no order-{order} compensator for this arm that the sampled loop at "
                                      f"{rate_hz:g} Hz with the camera takes (every mode decaying at "
-                                     f">= {min_decay_rate_per_s:g} /s), not even without a prescribed decay")
+                                     f">= {min_decay_rate_per_s:g} /s{_and_settles(step_rad)}), not even without "
+                                     f"a prescribed decay")
     return comp, to_discrete(comp, rate_hz)
+
+
+def _and_settles(step_rad) -> str:
+    return "" if step_rad is None else f", and the {step_rad:g} rad step settling at the voltage limit"
 
 
 def record_with_compensator(record: dict, config, model: ArmModel, order: int, limits, rate_hz: float,

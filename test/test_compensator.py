@@ -172,3 +172,29 @@ def test_given_a_first_stage_without_a_design_when_the_recipe_runs_then_it_start
     # When the recipe is asked for that decay alone, then it gives a lower stage the controller takes
     comp, _ = cp.design_for(model, config, 1, k_static, limits, RATE_HZ, decays_per_s=(1.0,))
     assert comp.decay_rate_per_s < 1.0 and _rig_decay(config, model, comp) >= 0.05
+
+
+def test_given_a_stage_that_limit_cycles_at_the_voltage_limit_when_the_recipe_runs_then_it_is_not_kept(rig_n12):
+    # Given the rig's uniform beam, whose order-4 stage at 0.5 /s (from the 0.4 /s one) passes both linear checks
+    # and, run on the emulated loop with the 12 V limit, never settles the 0.5 rad step (a limit cycle)
+    from flexarm_ros import move_evaluation, shaping
+    from flexarm_ros.control_law import ControlLaw as Law
+
+    config, model, k_static = rig_n12
+    limits = weights.BrysonLimits(0.05, 0.2, 12.0)
+    q, r = weights.bryson_weights(model, limits)
+    stage = dict(compensator_weight=cp.COMPENSATOR_WEIGHT, output_delay_s=cp.camera_delay_s(config),
+                 max_iterations=cp.ITERATIONS)
+    low = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.4, **stage)
+    high = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.5, start=low, **stage)
+    assert _rig_decay(config, model, high) >= 0.05
+
+    def settling_s(comp):
+        run = move_evaluation.simulate_move(model, config, Law(cp.to_discrete(comp, RATE_HZ), max_voltage_v=12.0),
+                                            shaping.step_reference(0.5, RATE_HZ, 12.0))
+        return move_evaluation.move_metrics(run, 0.5).settling_time_s
+
+    assert np.isnan(settling_s(high))
+    # When the recipe is run over those two stages, then it keeps the 0.4 /s one, which settles the step
+    comp, _ = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.5))
+    assert comp.decay_rate_per_s == 0.4 and np.isfinite(settling_s(comp))
