@@ -303,7 +303,8 @@ def test_given_planned_moves_in_the_design_then_the_lockstep_rig_follows_them_as
     assert summary["step_at_s"] == 1.0
     assert summary["emulated"]["settling_time_s"] <= chosen.duration_s + 1.0 / RATE_HZ
     assert summary["emulated"]["peak_voltage_v"] <= plans.max_voltage_v + 1.0  # the budget and a little feedback
-    assert summary["safe_state_during_record"]["zero_commands"] == 0  # the controller ran through the step
+    safe = summary["safe_state_during_record"]
+    assert safe["zero_commands"] == 0 and safe["reasons_in_diagnostics"] == {}  # it ran through the step
 
 
 @pytest.mark.e2e

@@ -143,7 +143,7 @@ def from_step(trajectory, step_s: float):
     return type(trajectory)(**fields)
 
 
-def safe_episodes(data: dict, diag_events, t0_ns: int) -> dict:
+def safe_episodes(data: dict, diag_events, t0_ns: int, events_since_ns: int | None = None) -> dict:
     """How often the controller fell back to 0 V during the record, and why (from its diagnostics).
 
     Parameters
@@ -154,6 +154,9 @@ def safe_episodes(data: dict, diag_events, t0_ns: int) -> dict:
         (recv_ns, name, level, message, values) of the diagnostics received.
     t0_ns : int
         The step's time origin; earlier commands and events are not counted.
+    events_since_ns : int, optional
+        The events' origin when it is on another clock than the commands' (lockstep: the commands' stamps are
+        simulated time, the events' receipt wall time); default ``t0_ns``.
 
     Returns
     -------
@@ -165,8 +168,9 @@ def safe_episodes(data: dict, diag_events, t0_ns: int) -> dict:
     after = volt[volt[:, 0] >= t0_ns]
     zeros = after[:, 1] == 0.0
     reasons: dict[str, int] = {}
+    since = t0_ns if events_since_ns is None else events_since_ns
     for recv_ns, name, _level, _message, values in diag_events:
-        if recv_ns >= t0_ns and name.endswith("controller") and values.get("state") == "safe":
+        if recv_ns >= since and name.endswith("controller") and values.get("state") == "safe":
             reasons[values.get("reason", "")] = reasons.get(values.get("reason", ""), 0) + 1
     starts = int(np.sum(np.diff(zeros.astype(int)) == 1) + (1 if zeros.size and zeros[0] else 0))
     return {"zero_commands": int(zeros.sum()), "commands": int(after.shape[0]), "episodes": starts,

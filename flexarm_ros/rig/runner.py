@@ -166,6 +166,7 @@ class Rig:
         self.shm: ShmGuard | None = None
         self.stop_report: dict = {}
         self.lockstep_wall_s: float | None = None  # wall time of the last run_lockstep's simulated record
+        self.step_published_ns: int | None = None  # wall time the last mid-run step was published (ROS clock)
         self._restarts = 0
 
     # ---- lifecycle
@@ -365,7 +366,7 @@ class Rig:
         rec.wait_for(lambda r: (r.plant or {}).get("paused") == "True"
                      and (_float((r.plant or {}).get("time_s")) or 0.0) >= step_ns * 1e-9 - 1e-12, timeout_s,
                      f"the plant to pause at {step_ns * 1e-9:g} s for the step", alive=self.check_alive)
-        self.step(setpoint_rad)
+        self.step_published_ns = self.step(setpoint_rad)  # the diagnostics' receipt times are on this clock
         rec.wait_for(lambda r: _has_setpoint(r, setpoint_rad), 60.0,
                      f"the controller to report the setpoint {setpoint_rad} rad", alive=self.check_alive)
         self.set_plant(paused=False)
@@ -444,7 +445,8 @@ def run(config_path="rig", step_rad: float = 0.5, duration_s: float = 12.0, out_
             status = dict(rig.recorder.controller or {})
             plant_status = dict(rig.recorder.plant or {})
         commanded = {"volt": data["gt"][:, [0, 6]]} if clock == "sim" else data  # sim: per step
-        safe = safe_episodes(commanded, rig.recorder.diag_events, t0)
+        safe = safe_episodes(commanded, rig.recorder.diag_events, t0,
+                             rig.step_published_ns if clock == "sim" and t0 else None)
         if bag and clock == "sim":  # on the wall clock the plant runs on: a count to compare with only in lockstep
             rig.wait_for_bag()
         commands = [c.cmd for c in rig.children.values()]
