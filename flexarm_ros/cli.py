@@ -206,7 +206,8 @@ def _design_set(args, config) -> int:
                                                    args.shape, rate_hz=args.rate)
     rec["config_source"] = args.config
     if args.order:
-        rec = set_design.with_set_compensator(rec, objective, result, args.order, _limits(args, config), args.rate)
+        rec = set_design.with_set_compensator(rec, objective, result, args.order, _limits(args, config), args.rate,
+                                              config=config)
     if args.out:
         design_record.write_json_atomic(args.out, rec)
     keys = ("J", "J_uniform", "outputs", "gain", "gain_si", "gain_si_units", "widths", "evaluations", "seconds",

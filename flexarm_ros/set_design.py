@@ -8,9 +8,13 @@ for one arm, plus the set: its labels, each arm's J, the weights, and the gear r
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from . import arm_model, codesign, design_record, gear_ratio, robust, robust_compensator
+from . import arm_model, codesign, compensator, design, design_record, gain_check, gear_ratio, robust
+from . import robust_compensator
+from . import robust_compensator_codesign
 from .parameters import ArmConfig
 
 RATE_HZ = 200.0  # the controller's check rate
@@ -68,7 +72,16 @@ def design_set(config: ArmConfig, payloads_kg=None, mode: str = "mean", gear: bo
         sol = objective.solve(np.ones(config.design.n_segments))
         result = codesign.CodesignResult("uniform", sol.widths, sol, sol, [(1, sol.J)], 1, objective.lyapunov_pairs)
         ratio = reference_ratio
-    best = result.solution
+    rec = _set_record(config, objective, result, ratio, rate_hz, min_decay_rate_per_s)
+    rec["gear_ratio"] = {"optimised": bool(gear), "ratio": ratio, "reduction": 1.0 / ratio,
+                         "start_ratio": reference_ratio, "start_reduction": 1.0 / reference_ratio}
+    return rec, objective, result
+
+
+def _set_record(config: ArmConfig, objective: robust.SetObjective, result: codesign.CodesignResult, ratio: float,
+                rate_hz: float, min_decay_rate_per_s: float) -> dict:
+    """``design_record.record`` of the set's static design on ``result``'s beam, its gain checked on every arm."""
+    arm_set, best = objective.arm_set, result.solution
     base = gear_ratio.with_gear_ratio(config, ratio)
     models = [arm.model for arm in best.arms]
     record_model = arm_model.build(base, widths=best.widths)
@@ -79,21 +92,20 @@ def design_set(config: ArmConfig, payloads_kg=None, mode: str = "mean", gear: bo
     rec["arm_set"] = {
         "labels": list(arm_set.labels),
         "payloads_kg": [c.tip.mass_kg for c in arm_set.configs],
-        "mode": mode,
-        "smooth_max_temperature": objective.temperature if mode == "worst" else None,
+        "mode": objective.mode,
+        "smooth_max_temperature": objective.temperature if objective.mode == "worst" else None,
         "J": best.costs,
         "weights": best.weights,
         "J_uniform": result.uniform.costs,
         "checked_at_hz": rate_hz,
         "min_decay_rate_per_s": min_decay_rate_per_s,
     }
-    rec["gear_ratio"] = {"optimised": bool(gear), "ratio": ratio, "reduction": 1.0 / ratio,
-                         "start_ratio": reference_ratio, "start_reduction": 1.0 / reference_ratio}
-    return rec, objective, result
+    return rec
 
 
 def with_set_compensator(rec: dict, objective: robust.SetObjective, result: codesign.CodesignResult, order: int,
-                         limits, rate_hz: float = RATE_HZ, min_decay_rate_per_s: float = 0.05) -> dict:
+                         limits, rate_hz: float = RATE_HZ, min_decay_rate_per_s: float = 0.05,
+                         codesign_beam: bool = True, config: ArmConfig | None = None) -> dict:
     """The set design's record with one order-k compensator for every arm of its beam (checked on each).
 
     Parameters
@@ -109,20 +121,65 @@ def with_set_compensator(rec: dict, objective: robust.SetObjective, result: code
     limits : weights.BrysonLimits
     rate_hz, min_decay_rate_per_s : float
         The control rate and the controller's margin, checked on every arm.
+    codesign_beam : bool
+        Also co-design the beam with the set's compensator (``robust_compensator_codesign``; when the set
+        design's beam was co-designed by gradient, without the gear ratio) and keep the better beam by the
+        set's f on the same problems (the lower prescribed decay the two reached).
 
     Returns
     -------
     dict
         The record with the law (``design_record.with_law``) and in ``arm_set`` each arm's compensator J
-        (with the camera's delay and without), the prescribed decay reached and whether it converged.
+        (with the camera's delay and without, on the set design's beam), the prescribed decay reached,
+        whether it converged, and ``compensator_codesign`` (both f's, the beam kept; None when not co-designed).
+    config : ArmConfig, optional
+        ``design_set``'s base config, for the record of a co-designed beam (default: the set's first arm's).
     """
+    arm_set = objective.arm_set
     models = [arm.model for arm in result.solution.arms]
-    designed = robust_compensator.design_for_set(models, objective.arm_set.configs, order, rec["gain_si"],
-                                                      limits, rate_hz, objective.mode,
-                                                      min_decay_rate_per_s=min_decay_rate_per_s,
-                                                      labels=objective.arm_set.labels)
-    out = design_record.with_law(rec, designed.law, rate_hz)
+    designed = robust_compensator.design_for_set(models, arm_set.configs, order, rec["gain_si"],
+                                                 limits, rate_hz, objective.mode,
+                                                 min_decay_rate_per_s=min_decay_rate_per_s, labels=arm_set.labels)
+    law, codesigned = designed.law, None
+    if codesign_beam and objective.gear_ratio is None and result.optimizer == "gradient":
+        joint, start, joint_objective = robust_compensator_codesign.codesign_set_compensator(
+            [arm.model for arm in result.uniform.arms], arm_set.configs, order,
+            result.uniform.model.gain_to_si(result.uniform.arms[0].result.K.reshape(-1)), limits, rate_hz,
+            objective.mode, labels=arm_set.labels)
+        # each continuation may stop at another decay: compare both on the same problems, the lower decay's
+        decay = min(start.decay_rate_per_s, designed.decay_rate_per_s)
+        f_joint = _set_cost(joint_objective, decay, joint.widths, joint.solution.result.K)
+        f_after = _set_cost(joint_objective, decay, result.solution.widths, designed.design.augmented_gain())
+        codesigned = {"f_codesigned_beam": f_joint, "f_set_design_beam": f_after, "compared_at_decay_rate_per_s":
+                      decay, "codesign_decay_rate_per_s": start.decay_rate_per_s, "evaluations": joint.evaluations,
+                      "stop_reason": joint.stop_reason, "widths_codesigned": joint.widths,
+                      "kept": "co-designed beam" if f_joint < f_after else "set design's beam"}
+        if f_joint < f_after:  # the record becomes the co-designed beam's: its static set design too
+            beam = codesign.CodesignResult("gradient-set-compensator", joint.widths, objective.solve(joint.widths),
+                                           result.uniform, [], joint.evaluations, joint.lyapunov_pairs,
+                                           joint.seconds, None, joint.converged, joint.stop_reason)
+            ratio = rec["gear_ratio"]["ratio"]
+            rec = {**_set_record(config or arm_set.configs[0], objective, beam, ratio, rate_hz, min_decay_rate_per_s),
+                   "gear_ratio": rec["gear_ratio"], "config_source": rec.get("config_source", "")}
+            comp = compensator.Compensator.from_augmented_gain(
+                joint.solution.result.K, order, decay_rate_per_s=start.decay_rate_per_s)
+            models = joint_objective.models(joint.widths)
+            failure = robust_compensator._sampled_failure(models, comp, rate_hz, min_decay_rate_per_s, arm_set.labels)
+            if failure:
+                raise gain_check.GainError(failure)
+            law = compensator.to_discrete(comp, rate_hz)
+    out = design_record.with_law(rec, law, rate_hz)
     out["arm_set"] = {**rec["arm_set"], "compensator_J": designed.costs[:, 0], "compensator_J_no_delay":
                       designed.costs[:, 1], "compensator_decay_per_s": designed.decay_rate_per_s,
-                      "compensator_converged": designed.converged}
+                      "compensator_converged": designed.converged, "compensator_codesign": codesigned}
     return out
+
+
+def _set_cost(objective, decay: float, widths, gain) -> float:
+    """The set's f of ``gain`` on the beam of ``widths``, every problem at the prescribed ``decay``."""
+    from .common_gain import aggregate
+
+    at = dataclasses.replace(objective, decay_rate_per_s=decay)
+    costs = [design.evaluate(p, gain).J for p in at.problems(at.models(np.asarray(widths, dtype=float)))]
+    return aggregate(costs, objective.mode, objective.temperature)[0]
+

@@ -103,3 +103,9 @@ def test_given_payloads_and_order_2_when_designing_then_the_record_carries_one_l
         model = arm_model.build(config, widths=np.array(record["widths"]))
         loop = gain_check.SampledLoop(model.physical, rate_hz, 0.05)
         assert np.max(np.abs(np.linalg.eigvals(loop.closed_loop(law)))) < loop.bound
+    # and the beam is the better, by the set's f at one decay, of the set design's and the one co-designed with the
+    # compensator (--shape gradient, the default), the record's widths that beam's
+    c = record["arm_set"]["compensator_codesign"]
+    assert c["kept"] == ("co-designed beam" if c["f_codesigned_beam"] < c["f_set_design_beam"] else "set design's beam")
+    if c["kept"] == "co-designed beam":
+        assert record["widths"] == pytest.approx(c["widths_codesigned"], rel=1e-12)
