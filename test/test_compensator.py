@@ -142,16 +142,22 @@ def _rig_decay(config, model, comp):
                                         config.camera.latency_s).decay_rate_per_s(law))
 
 
+def _order_4_stage_from_04(rig, limits, decay_rate_per_s):
+    """The order-4 stage at ``decay_rate_per_s`` started from the 0.4 /s stage, designed here stage by stage."""
+    config, model, k_static = rig
+    q, r = weights.bryson_weights(model, limits)
+    stage = dict(compensator_weight=cp.COMPENSATOR_WEIGHT, output_delay_s=cp.camera_delay_s(config),
+                 max_iterations=cp.ITERATIONS)
+    low = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.4, **stage)
+    return cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=decay_rate_per_s, start=low, **stage)
+
+
 def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_the_kept_stage_is_one_it_takes(rig_n12):
     # Given the rig's uniform beam (n = 12), whose order-4 compensator at the recipe's 0.6 /s stage, started from its
     # 0.4 /s stage, the controller's sampled-loop check refuses (a mode grows without the camera's delay)
     config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
-    q, r = weights.bryson_weights(model, limits)
-    stage = dict(compensator_weight=cp.COMPENSATOR_WEIGHT, output_delay_s=cp.camera_delay_s(config),
-                 max_iterations=cp.ITERATIONS)
-    low = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.4, **stage)
-    high = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.6, start=low, **stage)
+    high = _order_4_stage_from_04(rig_n12, limits, 0.6)
     assert _rig_decay(config, model, high) < 0.05
     # When the recipe designs order 4 for it
     comp, law = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.6))
@@ -182,11 +188,7 @@ def test_given_a_stage_that_limit_cycles_at_the_voltage_limit_when_the_recipe_ru
 
     config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
-    q, r = weights.bryson_weights(model, limits)
-    stage = dict(compensator_weight=cp.COMPENSATOR_WEIGHT, output_delay_s=cp.camera_delay_s(config),
-                 max_iterations=cp.ITERATIONS)
-    low = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.4, **stage)
-    high = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.5, start=low, **stage)
+    high = _order_4_stage_from_04(rig_n12, limits, 0.5)
     assert _rig_decay(config, model, high) >= 0.05
 
     def settling_s(comp):
