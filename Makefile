@@ -43,12 +43,13 @@ bench: colcon
 		FLEXARM_INSTALL_DIR=$(CURDIR)/install $(BIN)/python $$b; \
 	done
 
-# Mutation testing (docs/mutation.md) of safety.py, gain_check.py, lockstep.py, control_law.py, excitation_guard.py
+# Mutation testing (docs/mutation.md) of safety.py, gain_check.py, lockstep.py, control_law.py, excitation_guard.py,
+# move_plan.py
 # and the functions of design.py
 # that make J trustworthy; config in setup.cfg [mutmut] (rclpy-free tests only, no ROS process).
 # Problem.stability_margin is a property: mutmut 3 does not mutate decorated functions.
 MUTANTS := "flexarm_ros.safety.*" "flexarm_ros.gain_check.*" "flexarm_ros.lockstep.*" "flexarm_ros.control_law.*" \
-	"flexarm_ros.excitation_guard.*" \
+	"flexarm_ros.excitation_guard.*" "flexarm_ros.move_plan.*" \
 	"flexarm_ros.design.x_evaluate__mutmut_*" "flexarm_ros.design.x__lyapunov_solve__mutmut_*" \
 	"flexarm_ros.design.x__schur__mutmut_*" "flexarm_ros.design.x_verify__mutmut_*"
 
