@@ -21,8 +21,8 @@ one ``schur``, two triangular Sylvester solves). Each cost is checked twice:
 the backward error of the Lyapunov solution, and tr(P X) against tr(S Qbar),
 which must agree for any stable Ac; a J that fails either, is not finite or
 not positive is rejected (``NumericalError``), never optimised towards. The
-exact Hessian d2J/dK2 (``cost_hessian``) reuses the same Schur form, two more
-triangular solves per gain entry.
+exact Hessian d2J/dK2 (``cost_hessian``) reuses the same Schur form, one more
+triangular solve per gain entry.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ class OutputFeedbackResult:
     iterations: int
     converged: bool
     residual: float  # ||R K C S C^T - B^T P S C^T|| / ||B^T P S C^T||: eq (40) stationarity
-    evaluations: int  # cost evaluations (each is one Schur form and two triangular solves)
+    evaluations: int  # cost evaluations (one Schur form, two triangular solves) plus Hessian columns (one solve)
     method: str
     abscissa: float
 
@@ -249,33 +249,31 @@ def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
 
     Notes
     -----
+    With dAc = -B E C along a gain direction E, differentiating eq (39) gives dS,
 
-    Differentiating dJ/dK = R K C S C^T - B^T P S C^T along a gain direction E:
-    dAc = -B E C, and dP, dS solve the Lyapunov equations of eqs (38)-(39)
-    differentiated, with Ac's Schur form reused (two triangular solves each):
+        Ac dS + dS Ac^T = -(dAc S + S dAc^T)          (one triangular solve, Ac's Schur form reused)
 
-        Ac^T dP + dP Ac = -(dAc^T P + P dAc + C^T (E^T R K + K^T R E) C)
-        Ac dS + dS Ac^T = -(dAc S + S dAc^T)
-        d(dJ/dK) = R E C S C^T + R K C dS C^T - B^T dP S C^T - B^T P dS C^T
+    and differentiating dJ[E] = tr(P dAc S) + 1/2 tr(S dQbar) once more along F,
+
+        d2J[E, F] = <g(dS_E), F> + <g(dS_F), E> + tr(E^T R F C S C^T),   g(Y) = R K C Y C^T - B^T P Y C^T,
+
+    where g is the gradient formula with S replaced by Y. The term with dP_F that the product rule also
+    produces, tr(dP_F dAc_E S), is turned into tr(P dAc_F dS_E) + 1/2 tr(dQbar_F dS_E) by the adjoint
+    identity of the two Lyapunov operators (eqs 38 and 39), so dP is never solved for: one triangular
+    solve per gain entry instead of two, the same Hessian.
     """
     B, C, R = problem.B, problem.C, problem.R
     t, u = ev.schur if ev.schur is not None else _schur(problem.A - B @ ev.K @ C, problem.stability_margin)[:2]
     P, S, K = ev.P, ev.S, ev.K
-    scs = C @ S @ C.T
-    rkc = R @ K @ C
-    hessian = np.empty((K.size, K.size))
+    rk, btp = R @ K, B.T @ P
+    columns = np.empty((K.size, K.size))
     for j in range(K.size):
-        e = np.zeros(K.shape)
-        e.flat[j] = 1.0
-        d_ac = -B @ e @ C
-        p_dac = P @ d_ac
-        ec = e @ C
-        d_qbar = ec.T @ rkc + rkc.T @ ec
-        s_dac = d_ac @ S
-        dp = _lyapunov_solve(t, u, -(p_dac.T + p_dac + d_qbar), adjoint=True)
+        a, b = divmod(j, K.shape[1])  # the unit direction E = e_a e_b^T: dAc = -B[:, a] C[b, :]
+        s_dac = -np.outer(S @ C[b], B[:, a])  # S dAc^T
         ds = _lyapunov_solve(t, u, -(s_dac + s_dac.T), adjoint=False)
-        dg = R @ e @ scs + rkc @ ds @ C.T - B.T @ (dp @ S + P @ ds) @ C.T
-        hessian[:, j] = dg.reshape(-1)
+        dsc = ds @ C.T
+        columns[:, j] = (rk @ (C @ dsc) - btp @ dsc).reshape(-1)  # g(dS_j)
+    hessian = columns + columns.T + np.kron(R, C @ S @ C.T)
     return 0.5 * (hessian + hessian.T)
 
 
@@ -516,7 +514,8 @@ def _accept(problem: Problem, ev: Evaluation, direction: np.ndarray, step: float
 
 
 def _exact_inverse_hessian(problem: Problem, ev: Evaluation):
-    """(d2J/dK2)^-1 where it is positive definite, else None; and the Lyapunov pairs spent (one per gain entry)."""
+    """(d2J/dK2)^-1 where it is positive definite, else None; and the evaluations spent (one per gain entry, each a
+    single triangular solve since ``cost_hessian`` needs no dP)."""
     hessian = cost_hessian(problem, ev)
     try:
         inverse = sla.cho_solve(sla.cho_factor(hessian), np.eye(hessian.shape[0]))
@@ -532,7 +531,7 @@ class Step:
     direction: np.ndarray
     length: float = 1.0
     final: bool = False  # take this step if its one try is accepted, then stop
-    evaluations: int = 0  # Lyapunov pairs spent choosing it (the exact Hessian's columns)
+    evaluations: int = 0  # evaluations spent choosing it (the exact Hessian's columns, one triangular solve each)
     halvings: int = 40  # backtracking steps allowed
 
 
@@ -658,7 +657,7 @@ def output_feedback_lqr(problem: Problem, K0=None, method: str = "moerder-calise
     OutputFeedbackResult
         The gain K, J, P (eq 38), S (eq 39), the iterations and whether the run
         converged, the eq (40) residual, ``evaluations`` (cost evaluations plus
-        one per Hessian column, each a Lyapunov pair), the method and the
+        one per Hessian column, each one triangular solve), the method and the
         closed loop's spectral abscissa.
 
     Raises

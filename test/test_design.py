@@ -400,6 +400,64 @@ def test_exact_hessian_matches_differences_of_the_gradient_and_the_hand_derived_
             (Q1 + Q2) / k**3, rel=1e-9)
 
 
+def two_solve_hessian(problem, ev, solve):
+    """d2J/dK2 at ``ev`` by the product rule with both dP and dS solved, ``solve(rhs, adjoint)`` giving Y with
+    Ac^T Y + Y Ac = rhs (adjoint) or Ac Y + Y Ac^T = rhs: the formula that the one-solve ``cost_hessian``
+    rewrites by the adjoint identity."""
+    B, C, Q, R, X = problem.B, problem.C, problem.Q, problem.R, problem.X
+    K = ev.K
+    kc = K @ C
+    P, S = solve(-(Q + kc.T @ R @ kc), True), solve(-X, False)
+    hessian = np.empty((K.size, K.size))
+    for j in range(K.size):
+        e = np.zeros(K.shape)
+        e.flat[j] = 1.0
+        d_ac, ec = -B @ e @ C, e @ C
+        d_qbar = ec.T @ R @ kc + kc.T @ R @ ec
+        dp = solve(-(d_ac.T @ P + P @ d_ac + d_qbar), True)
+        ds = solve(-(d_ac @ S + S @ d_ac.T), False)
+        dg = R @ e @ C @ S @ C.T + R @ K @ C @ ds @ C.T - B.T @ (dp @ S + P @ ds) @ C.T
+        hessian[:, j] = dg.ravel()
+    return hessian
+
+
+def hessian_problem(case):
+    """(problem, gains): a random plant with a 2x3 gain and a non-diagonal R, or the rig (26 or 34 states,
+    ||A|| ~ 3e5 or ~1e8) at its optimum and 10 % away."""
+    if case == "random 2x3 gain":
+        rng = np.random.default_rng(1)
+        n = 6
+        A = rng.standard_normal((n, n)) - 3.0 * np.eye(n)
+        L = rng.standard_normal((n, n))
+        problem = design.Problem.of(A, rng.standard_normal((n, 2)), rng.standard_normal((3, n)), np.eye(n),
+                                    [[1.0, 0.3], [0.3, 2.0]], L @ L.T + np.eye(n))
+        return problem, [0.1 * rng.standard_normal((2, 3))]
+    n, disc = (12, "fd") if case == "rig FD n = 12" else (8, "fe")
+    objective = codesign.ShapeObjective(rig(n, discretization=disc))
+    problem = objective.problem(objective.model(np.ones(n)))
+    optimum = design.output_feedback_lqr(problem, method="bfgs").K
+    return problem, [optimum, 1.1 * optimum]
+
+
+@pytest.mark.parametrize("case", ["random 2x3 gain", "rig FD n = 12", "rig FE n = 8"])
+def test_given_one_lyapunov_solve_per_gain_entry_then_the_hessian_is_the_product_rules_with_dp_and_ds_solved(case):
+    """cost_hessian solves only for dS (the dP term is rewritten by the adjoint identity of eqs 38-39). Given the
+    same Schur form of Ac, it equals the product rule with dP and dS both solved to 1e-12 relative (the identity is
+    exact: rounding only); and on the well-conditioned random plant it equals the product rule solved by scipy
+    (its own Schur forms) to 1e-10. (On the rig, scipy's route itself differs by ~2e-11 at FD n = 12 and ~2e-8 at
+    FE n = 8: the conditioning of the Lyapunov equations, the same for either formula.)"""
+    problem, gains = hessian_problem(case)
+    for K in gains:
+        ev = design.evaluate(problem, K)
+        hessian = design.cost_hessian(problem, ev)
+        expected = two_solve_hessian(problem, ev, lambda rhs, adjoint: design._lyapunov_solve(*ev.schur, rhs, adjoint))
+        assert np.abs(hessian - expected).max() <= 1e-12 * np.abs(expected).max()
+        if case == "random 2x3 gain":
+            ac = problem.A - problem.B @ K @ problem.C
+            expected = two_solve_hessian(
+                problem, ev, lambda rhs, adjoint: sla.solve_continuous_lyapunov(ac.T if adjoint else ac, rhs))
+            assert np.abs(hessian - expected).max() <= 1e-10 * np.abs(expected).max()
+
 def test_the_stabilising_search_finds_a_gain_for_a_full_state_plant_from_zero():
     """Given the open-loop unstable 4-state, 2-input plant with C = I (stabilisable by LQR),
     when no K0 is given, then the search finds a stabilising gain and the Riccati optimum is reached."""
