@@ -142,20 +142,33 @@ def _rig_decay(config, model, comp):
                                         config.camera.latency_s).decay_rate_per_s(law))
 
 
-def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_the_kept_stage_is_one_it_takes(rig_n12):
-    # Given the rig's uniform beam (n = 12), whose order-4 compensator at the recipe's 0.6 /s stage, started from its
-    # 0.4 /s stage, the controller's sampled-loop check refuses (a mode grows without the camera's delay)
+def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_the_kept_stage_is_one_it_takes(
+        rig_n12, monkeypatch):
+    # Given the rig's uniform beam (n = 12) and a controller whose check refuses the recipe's order-4 stage at
+    # 0.6 /s (started from its 0.4 /s stage), as the real check did on the designs of commit d90442f (a mode grew
+    # at 0.15 /s without the camera's delay). The refusal is made here, not found: that stage's compensator is
+    # where a descent stopped after its 100 iterations far from stationary (eq 40 residual ~1, J flat along the
+    # compensator's similarity transforms), and its rig decay moves with the last bits of that descent (a 1e-14
+    # relative change of the Hessian gave -7.9 .. +0.42 /s), so whether the real check refuses it is rounding.
     config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
-    q, r = weights.bryson_weights(model, limits)
-    stage = dict(compensator_weight=cp.COMPENSATOR_WEIGHT, output_delay_s=cp.camera_delay_s(config),
-                 max_iterations=cp.ITERATIONS)
-    low = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.4, **stage)
-    high = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.6, start=low, **stage)
-    assert _rig_decay(config, model, high) < 0.05
+    stages = []
+    designer, judge = cp.design_compensator, cp.rig_decay_rate_per_s
+
+    def recording(*args, decay_rate_per_s=0.0, **kwargs):
+        stages.append(decay_rate_per_s)
+        return designer(*args, decay_rate_per_s=decay_rate_per_s, **kwargs)
+
+    def refusing_the_stage_at_0_6(model, config, law, rate_hz):
+        return -1.0 if stages[-1] == 0.6 else judge(model, config, law, rate_hz)
+
+    monkeypatch.setattr(cp, "design_compensator", recording)
+    monkeypatch.setattr(cp, "rig_decay_rate_per_s", refusing_the_stage_at_0_6)
     # When the recipe designs order 4 for it
     comp, law = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.6))
-    # Then it keeps a stage between the two, and the law passes the controller's check with its margin
+    # Then the 0.6 stage was designed and refused, the recipe keeps a stage between the two, and the law passes the
+    # controller's real check with its margin
+    assert 0.6 in stages
     assert 0.4 <= comp.decay_rate_per_s < 0.6
     assert _rig_decay(config, model, comp) >= 0.05
     gain_check.check_compensator(gain_check.SampledLoop(model.physical, RATE_HZ, 0.05), law)
