@@ -513,6 +513,52 @@ def _accept(problem: Problem, ev: Evaluation, direction: np.ndarray, step: float
     return None, tries, step
 
 
+def cost_rounding(problem: Problem, ev: Evaluation) -> float:
+    """The rounding level of J at ``ev``: how far two evaluations of J at (nearly) one gain can disagree.
+
+    A Bartels-Stewart solve is backward stable: P is exact for some Ac + E with ||E|| a modest multiple of
+    eps ||Ac||, and dJ = tr(P E S) (eqs 38-39), so J is known to about eps ||Ac||_F ||P S||_F times that
+    multiple. On the rig (FD n = 4..20, FE n = 8..24) the difference of J at two gains 1e-9 apart, less the
+    gradient's share, was at most 13 such units; the factor 100 is above every one. It is capped at
+    ``AGREEMENT_RTOL`` J, beyond which J is refused as untrustworthy anyway (the bound is loose on FE models,
+    where it reaches 5e-3 J at n = 24 against a measured 3e-6).
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    ev : Evaluation
+        ``evaluate`` at the gain.
+
+    Returns
+    -------
+    float
+        The level, in the units of J.
+    """
+    ac = problem.A - problem.B @ ev.K @ problem.C
+    level = 100 * np.finfo(float).eps * np.linalg.norm(ac) * np.linalg.norm(ev.P @ ev.S)
+    return float(min(level, AGREEMENT_RTOL * abs(ev.J)))
+
+
+def _polish(problem: Problem, ev: Evaluation, direction: np.ndarray, rtol: float):
+    """An exact-Newton step that promises a decrease of J below J's rounding: one try, accepted when the loop stays
+    stable, the cost checks pass, the eq (40) residual falls and J rises by no more than its rounding (or rtol J).
+
+    An Armijo test on J would accept or refuse it at random (the last step of a warm start at FD n = 12 promises
+    ~4e-12 J against a rounding of ~1e-9 J; at FE n = 8 a step promising 3e-9 J was halved four times on noise and
+    the design stopped at a residual of 4e-4); the residual, which it cuts by orders of magnitude, is what it
+    improves.
+    """
+    try:
+        trial = evaluate(problem, ev.K + direction)
+    except DesignError:
+        return None
+    allowance = max(rtol * abs(ev.J), cost_rounding(problem, ev))
+    if stationarity_residual(problem, trial) < stationarity_residual(problem, ev) and trial.J <= ev.J + allowance:
+        return trial
+    return None
+
+
 def _exact_inverse_hessian(problem: Problem, ev: Evaluation):
     """(d2J/dK2)^-1 where it is positive definite, else None; and the evaluations spent (one per gain entry, each a
     single triangular solve since ``cost_hessian`` needs no dP)."""
@@ -530,9 +576,9 @@ class Step:
 
     direction: np.ndarray
     length: float = 1.0
-    final: bool = False  # take this step if its one try is accepted, then stop
+    final: bool = False  # stop after this step
     evaluations: int = 0  # evaluations spent choosing it (the exact Hessian's columns, one triangular solve each)
-    halvings: int = 40  # backtracking steps allowed
+    polish: bool = False  # one try judged on the residual, J only to its rounding (``_polish``), not backtracked
 
 
 class MoerderCaliseStep:
@@ -587,14 +633,16 @@ class BFGSStep:
                                     * max(1.0, np.linalg.norm(ev.K)))
         direction = -(self.inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
         # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
-        # (quadratic convergence puts K at the rounding of J) unless J's rounding refuses it.
+        # (quadratic convergence puts K at the rounding of J), then stop.
         decrement = -0.5 * float(np.sum(ev.gradient * direction))
         final = exact is not None and decrement < self.rtol * ev.J
-        # within 100 rtol of J an exact Newton step either holds at once or is refused by J's rounding: a few
-        # halvings tell which, forty would be spent on noise
-        near = exact is not None and decrement < 100 * self.rtol * ev.J
+        # An exact Newton step that promises less than J's rounding (or 100 rtol J) would be accepted or refused
+        # by an Armijo test on rounding noise, and backtracked on it: the residual, which it cuts by orders of
+        # magnitude, judges it instead (one evaluation).
+        polish = exact is not None and (decrement < 100 * self.rtol * ev.J
+                                        or decrement < cost_rounding(self.problem, ev))
         self.exact = exact is not None
-        return Step(direction, 1.0, final, spent, halvings=4 if near else 40)
+        return Step(direction, 1.0, final, spent, polish=polish)
 
     def refused(self) -> bool:
         """No step along the direction lowered J: restart from a fresh first inverse Hessian, once (True); not
@@ -683,8 +731,10 @@ def output_feedback_lqr(problem: Problem, K0=None, method: str = "moerder-calise
             converged = True
             break
         step = stepper.step(ev)
-        trial, tries, length = _accept(problem, ev, step.direction, step=step.length,
-                                       max_halvings=1 if step.final else step.halvings)
+        if step.polish:
+            trial, tries, length = _polish(problem, ev, step.length * step.direction, rtol), 1, step.length
+        else:
+            trial, tries, length = _accept(problem, ev, step.direction, step=step.length)
         evaluations += step.evaluations + tries
         if step.final:
             ev = trial if trial is not None else ev
@@ -699,7 +749,7 @@ def output_feedback_lqr(problem: Problem, K0=None, method: str = "moerder-calise
         stepper.accepted(ev, trial, length)
         improvement = (ev.J - trial.J) / ev.J
         ev = trial
-        if improvement < rtol:
+        if improvement < rtol and not step.polish:  # a polished step's change of J is rounding: not a criterion
             converged = True
             break
     verify(problem, ev)

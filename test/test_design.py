@@ -8,6 +8,7 @@ earlier output.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import types
 
@@ -765,3 +766,84 @@ def test_given_a_cold_start_near_the_optimum_then_no_backtracking_is_spent_on_th
     bfgs = design.output_feedback_lqr(problem, method="bfgs")
     assert bfgs.evaluations < 40
     assert bfgs.J == pytest.approx(design.output_feedback_lqr(problem, method="moerder-calise").J, rel=1e-8)
+
+
+# --------------------------------------------------------------------------- the last Newton steps, below J's rounding
+
+
+def refined_cost(problem, K):
+    """J(K) to ~1e-14 relative, independently of ``evaluate``: scipy's Lyapunov solve refined with residuals in long
+    double (80-bit on x86), so the rounding of J in double (up to ~1e-9 J on the rig at FD n = 12) does not hide
+    which of two gains is better."""
+    A, B, C, Q, R, X = (np.asarray(m, dtype=np.longdouble) for m in
+                        (problem.A, problem.B, problem.C, problem.Q, problem.R, problem.X))
+    K = np.asarray(K, dtype=np.longdouble)
+    ac, kc = A - B @ (K @ C), K @ C
+    qbar = Q + kc.T @ (R @ kc)
+    P = np.zeros_like(ac)
+    for _ in range(6):
+        residual = ac.T @ P + P @ ac + qbar
+        P = P + sla.solve_continuous_lyapunov(ac.T.astype(float), -residual.astype(float)).astype(np.longdouble)
+    return float(0.5 * np.sum(P * X))
+
+
+def rig_shapes(n, disc="fd"):
+    """The rig's uniform beam and a shape 2 % away (bench/bench_design.py's warm case)."""
+    objective = codesign.ShapeObjective(rig(n, discretization=disc))
+    widths = 1 + 0.02 * np.sin(np.arange(n))
+    widths *= n / widths.sum()
+    return objective.problem(objective.model(np.ones(n))), objective.problem(objective.model(widths))
+
+
+def test_given_a_warm_start_then_the_last_newton_step_is_taken_though_j_cannot_see_it():
+    """Given the rig at FD n = 12 and, as K0, the uniform beam's optimum for a shape 2 % away (the outer loop's warm
+    start), when BFGS designs the gain, then the last exact-Newton step, which promises ~4e-12 J where J rounds at
+    ~1e-9 J, is taken on the residual: eq (40) residual below 1e-8, in 7 evaluations (two Newton steps, two Hessian
+    columns each, three costs), and the gain's refined J is the cold design's to 1e-12."""
+    uniform, shaped = rig_shapes(12)
+    warm = design.output_feedback_lqr(shaped, K0=design.output_feedback_lqr(uniform, method="bfgs").K, method="bfgs")
+    cold = design.output_feedback_lqr(shaped, method="bfgs")
+    assert warm.converged and warm.residual < 1e-8 and warm.evaluations == 7
+    assert refined_cost(shaped, warm.K) == pytest.approx(refined_cost(shaped, cold.K), rel=1e-12)
+
+
+def test_given_a_start_that_is_not_stationary_then_it_is_descended_to_the_optimum():
+    """Given K0 10 % off the optimum (eq 40 residual ~0.85, far from the polishing region), when BFGS designs the
+    gain, then it converges below gtol and its refined J is the cold design's to 1e-12."""
+    _, shaped = rig_shapes(12)
+    cold = design.output_feedback_lqr(shaped, method="bfgs")
+    start = design.evaluate(shaped, 1.1 * cold.K)
+    assert design.stationarity_residual(shaped, start) > 0.5
+    far = design.output_feedback_lqr(shaped, K0=start.K, method="bfgs")
+    assert far.converged and far.residual < 1e-7
+    assert refined_cost(shaped, far.K) == pytest.approx(refined_cost(shaped, cold.K), rel=1e-12)
+
+
+def test_given_fe_where_j_rounds_at_1e_8_then_a_newton_step_below_that_is_not_halved_on_the_noise():
+    """Given the rig's FE n = 8 model (J rounds at ~1e-8 J), when BFGS designs it cold, then its third Newton step,
+    promising 3e-9 J, is judged on the residual, not halved four times on J's rounding and refused (which stopped
+    the design at a residual of 4e-4, unconverged): converged below gtol in 10 evaluations."""
+    uniform, _ = rig_shapes(8, "fe")
+    cold = design.output_feedback_lqr(uniform, method="bfgs")
+    assert cold.converged and cold.residual < 1e-7 and cold.evaluations == 10
+
+
+def test_given_a_polishing_step_then_it_is_taken_when_the_residual_falls_and_j_rises_no_more_than_its_rounding(
+        monkeypatch):
+    """Given the oscillator 1e-4 off k* and its exact Newton step d, then _polish takes K + d (the residual falls
+    by orders); not when the trial's J is raised by twice the allowance (max(rtol J, cost_rounding)), yes at half
+    of it; and not K + 3 d, which overshoots k* to a larger residual though J barely moves."""
+    problem = design.Problem.of(*velocity_feedback_problem())
+    ev = design.evaluate(problem, [[K_STAR * (1 + 1e-4)]])
+    newton = -ev.gradient / design.cost_hessian(problem, ev)[0, 0]
+    rtol = 1e-10
+    trial = design._polish(problem, ev, newton, rtol)
+    assert trial is not None and design.stationarity_residual(problem, trial) < 1e-3 * design.stationarity_residual(
+        problem, ev)
+    assert design._polish(problem, ev, 3 * newton, rtol) is None
+    allowance = max(rtol * ev.J, design.cost_rounding(problem, ev))
+    evaluate = design.evaluate
+    for raised, taken in ((2.0, False), (0.5, True)):  # the trial's J set to ev.J + raised * allowance
+        monkeypatch.setattr(design, "evaluate", lambda p, K, rise=raised * allowance: dataclasses.replace(
+            evaluate(p, K), J=ev.J + rise))
+        assert (design._polish(problem, ev, newton, rtol) is not None) == taken
