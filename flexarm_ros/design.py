@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
@@ -134,7 +135,7 @@ class Problem:
         """(inputs, outputs): the shape of K."""
         return self.B.shape[1], self.C.shape[0]
 
-    @property
+    @cached_property  # the problem is immutable; every evaluation asks
     def stability_margin(self) -> float:
         """How far left of the imaginary axis every closed-loop pole must be to count as stable.
 
@@ -144,6 +145,11 @@ class Problem:
         that are ill-conditioned get their own, wider, bound in ``verify``.
         """
         return 1e3 * np.finfo(float).eps * max(1.0, np.linalg.norm(self.A, 1))
+
+    @cached_property
+    def state_weight_floor(self) -> float:
+        """A lower bound of the smallest eigenvalue of Q, its rounding (n eps ||Q||_F) taken off (``verify``)."""
+        return float(np.linalg.eigvalsh(self.Q)[0] - self.Q.shape[0] * np.finfo(float).eps * np.linalg.norm(self.Q))
 
 
 def _schur(ac: np.ndarray, margin: float):
@@ -281,9 +287,13 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
     """Second opinions on a final design, where the fast path could fool itself.
 
     * Each closed-loop pole must lie further left than its own rounding
-      uncertainty, eps ||Ac|| times its eigenvalue condition number (with a
+      uncertainty, eps ||Ac||_1 times its eigenvalue condition number (with a
       factor 100): a nearly undamped but ill-conditioned pole passes the cheap
-      margin yet may really be on the axis.
+      margin yet may really be on the axis. To first order that is: no
+      perturbation E of Ac with ||E||_2 <= 100 eps ||Ac||_1 moves a pole onto
+      the axis. Where P proves ten times that (``lyapunov_stability_radius``:
+      every Ac + E with ||E||_2 below the radius is stable, without a first-order
+      approximation) the eigenvectors are not computed; elsewhere they are.
     * J from an independent Lyapunov solve (scipy's solve_continuous_lyapunov,
       its own Schur form) must agree with the Schur-pair J to ``rtol``: the
       tr(PX) = tr(S Qbar) check cannot see errors of the shared Schur form.
@@ -308,19 +318,9 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
     """
     A, B, C = problem.A, problem.B, problem.C
     ac = A - B @ ev.K @ C
-    # eigenvectors of the quasi-triangular Schur factor T (U^T Ac U) cost half those of Ac, and an
-    # orthogonal similarity leaves every eigenvalue's condition number unchanged
-    poles, left, right = sla.eig(ev.schur[0] if ev.schur is not None else ac, left=True, right=True)
-    overlap = np.abs(np.sum(left.conj() * right, axis=0))
-    condition = np.linalg.norm(left, axis=0) * np.linalg.norm(right, axis=0) / np.maximum(overlap, 1e-300)
-    uncertainty = 100 * np.finfo(float).eps * np.linalg.norm(ac, 1) * condition
-    doubtful = -poles.real <= uncertainty
-    if np.any(doubtful):
-        i = int(np.argmax(doubtful))
-        raise NumericalError(
-            f"closed-loop pole {poles[i]:.4g} is within its rounding uncertainty {uncertainty[i]:.2g} of the "
-            "imaginary axis: J cannot be trusted (the loop is as good as undamped)"
-        )
+    rounding_scale = 100 * np.finfo(float).eps * np.linalg.norm(ac, 1)
+    if lyapunov_stability_radius(problem, ev.K, ev.P) <= 10 * rounding_scale:
+        _check_poles_clear_their_rounding(ev.schur[0] if ev.schur is not None else ac, rounding_scale)
     kc = ev.K @ C
     p = sla.solve_continuous_lyapunov(ac.T, -(problem.Q + kc.T @ problem.R @ kc))  # eq (38), second route
     j_independent = 0.5 * float(np.sum(p * problem.X))
@@ -328,6 +328,74 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
         raise NumericalError(
             f"J = {ev.J:.8g} from the Schur pair but {j_independent:.8g} from an independent Lyapunov solve: "
             "the closed loop is too ill-conditioned to trust"
+        )
+
+
+def lyapunov_stability_radius(problem: Problem, K, P) -> float:
+    """A radius r such that A - B K C + E is asymptotically stable for every (complex) E with ||E||_2 < r, proven
+    by the Lyapunov function x^H P x; 0 where P proves nothing.
+
+    With Res = Ac^T P + P Ac + Qbar computed here (P need not be accurate, only symmetric positive definite), and
+    Qbar = Q + C^T K^T R K C >= Q,
+
+        (Ac + E)^H P + P (Ac + E) = -(Qbar - Res) + E^H P + P E,
+
+    negative definite when lambda_min(Q) - ||Res||_2 - 2 ||P||_2 ||E||_2 > 0; then every eigenvalue of Ac + E
+    has a negative real part (x its eigenvector: 2 Re(lambda) x^H P x < 0). So
+
+        r = (lambda_min(Q) - ||Res||_F) / (2 ||P||_F),
+
+    with the Frobenius norms bounding the 2-norms from above, lambda_min(Q) less its rounding
+    (``Problem.state_weight_floor``), Res plus the rounding of computing it (n eps (2 ||Ac|| ||P|| + ||Qbar||)),
+    and P positive definite by a Cholesky factorisation of P less n eps ||P||_F I. It is 0 when Q is singular
+    (the rig's FE models: only the first state's weight and the deflection's), or P not positive definite.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    K : array_like
+        The gain.
+    P : numpy.ndarray
+        A symmetric matrix, e.g. the solution of eq (38) at K.
+
+    Returns
+    -------
+    float
+        The radius, >= 0.
+    """
+    eps = np.finfo(float).eps
+    K = np.asarray(K, dtype=float).reshape(problem.gain_shape())
+    ac = problem.A - problem.B @ K @ problem.C
+    kc = K @ problem.C
+    qbar = problem.Q + kc.T @ problem.R @ kc
+    pac = P @ ac
+    n, norm_p = P.shape[0], np.linalg.norm(P)
+    residual = np.linalg.norm(pac.T + pac + qbar) + n * eps * (2 * np.linalg.norm(ac) * norm_p + np.linalg.norm(qbar))
+    margin = problem.state_weight_floor - residual
+    if not (margin > 0 and norm_p > 0):
+        return 0.0
+    try:
+        np.linalg.cholesky(P - n * eps * norm_p * np.eye(n))
+    except np.linalg.LinAlgError:
+        return 0.0
+    return float(margin / (2 * norm_p))
+
+
+def _check_poles_clear_their_rounding(a: np.ndarray, rounding_scale: float) -> None:
+    """NumericalError unless every eigenvalue of ``a`` is left of -rounding_scale times its condition number."""
+    # eigenvectors of the quasi-triangular Schur factor T (U^T Ac U) cost half those of Ac, and an
+    # orthogonal similarity leaves every eigenvalue's condition number unchanged
+    poles, left, right = sla.eig(a, left=True, right=True)
+    overlap = np.abs(np.sum(left.conj() * right, axis=0))
+    condition = np.linalg.norm(left, axis=0) * np.linalg.norm(right, axis=0) / np.maximum(overlap, 1e-300)
+    uncertainty = rounding_scale * condition
+    doubtful = -poles.real <= uncertainty
+    if np.any(doubtful):
+        i = int(np.argmax(doubtful))
+        raise NumericalError(
+            f"closed-loop pole {poles[i]:.4g} is within its rounding uncertainty {uncertainty[i]:.2g} of the "
+            "imaginary axis: J cannot be trusted (the loop is as good as undamped)"
         )
 
 

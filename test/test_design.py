@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import types
+import warnings
 
 import numpy as np
 import pytest
@@ -847,3 +848,83 @@ def test_given_a_polishing_step_then_it_is_taken_when_the_residual_falls_and_j_r
         monkeypatch.setattr(design, "evaluate", lambda p, K, rise=raised * allowance: dataclasses.replace(
             evaluate(p, K), J=ev.J + rise))
         assert (design._polish(problem, ev, newton, rtol) is not None) == taken
+
+
+# --------------------------------------------------------------------------- verify's Lyapunov certificate
+
+
+def complex_stability_radius(a, frequencies=400):
+    """min over w of sigma_min(a - i w I), sampled: the smallest complex E that puts a pole on the axis."""
+    ws = np.concatenate([[0.0], np.logspace(-18, 4, frequencies) * np.linalg.norm(a)])
+    return min(np.linalg.svd(a - 1j * w * np.eye(a.shape[0]), compute_uv=False)[-1] for w in ws)
+
+
+def zero_gain_problem(a, q):
+    n = a.shape[0]
+    return design.Problem.of(a, np.zeros((n, 1)), np.zeros((1, n)), q, [[1.0]], np.eye(n))
+
+
+def test_given_a_normal_loop_then_the_lyapunov_radius_is_a_lower_bound_close_to_the_distance_to_the_axis():
+    """Ac = diag(-1, -3), Q = I: P = diag(1/2, 1/6) by hand, r = 1 / (2 ||P||_F) = 0.949 against the exact complex
+    stability radius 1 (the slow pole's distance); a singular Q, a P that is not positive definite and a P that does
+    not solve eq (38) prove nothing (0)."""
+    problem = zero_gain_problem(np.diag([-1.0, -3.0]), np.eye(2))
+    P = np.diag([0.5, 1 / 6])
+    r = design.lyapunov_stability_radius(problem, np.zeros((1, 1)), P)
+    assert r == pytest.approx(1 / (2 * math.sqrt(0.25 + 1 / 36)), rel=1e-12)
+    assert r <= complex_stability_radius(problem.A)
+    singular = zero_gain_problem(np.diag([-1.0, -3.0]), np.diag([1.0, 0.0]))
+    assert design.lyapunov_stability_radius(singular, np.zeros((1, 1)), np.diag([0.5, 0.0])) == 0.0
+    assert design.lyapunov_stability_radius(problem, np.zeros((1, 1)), -P) == 0.0
+    assert design.lyapunov_stability_radius(problem, np.zeros((1, 1)), np.eye(2)) == 0.0
+
+
+def test_given_random_stable_loops_then_where_the_certificate_passes_the_eigenvalue_test_passes_too():
+    """300 random stable Ac (2..7 states, eigenvector matrices up to very ill-conditioned, poles from 1e-15 to 1e2
+    times a scale up to 1e3) with Q = q I: the radius never exceeds the (sampled) complex stability radius, and
+    wherever it exceeds ten times verify's rounding scale (100 eps ||Ac||_1) the per-pole eigenvalue test passes too,
+    so skipping it there refuses nothing it would have refused. Both outcomes of the eigenvalue test occur."""
+    rng = np.random.default_rng(0)
+    outcomes = set()
+    for _ in range(300):
+        n = int(rng.integers(2, 8))
+        v = rng.standard_normal((n, n)) + rng.uniform(0, 3) * 10 ** rng.uniform(-3, 0) * np.eye(n)
+        lam = -(10 ** rng.uniform(-15, 0, n)) * 10 ** rng.uniform(0, 2)
+        a = np.linalg.solve(v.T, (v @ np.diag(lam)).T).T * 10 ** rng.uniform(0, 3)  # V diag(lam) V^-1
+        problem = zero_gain_problem(a, np.eye(n) * 10 ** rng.uniform(-2, 2))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            P = sla.solve_continuous_lyapunov(a.T, -problem.Q)
+        if np.max(np.linalg.eigvals(a).real) >= 0 or not np.all(np.isfinite(P)):
+            continue
+        r = design.lyapunov_stability_radius(problem, np.zeros((1, 1)), 0.5 * (P + P.T))
+        scale = 100 * EPS * np.linalg.norm(a, 1)
+        try:
+            design._check_poles_clear_their_rounding(a, scale)
+            clear = True
+        except design.NumericalError:
+            clear = False
+        outcomes.add(clear)
+        assert r <= complex_stability_radius(a, 100) * (1 + 1e-9)
+        if r > 10 * scale:
+            assert clear
+    assert outcomes == {True, False}
+
+
+def test_given_the_rig_then_verify_certifies_fd_by_the_lyapunov_radius_and_fe_by_the_eigenvalues(monkeypatch):
+    """FD n = 12 (Q positive definite): verify passes without the eigenvector test (its radius ~1e-6 against ten
+    times the rounding scale, ~7e-8). FE n = 8 (Q weights only some states, so P proves nothing): it runs the
+    eigenvector test. And a radius exactly at ten times the scale is not enough (the comparison is strict)."""
+    calls = []
+    check = design._check_poles_clear_their_rounding
+    monkeypatch.setattr(design, "_check_poles_clear_their_rounding", lambda a, s: calls.append(s) or check(a, s))
+    fd, fe = rig_problem(12), rig_shapes(8, "fe")[0]
+    design.output_feedback_lqr(fd, method="bfgs")
+    assert calls == []
+    design.output_feedback_lqr(fe, method="bfgs")
+    assert len(calls) == 1
+    ev = design.evaluate(fd, design.output_feedback_lqr(fd, method="bfgs").K)
+    scale = 100 * EPS * np.linalg.norm(fd.A - fd.B @ ev.K @ fd.C, 1)
+    monkeypatch.setattr(design, "lyapunov_stability_radius", lambda problem, K, P: 10 * scale)
+    design.verify(fd, ev)
+    assert len(calls) == 2
