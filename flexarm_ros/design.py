@@ -64,6 +64,7 @@ class Evaluation:
     S: np.ndarray
     abscissa: float  # largest real part of the closed-loop eigenvalues
     schur: tuple | None = field(default=None, repr=False, compare=False)  # (T, U) with Ac = U T U^T
+    stationarity: float | None = None  # the eq (40) residual, from the gradient's own products (None: not computed)
 
 
 @dataclass(frozen=True)
@@ -169,7 +170,9 @@ def _lyapunov_solve(t: np.ndarray, u: np.ndarray, rhs: np.ndarray, adjoint: bool
         raise NumericalError("LAPACK trsyl rejected its arguments")
     if info == 1:  # Ac and -Ac (nearly) share an eigenvalue: trsyl perturbed it to get any answer
         raise NumericalError("Lyapunov equation nearly singular (a closed-loop pole is close to undamped)")
-    y = u @ (y / scale) @ u.T
+    if scale != 1.0:  # trsyl scaled the solution down to avoid overflow
+        y = y / scale
+    y = u @ y @ u.T
     return 0.5 * (y + y.T)
 
 
@@ -233,9 +236,12 @@ def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluati
             f"two routes to J disagree: tr(PX)/2 = {j_p:.6g} vs tr(S Qbar)/2 = {j_s:.6g} "
             "(closed loop too close to undamped?)"
         )
-    ps_ct = P @ S @ C.T
-    gradient = R @ K @ (C @ S @ C.T) - B.T @ ps_ct
-    return Evaluation(K=K, J=j_p, gradient=gradient, P=P, S=S, abscissa=abscissa, schur=(t, u))
+    s_ct = S @ C.T
+    target = B.T @ (P @ s_ct)  # B^T P S C^T, the term eq (40) balances
+    gradient = R @ K @ (C @ s_ct) - target
+    stationarity = float(np.linalg.norm(gradient) / max(np.linalg.norm(target), 1e-300))
+    return Evaluation(K=K, J=j_p, gradient=gradient, P=P, S=S, abscissa=abscissa, schur=(t, u),
+                      stationarity=stationarity)
 
 
 def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
@@ -414,6 +420,8 @@ def stationarity_residual(problem: Problem, ev: Evaluation) -> float:
     float
         Zero at a stationary gain; relative to the size of the term eq (40) balances.
     """
+    if ev.stationarity is not None:  # ``evaluate`` computed it with the gradient
+        return ev.stationarity
     target = problem.B.T @ ev.P @ ev.S @ problem.C.T
     return float(np.linalg.norm(ev.gradient) / max(np.linalg.norm(target), 1e-300))
 
@@ -632,8 +640,9 @@ def _exact_inverse_hessian(problem: Problem, ev: Evaluation):
     single triangular solve since ``cost_hessian`` needs no dP)."""
     hessian = cost_hessian(problem, ev)
     try:
-        inverse = sla.cho_solve(sla.cho_factor(hessian), np.eye(hessian.shape[0]))
-    except (np.linalg.LinAlgError, ValueError):
+        lower = np.linalg.cholesky(hessian)  # fails unless positive definite
+        inverse = np.linalg.solve(lower.T, np.linalg.solve(lower, np.eye(hessian.shape[0])))
+    except np.linalg.LinAlgError:
         return None, ev.K.size
     return (inverse if np.all(np.isfinite(inverse)) else None), ev.K.size
 
@@ -708,7 +717,8 @@ class BFGSStep:
         # by an Armijo test on rounding noise, and backtracked on it: the residual, which it cuts by orders of
         # magnitude, judges it instead (one evaluation).
         polish = exact is not None and (decrement < 100 * self.rtol * ev.J
-                                        or decrement < cost_rounding(self.problem, ev))
+                                        or (decrement < AGREEMENT_RTOL * ev.J  # cost_rounding's cap
+                                            and decrement < cost_rounding(self.problem, ev)))
         self.exact = exact is not None
         return Step(direction, 1.0, final, spent, polish=polish)
 
