@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+import functools
 from functools import cached_property
 
 import numpy as np
@@ -153,9 +154,25 @@ class Problem:
         return float(np.linalg.eigvalsh(self.Q)[0] - self.Q.shape[0] * np.finfo(float).eps * np.linalg.norm(self.Q))
 
 
+def _no_sort(real, imag):  # dgees's eigenvalue selection callback, unused (sort_t=0)
+    return None
+
+
+@functools.lru_cache(maxsize=64)
+def _gees_workspace(n: int) -> int:
+    """dgees's optimal workspace for n x n (its blocked Hessenberg reduction needs more than the minimum 3 n)."""
+    work = lapack.dgees(_no_sort, np.eye(n), compute_v=1, sort_t=0, lwork=-1)[-2]
+    return max(3 * n, int(work[0]))
+
+
 def _schur(ac: np.ndarray, margin: float):
     """Real Schur form Ac = U T U^T and Ac's spectral abscissa; UnstableGain unless it is left of -margin."""
-    t, u = sla.schur(ac, output="real", check_finite=False)
+    # LAPACK's dgees itself: sla.schur adds a workspace query and argument checks to every call, ~25 us of a
+    # ~100 us call at 26 states (three per warm solve); with the same (optimal) workspace the factors are the same,
+    # bit for bit
+    t, _, _, _, u, _, info = lapack.dgees(_no_sort, ac, compute_v=1, sort_t=0, lwork=_gees_workspace(ac.shape[0]))
+    if info != 0:
+        raise NumericalError(f"LAPACK gees failed (info = {info}): no Schur form of the closed loop")
     abscissa = float(np.max(np.diag(t)))  # standardised real Schur form: 2x2 blocks carry the real part on the diagonal
     if not abscissa < -margin:
         raise UnstableGain(f"closed loop not asymptotically stable (max Re(eig) = {abscissa:.3g})")

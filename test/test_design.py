@@ -593,10 +593,25 @@ def test_given_a_lyapunov_solution_near_the_overflow_limit_then_trsyls_rescaling
 def test_given_trsyl_refusing_its_arguments_then_the_refusal_is_a_numerical_error(monkeypatch):
     """LAPACK reports a bad argument as info < 0 (the arguments here are always conforming, so a stand-in
     trsyl reports it)."""
-    monkeypatch.setattr(design, "lapack", types.SimpleNamespace(dtrsyl=lambda *args, **kwargs: (args[2], 1.0, -3)))
+    monkeypatch.setattr(design, "lapack", types.SimpleNamespace(dtrsyl=lambda *args, **kwargs: (args[2], 1.0, -3),
+                                                                dgees=design.lapack.dgees))
     with pytest.raises(design.NumericalError, match=r"^LAPACK trsyl rejected its arguments$"):
         design.evaluate(scalar_problem(), [[0.0]])
 
+
+
+def test_given_gees_not_converging_then_evaluate_refuses_with_a_numerical_error(monkeypatch):
+    """The Schur form is LAPACK's dgees called directly: its info > 0 (the QR iteration did not converge) is a
+    NumericalError, not a Schur form used anyway; and its factors are sla.schur's, bit for bit."""
+    a = np.array([[-1.0, 2.0, 0.0], [-3.0, -1.0, 1.0], [0.5, 0.0, -2.0]])
+    t, u = design._schur(a, 0.0)[:2]
+    t_scipy, u_scipy = sla.schur(a, output="real")
+    assert np.array_equal(t, t_scipy) and np.array_equal(u, u_scipy)
+    gees = design.lapack.dgees
+    monkeypatch.setattr(design, "lapack", types.SimpleNamespace(
+        dgees=lambda *args, **kwargs: gees(*args, **kwargs)[:-1] + (2,), dtrsyl=design.lapack.dtrsyl))
+    with pytest.raises(design.NumericalError, match=r"^LAPACK gees failed \(info = 2\)"):
+        design.evaluate(scalar_problem(), [[0.0]])
 
 def ill_conditioned_evaluation(schur: bool):
     """Ac = [[-1e-6, 1e4], [0, -2e-6]]: poles left of the cheap margin (~2e-9), condition ~1e10, so their
