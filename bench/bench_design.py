@@ -18,13 +18,18 @@
     --scaling-json FILE the rows are written for bench/plot_design_scaling.py (the
     log-log figure of design time against states).
 
+With --before REV, (a) is run on flexarm_ros/design.py as of git revision REV
+too (loaded from ``git show``, the rest of the package as checked out), each
+timing alternating the two calls so both see the same load: rows side by side,
+before / after, with the load average per row.
+
 Targets (FD, n = 12, 26 states): cold inner solve < 5 ms, warm < 2 ms, full
 gradient co-design < 1 s, gradient J <= IHR J with >= 10x fewer J evaluations;
 FE n = 64 co-design < 5 s, certified on the full model.
 Not a test: it asserts nothing, it measures. Times are medians of --repeat runs
 (and the fastest, least disturbed by other load, beside them).
 Usage: bench/bench_design.py [--repeat N] [--ihr-evaluations N] [--threads N] [--scaling-json FILE]
-       [--skip-inner] [--skip-outer] [--fine N,N,...]
+       [--skip-inner] [--skip-outer] [--fine N,N,...] [--before REV]
 """
 
 from __future__ import annotations
@@ -34,8 +39,10 @@ import json
 import os
 import platform
 import shlex
+import subprocess
 import sys
 import time
+import types
 from pathlib import Path
 
 
@@ -49,6 +56,8 @@ def _parse():
     parser.add_argument("--fine", default="8,12,16,20,24,32,48,64", help="FE n of the fine-mesh rows (c)")
     parser.add_argument("--skip-inner", action="store_true", help="skip (a)")
     parser.add_argument("--skip-outer", action="store_true", help="skip (b)")
+    parser.add_argument("--before", metavar="REV",
+                        help="also time (a) on flexarm_ros/design.py at this git revision, side by side")
     return parser.parse_args()
 
 
@@ -57,7 +66,8 @@ if ARGS is not None:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(ARGS.threads)
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # the package of this checkout
 
 import numpy as np  # noqa: E402
 import scipy  # noqa: E402
@@ -69,71 +79,109 @@ from flexarm_ros.parameters import preset  # noqa: E402
 INNER_CASES = [(n, "fd") for n in (4, 6, 8, 12, 16, 20)] + [(n, "fe") for n in (8, 12, 24, 32, 48)]
 
 
-def _median_time(fn, repeat):
-    return _times(fn, repeat)[::2]
-
-
 def _times(fn, repeat):
     """(median s, fastest s, the last result) of ``repeat`` calls."""
-    times, result = [], None
+    return _paired_times([fn], repeat)[0]
+
+
+def _paired_times(fns, repeat):
+    """``_times`` of each of ``fns``, their calls alternating (so that a change of load falls on all alike)."""
+    times, results = [[] for _ in fns], [None] * len(fns)
     for _ in range(repeat):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times)), float(np.min(times)), result
+        for i, fn in enumerate(fns):
+            start = time.perf_counter()
+            results[i] = fn()
+            times[i].append(time.perf_counter() - start)
+    return [(float(np.median(t)), float(np.min(t)), r) for t, r in zip(times, results)]
 
 
-def _problem(config, widths):
+def design_at(rev):
+    """flexarm_ros/design.py as of git revision ``rev``, as a module of its own (it imports only numpy and scipy)."""
+    source = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:flexarm_ros/design.py"], check=True,
+                            capture_output=True, text=True).stdout
+    name = f"design_at_{rev}"
+    module = types.ModuleType(name)
+    module.__file__ = f"{rev}:flexarm_ros/design.py"
+    sys.modules[name] = module  # dataclasses looks the module up
+    exec(compile(source, module.__file__, "exec"), module.__dict__)
+    return module
+
+
+def _problem(config, widths, module=design):
     objective = codesign.ShapeObjective(config)
     model = objective.model(widths)
     q, r, x = objective.weights(model)
-    return design.Problem.of(model.dimensionless.A, model.dimensionless.B, model.output_matrix(objective.outputs),
+    return module.Problem.of(model.dimensionless.A, model.dimensionless.B, model.output_matrix(objective.outputs),
                              q, r, x)  # built once, outside the timed solves (as codesign builds it once per shape)
 
 
-def inner_loop(repeat):
-    print("(a) inner loop, rig, feedback theta+tip, median of", repeat)
+def _inner_case(modules, config, uniform, perturbed, method, repeat):
+    """Per module: (cold, warm, start, verify) as (median s, fastest s, result), the solves alternating."""
+    cold_args = [_problem(config, uniform, m) for m in modules]
+    warm_args = [_problem(config, perturbed, m) for m in modules]
+    colds = _paired_times([lambda m=m, a=a: m.output_feedback_lqr(a, method=method)
+                           for m, a in zip(modules, cold_args)], repeat)
+    warms = _paired_times([lambda m=m, a=a, c=c: m.output_feedback_lqr(a, K0=c[2].K, method=method)
+                           for m, a, c in zip(modules, warm_args, colds)], repeat)
+    starts = _paired_times([lambda m=m, a=a: m._stabilizing_evaluation(a) for m, a in zip(modules, cold_args)],
+                           repeat)
+    finals = [m.evaluate(a, c[2].K) for m, a, c in zip(modules, cold_args, colds)]
+    verifies = _paired_times([lambda m=m, a=a, f=f: m.verify(a, f) for m, a, f in zip(modules, cold_args, finals)],
+                             repeat)
+    return cold_args[-1].A.shape[0], list(zip(colds, warms, starts, verifies))
+
+
+def _side(values, fmt):
+    return " / ".join(format(v, fmt) for v in values)
+
+
+def inner_loop(repeat, before=None):
+    modules = [design] if before is None else [design_at(before), design]
+    print("(a) inner loop, rig, feedback theta+tip, median of", repeat,
+          "" if before is None else f"-- before ({before}) / after (this checkout), calls alternating")
     print(f"{'n':>3} {'disc':>4} {'states':>6} {'method':>15} {'cold ms':>8} {'(min)':>7} {'evals':>5} "
-          f"{'warm ms':>8} {'(min)':>7} {'evals':>5} {'start ms':>8} {'verify ms':>9}  J")
+          f"{'warm ms':>8} {'(min)':>7} {'evals':>5} {'start ms':>8} {'verify ms':>9}  J  load")
     for n, disc in INNER_CASES:
         config = preset("rig").with_design(n_segments=n, discretization=disc)
         uniform = np.ones(n)
         perturbed = uniform + 0.02 * np.sin(np.arange(n))  # an outer-loop-sized step away
         perturbed *= n / perturbed.sum()
-        try:
-            cold_args, warm_args = _problem(config, uniform), _problem(config, perturbed)
-        except ModelError as err:
-            print(f"{n:>3} {disc:>4}  model refused: {err}")
-            continue
         for method in design.METHODS:
             try:
-                cold_s, cold_min, cold = _times(lambda: design.output_feedback_lqr(cold_args, method=method), repeat)
-                warm_s, warm_min, warm = _times(
-                    lambda: design.output_feedback_lqr(warm_args, K0=cold.K, method=method), repeat)
-            except design.DesignError as err:
-                print(f"{n:>3} {disc:>4} {cold_args.A.shape[0]:>6} {method:>15}  refused: {str(err)[:110]}")
+                states, rows = _inner_case(modules, config, uniform, perturbed, method, repeat)
+            except ModelError as err:
+                print(f"{n:>3} {disc:>4}  model refused: {err}")
+                break
+            except tuple(m.DesignError for m in modules) as err:
+                print(f"{n:>3} {disc:>4} {'':>6} {method:>15}  refused: {str(err)[:110]}")
                 continue
-            start_s = _times(lambda: design._stabilizing_evaluation(cold_args), repeat)[0]
-            final = design.evaluate(cold_args, cold.K)
-            verify_s = _times(lambda: design.verify(cold_args, final), repeat)[0]
-            print(f"{n:>3} {disc:>4} {cold_args.A.shape[0]:>6} {method:>15} {1e3 * cold_s:8.2f} {1e3 * cold_min:7.2f} "
-                  f"{cold.evaluations:5d} {1e3 * warm_s:8.2f} {1e3 * warm_min:7.2f} {warm.evaluations:5d} "
-                  f"{1e3 * start_s:8.2f} {1e3 * verify_s:9.2f}  {cold.J:.10g}")
-    problem = _problem(preset("rig").with_design(n_segments=12), np.ones(12))
-    K = design.output_feedback_lqr(problem, method="bfgs").K
-    def per_call(fn, reps=100, blocks=5):  # the fastest of a few blocks: the least disturbed by other load
-        best = np.inf
-        for _ in range(blocks):
-            start = time.perf_counter()
-            for _ in range(reps):
-                fn()
-            best = min(best, (time.perf_counter() - start) / reps)
-        return best
+            cold, warm, start, verify = ([row[i] for row in rows] for i in range(4))
+            print(f"{n:>3} {disc:>4} {states:>6} {method:>15} {_side([1e3 * c[0] for c in cold], '.2f')} "
+                  f"({_side([1e3 * c[1] for c in cold], '.2f')}) {_side([c[2].evaluations for c in cold], 'd')} "
+                  f"{_side([1e3 * w[0] for w in warm], '.2f')} ({_side([1e3 * w[1] for w in warm], '.2f')}) "
+                  f"{_side([w[2].evaluations for w in warm], 'd')} {_side([1e3 * s[0] for s in start], '.2f')} "
+                  f"{_side([1e3 * v[0] for v in verify], '.2f')}  {_side([c[2].J for c in cold], '.10g')}"
+                  f"  {os.getloadavg()[0]:.1f}")
+    problems = [_problem(preset("rig").with_design(n_segments=12), np.ones(12), m) for m in modules]
+    gains = [m.output_feedback_lqr(p, method="bfgs").K for m, p in zip(modules, problems)]
 
-    print(f"one evaluate() at n = 12 (26 states): {1e6 * per_call(lambda: design.evaluate(problem, K)):.0f} us")
-    ev = design.evaluate(problem, K)
-    print("one cost_hessian() at n = 12 (2 gain entries): "
-          f"{1e6 * per_call(lambda: design.cost_hessian(problem, ev)):.0f} us")
+    def per_call(fns, reps=100, blocks=5):  # per fn, the fastest of a few blocks (alternating between the fns)
+        best = [np.inf] * len(fns)
+        for _ in range(blocks):
+            for i, fn in enumerate(fns):
+                start = time.perf_counter()
+                for _ in range(reps):
+                    fn()
+                best[i] = min(best[i], (time.perf_counter() - start) / reps)
+        return [1e6 * b for b in best]
+
+    evaluate_us = per_call([lambda m=m, p=p, k=k: m.evaluate(p, k) for m, p, k in zip(modules, problems, gains)])
+    print(f"one evaluate() at n = 12 (26 states): {_side(evaluate_us, '.0f')} us")
+    evs = [m.evaluate(p, k) for m, p, k in zip(modules, problems, gains)]
+    hessian_us = per_call([lambda m=m, p=p, e=e: m.cost_hessian(p, e) for m, p, e in zip(modules, problems, evs)])
+    print(f"one cost_hessian() at n = 12 (2 gain entries): {_side(hessian_us, '.0f')} us")
+    verify_us = per_call([lambda m=m, p=p, e=e: m.verify(p, e) for m, p, e in zip(modules, problems, evs)])
+    print(f"one verify() at n = 12: {_side(verify_us, '.0f')} us; load {os.getloadavg()[0]:.1f}")
 
 
 def outer_loop(ihr_evaluations):
@@ -197,7 +245,7 @@ def main():
           f"{platform.machine()} x {os.cpu_count()} cpus, BLAS threads {ARGS.threads}, load {os.getloadavg()[0]:.1f}")
     start = time.perf_counter()
     if not ARGS.skip_inner:
-        inner_loop(ARGS.repeat)
+        inner_loop(ARGS.repeat, ARGS.before)
     if not ARGS.skip_outer:
         outer_loop(ARGS.ihr_evaluations)
     fine_meshes([int(n) for n in ARGS.fine.split(",") if n.strip()], ARGS.scaling_json, ARGS.repeat)
