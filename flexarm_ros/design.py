@@ -179,17 +179,19 @@ def _schur(ac: np.ndarray, margin: float):
     return t, u, abscissa
 
 
-def _lyapunov_solve(t: np.ndarray, u: np.ndarray, rhs: np.ndarray, adjoint: bool) -> np.ndarray:
-    """Y with Ac^T Y + Y Ac = rhs (adjoint) or Ac Y + Y Ac^T = rhs, from Ac's Schur form: one triangular solve."""
-    c = u.T @ rhs @ u
+def _schur_lyapunov(t: np.ndarray, c: np.ndarray, adjoint: bool) -> np.ndarray:
+    """Y with T^T Y + Y T = c (adjoint) or T Y + Y T^T = c: Ac's Lyapunov equation in its Schur basis, one trsyl."""
     y, scale, info = lapack.dtrsyl(t, t, c, trana="T" if adjoint else "N", tranb="N" if adjoint else "T")
     if info < 0:
         raise NumericalError("LAPACK trsyl rejected its arguments")
     if info == 1:  # Ac and -Ac (nearly) share an eigenvalue: trsyl perturbed it to get any answer
         raise NumericalError("Lyapunov equation nearly singular (a closed-loop pole is close to undamped)")
-    if scale != 1.0:  # trsyl scaled the solution down to avoid overflow
-        y = y / scale
-    y = u @ y @ u.T
+    return y / scale if scale != 1.0 else y  # trsyl scales the solution down where it would overflow
+
+
+def _lyapunov_solve(t: np.ndarray, u: np.ndarray, rhs: np.ndarray, adjoint: bool) -> np.ndarray:
+    """Y with Ac^T Y + Y Ac = rhs (adjoint) or Ac Y + Y Ac^T = rhs, from Ac's Schur form: one triangular solve."""
+    y = u @ _schur_lyapunov(t, u.T @ rhs @ u, adjoint) @ u.T
     return 0.5 * (y + y.T)
 
 
@@ -294,14 +296,16 @@ def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
     B, C, R = problem.B, problem.C, problem.R
     t, u = ev.schur if ev.schur is not None else _schur(problem.A - B @ ev.K @ C, problem.stability_margin)[:2]
     P, S, K = ev.P, ev.S, ev.K
-    rk, btp = R @ K, B.T @ P
+    # In Ac's Schur basis (dS = U Y U^T) the right-hand sides are rank two and g(dS) = L Y (C U)^T with
+    # L = R K C U - B^T P U: no n x n products per column, only the triangular solve.
+    cu, ub, usc = C @ u, u.T @ B, u.T @ (S @ C.T)
+    left = R @ K @ cu - (B.T @ P) @ u
     columns = np.empty((K.size, K.size))
     for j in range(K.size):
         a, b = divmod(j, K.shape[1])  # the unit direction E = e_a e_b^T: dAc = -B[:, a] C[b, :]
-        s_dac = -np.outer(S @ C[b], B[:, a])  # S dAc^T
-        ds = _lyapunov_solve(t, u, -(s_dac + s_dac.T), adjoint=False)
-        dsc = ds @ C.T
-        columns[:, j] = (rk @ (C @ dsc) - btp @ dsc).reshape(-1)  # g(dS_j)
+        dac_s = np.outer(ub[:, a], usc[:, b])  # -U^T dAc S U
+        y = _schur_lyapunov(t, dac_s + dac_s.T, adjoint=False)  # U^T dS U
+        columns[:, j] = (left @ (0.5 * (y + y.T)) @ cu.T).reshape(-1)  # g(dS_j)
     hessian = columns + columns.T + np.kron(R, C @ S @ C.T)
     return 0.5 * (hessian + hessian.T)
 
