@@ -718,6 +718,7 @@ class BFGSStep:
         self.problem = problem
         self.rtol = rtol
         self.inverse_hessian = None
+        self.pending = []  # accepted steps' (s, y) not yet folded into inverse_hessian
         self.restarted = False
         self.exact = False  # the last direction came from the exact Hessian
 
@@ -726,9 +727,12 @@ class BFGSStep:
         exact, spent = _exact_inverse_hessian(self.problem, ev)
         if exact is not None:
             self.inverse_hessian = exact
+            self.pending.clear()  # the exact Hessian replaces what the updates would have given
         elif self.inverse_hessian is None:
             self.inverse_hessian = (np.eye(ev.K.size) / max(np.linalg.norm(ev.gradient), 1e-300)
                                     * max(1.0, np.linalg.norm(ev.K)))
+        else:
+            self._fold_updates()
         direction = -(self.inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
         # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
         # (quadratic convergence puts K at the rounding of J), then stop.
@@ -749,19 +753,25 @@ class BFGSStep:
         if self.restarted or self.exact:
             return False
         self.inverse_hessian, self.restarted = None, True
+        self.pending.clear()
         return True
 
     def accepted(self, ev: Evaluation, trial: Evaluation, length: float) -> None:
-        """The BFGS update of the inverse Hessian from the step ev -> trial (skipped unless s^T y > 0)."""
+        """The BFGS update of the inverse Hessian from the step ev -> trial, kept until a step needs it (the next
+        step usually has the exact Hessian, which replaces it)."""
         self.restarted = False
-        s = (trial.K - ev.K).reshape(-1)
-        yv = (trial.gradient - ev.gradient).reshape(-1)
-        sy = float(s @ yv)
-        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
-            rho = 1.0 / sy
-            eye = np.eye(s.size)
-            self.inverse_hessian = ((eye - rho * np.outer(s, yv)) @ self.inverse_hessian
-                                    @ (eye - rho * np.outer(yv, s)) + rho * np.outer(s, s))
+        self.pending.append(((trial.K - ev.K).reshape(-1), (trial.gradient - ev.gradient).reshape(-1)))
+
+    def _fold_updates(self) -> None:
+        """Apply the pending BFGS updates in order (each skipped unless s^T y > 0)."""
+        for s, yv in self.pending:
+            sy = float(s @ yv)
+            if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
+                rho = 1.0 / sy
+                eye = np.eye(s.size)
+                self.inverse_hessian = ((eye - rho * np.outer(s, yv)) @ self.inverse_hessian
+                                        @ (eye - rho * np.outer(yv, s)) + rho * np.outer(s, s))
+        self.pending.clear()
 
 
 STEPS = {step.name: step for step in (MoerderCaliseStep, BFGSStep)}
