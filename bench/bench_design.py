@@ -21,7 +21,8 @@
 With --before REV, (a) is run on flexarm_ros/design.py as of git revision REV
 too (loaded from ``git show``, the rest of the package as checked out), each
 timing alternating the two calls so both see the same load: rows side by side,
-before / after, with the load average per row.
+before / after, with the load average per row; then (a') the bfgs designs' J
+before / after, as computed and refined in long double (``refined_cost``).
 
 Targets (FD, n = 12, 26 states): cold inner solve < 5 ms, warm < 2 ms, full
 gradient co-design < 1 s, gradient J <= IHR J with >= 10x fewer J evaluations;
@@ -71,6 +72,7 @@ sys.path.insert(0, str(ROOT))  # the package of this checkout
 
 import numpy as np  # noqa: E402
 import scipy  # noqa: E402
+import scipy.linalg  # noqa: E402
 
 from flexarm_ros import codesign, design  # noqa: E402
 from flexarm_ros.discretization import ModelError  # noqa: E402
@@ -128,11 +130,44 @@ def _inner_case(modules, config, uniform, perturbed, method, repeat):
     finals = [m.evaluate(a, c[2].K) for m, a, c in zip(modules, cold_args, colds)]
     verifies = _paired_times([lambda m=m, a=a, f=f: m.verify(a, f) for m, a, f in zip(modules, cold_args, finals)],
                              repeat)
-    return cold_args[-1].A.shape[0], list(zip(colds, warms, starts, verifies))
+    return cold_args[-1], warm_args[-1], list(zip(colds, warms, starts, verifies))
 
 
 def _side(values, fmt):
     return " / ".join(format(v, fmt) for v in values)
+
+
+def refined_cost(problem, K):
+    """J(K) to ~1e-13 relative: scipy's Lyapunov solve of eq (38) refined by six residual corrections computed in
+    long double (80-bit on x86). J's own rounding in double (~1e-9 J at FD n = 12, ~1e-6 J at FE n = 24) would
+    otherwise hide which of two nearly equal gains is the better."""
+    A, B, C, Q, R, X = (np.asarray(m, dtype=np.longdouble) for m in
+                        (problem.A, problem.B, problem.C, problem.Q, problem.R, problem.X))
+    K = np.asarray(K, dtype=np.longdouble)
+    ac, kc = A - B @ (K @ C), K @ C
+    qbar = Q + kc.T @ (R @ kc)
+    P = np.zeros_like(ac)
+    for _ in range(6):
+        residual = ac.T @ P + P @ ac + qbar
+        P = P + scipy.linalg.solve_continuous_lyapunov(ac.T.astype(float), -residual.astype(float)).astype(
+            np.longdouble)
+    return float(0.5 * np.sum(P * X))
+
+
+def j_agreement(cases):
+    """(a'): the bfgs designs' J before / after, as computed and refined (``refined_cost``)."""
+    print()
+    print("(a') bfgs J at the gains before / after: as computed, and refined in long double (J's rounding in double "
+          "hides differences below it)")
+    print(f"{'n':>3} {'disc':>4} {'case':>5}  {'J computed':>29} {'rel diff':>8}  {'J refined':>33} "
+          f"{'(after-before)/J':>16}  residual")
+    for (n, disc, case), problem, results in cases:
+        computed = [r.J for r in results]
+        refined = [refined_cost(problem, r.K) for r in results]
+        spread = abs(computed[1] - computed[0]) / computed[0]
+        change = (refined[1] - refined[0]) / refined[0]
+        print(f"{n:>3} {disc:>4} {case:>5}  {_side(computed, '.12g')} {spread:8.1e}  {_side(refined, '.14g')} "
+              f"{change:+16.1e}  {_side([r.residual for r in results], '.1e')}")
 
 
 def inner_loop(repeat, before=None):
@@ -141,6 +176,7 @@ def inner_loop(repeat, before=None):
           "" if before is None else f"-- before ({before}) / after (this checkout), calls alternating")
     print(f"{'n':>3} {'disc':>4} {'states':>6} {'method':>15} {'cold ms':>8} {'(min)':>7} {'evals':>5} "
           f"{'warm ms':>8} {'(min)':>7} {'evals':>5} {'start ms':>8} {'verify ms':>9}  J  load")
+    agreement = []
     for n, disc in INNER_CASES:
         config = preset("rig").with_design(n_segments=n, discretization=disc)
         uniform = np.ones(n)
@@ -148,7 +184,7 @@ def inner_loop(repeat, before=None):
         perturbed *= n / perturbed.sum()
         for method in design.METHODS:
             try:
-                states, rows = _inner_case(modules, config, uniform, perturbed, method, repeat)
+                cold_problem, warm_problem, rows = _inner_case(modules, config, uniform, perturbed, method, repeat)
             except ModelError as err:
                 print(f"{n:>3} {disc:>4}  model refused: {err}")
                 break
@@ -156,6 +192,10 @@ def inner_loop(repeat, before=None):
                 print(f"{n:>3} {disc:>4} {'':>6} {method:>15}  refused: {str(err)[:110]}")
                 continue
             cold, warm, start, verify = ([row[i] for row in rows] for i in range(4))
+            if method == "bfgs" and before is not None:
+                agreement += [((n, disc, "cold"), cold_problem, [c[2] for c in cold]),
+                              ((n, disc, "warm"), warm_problem, [w[2] for w in warm])]
+            states = cold_problem.A.shape[0]
             print(f"{n:>3} {disc:>4} {states:>6} {method:>15} {_side([1e3 * c[0] for c in cold], '.2f')} "
                   f"({_side([1e3 * c[1] for c in cold], '.2f')}) {_side([c[2].evaluations for c in cold], 'd')} "
                   f"{_side([1e3 * w[0] for w in warm], '.2f')} ({_side([1e3 * w[1] for w in warm], '.2f')}) "
@@ -182,6 +222,8 @@ def inner_loop(repeat, before=None):
     print(f"one cost_hessian() at n = 12 (2 gain entries): {_side(hessian_us, '.0f')} us")
     verify_us = per_call([lambda m=m, p=p, e=e: m.verify(p, e) for m, p, e in zip(modules, problems, evs)])
     print(f"one verify() at n = 12: {_side(verify_us, '.0f')} us; load {os.getloadavg()[0]:.1f}")
+    if agreement:
+        j_agreement(agreement)
 
 
 def outer_loop(ihr_evaluations):
