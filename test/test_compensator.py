@@ -148,8 +148,9 @@ def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_t
     # 0.6 /s (started from its 0.4 /s stage), as the real check did on the designs of commit d90442f (a mode grew
     # at 0.15 /s without the camera's delay). The refusal is made here, not found: that stage's compensator is
     # where a descent stopped after its 100 iterations far from stationary (eq 40 residual ~1, J flat along the
-    # compensator's similarity transforms), and its rig decay moves with the last bits of that descent (a 1e-14
-    # relative change of the Hessian gave -7.9 .. +0.42 /s), so whether the real check refuses it is rounding.
+    # compensator's similarity transforms), and its rig decay moves with the last bits of that descent (1e-14
+    # relative perturbations of the Hessian gave -3.2 .. +0.42 /s on d90442f's code), so whether the real check
+    # refuses it is rounding.
     config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
     stages = []
