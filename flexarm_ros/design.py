@@ -306,7 +306,10 @@ def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
         dac_s = np.outer(ub[:, a], usc[:, b])  # -U^T dAc S U
         y = _schur_lyapunov(t, dac_s + dac_s.T, adjoint=False)  # U^T dS U
         columns[:, j] = (left @ (0.5 * (y + y.T)) @ cu.T).reshape(-1)  # g(dS_j)
-    hessian = columns + columns.T + np.kron(R, C @ S @ C.T)
+    scs = C @ S @ C.T
+    m, p = R.shape[0], scs.shape[0]
+    # kron(R, C S C^T) by broadcasting: np.kron's generality costs ~14 us, ten times the product
+    hessian = columns + columns.T + (R[:, None, :, None] * scs[None, :, None, :]).reshape(m * p, m * p)
     return 0.5 * (hessian + hessian.T)
 
 
@@ -661,8 +664,8 @@ def _exact_inverse_hessian(problem: Problem, ev: Evaluation):
     single triangular solve since ``cost_hessian`` needs no dP)."""
     hessian = cost_hessian(problem, ev)
     try:
-        lower = np.linalg.cholesky(hessian)  # fails unless positive definite
-        inverse = np.linalg.solve(lower.T, np.linalg.solve(lower, np.eye(hessian.shape[0])))
+        np.linalg.cholesky(hessian)  # the test of positive definiteness: fails unless it is
+        inverse = np.linalg.solve(hessian, np.eye(hessian.shape[0]))
     except np.linalg.LinAlgError:
         return None, ev.K.size
     return (inverse if np.all(np.isfinite(inverse)) else None), ev.K.size
