@@ -21,14 +21,16 @@ one ``schur``, two triangular Sylvester solves). Each cost is checked twice:
 the backward error of the Lyapunov solution, and tr(P X) against tr(S Qbar),
 which must agree for any stable Ac; a J that fails either, is not finite or
 not positive is rejected (``NumericalError``), never optimised towards. The
-exact Hessian d2J/dK2 (``cost_hessian``) reuses the same Schur form, two more
-triangular solves per gain entry.
+exact Hessian d2J/dK2 (``cost_hessian``) reuses the same Schur form, one more
+triangular solve per gain entry.
 """
 
 from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+import functools
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
@@ -63,6 +65,7 @@ class Evaluation:
     S: np.ndarray
     abscissa: float  # largest real part of the closed-loop eigenvalues
     schur: tuple | None = field(default=None, repr=False, compare=False)  # (T, U) with Ac = U T U^T
+    stationarity: float | None = None  # the eq (40) residual, from the gradient's own products (None: not computed)
 
 
 @dataclass(frozen=True)
@@ -76,7 +79,7 @@ class OutputFeedbackResult:
     iterations: int
     converged: bool
     residual: float  # ||R K C S C^T - B^T P S C^T|| / ||B^T P S C^T||: eq (40) stationarity
-    evaluations: int  # cost evaluations (each is one Schur form and two triangular solves)
+    evaluations: int  # cost evaluations (one Schur form, two triangular solves) plus Hessian columns (one solve)
     method: str
     abscissa: float
 
@@ -134,7 +137,7 @@ class Problem:
         """(inputs, outputs): the shape of K."""
         return self.B.shape[1], self.C.shape[0]
 
-    @property
+    @cached_property  # the problem is immutable; every evaluation asks
     def stability_margin(self) -> float:
         """How far left of the imaginary axis every closed-loop pole must be to count as stable.
 
@@ -145,25 +148,50 @@ class Problem:
         """
         return 1e3 * np.finfo(float).eps * max(1.0, np.linalg.norm(self.A, 1))
 
+    @cached_property
+    def state_weight_floor(self) -> float:
+        """A lower bound of the smallest eigenvalue of Q, its rounding (n eps ||Q||_F) taken off (``verify``)."""
+        return float(np.linalg.eigvalsh(self.Q)[0] - self.Q.shape[0] * np.finfo(float).eps * np.linalg.norm(self.Q))
+
+
+def _no_sort(real, imag):  # dgees's eigenvalue selection callback, unused (sort_t=0)
+    return None
+
+
+@functools.lru_cache(maxsize=64)
+def _gees_workspace(n: int) -> int:
+    """dgees's optimal workspace for n x n (its blocked Hessenberg reduction needs more than the minimum 3 n)."""
+    work = lapack.dgees(_no_sort, np.eye(n), compute_v=1, sort_t=0, lwork=-1)[-2]
+    return max(3 * n, int(work[0]))
+
 
 def _schur(ac: np.ndarray, margin: float):
     """Real Schur form Ac = U T U^T and Ac's spectral abscissa; UnstableGain unless it is left of -margin."""
-    t, u = sla.schur(ac, output="real", check_finite=False)
+    # LAPACK's dgees itself: sla.schur adds a workspace query and argument checks to every call, ~25 us of a
+    # ~100 us call at 26 states (three per warm solve); with the same (optimal) workspace the factors are the same,
+    # bit for bit
+    t, _, _, _, u, _, info = lapack.dgees(_no_sort, ac, compute_v=1, sort_t=0, lwork=_gees_workspace(ac.shape[0]))
+    if info != 0:
+        raise NumericalError(f"LAPACK gees failed (info = {info}): no Schur form of the closed loop")
     abscissa = float(np.max(np.diag(t)))  # standardised real Schur form: 2x2 blocks carry the real part on the diagonal
     if not abscissa < -margin:
         raise UnstableGain(f"closed loop not asymptotically stable (max Re(eig) = {abscissa:.3g})")
     return t, u, abscissa
 
 
-def _lyapunov_solve(t: np.ndarray, u: np.ndarray, rhs: np.ndarray, adjoint: bool) -> np.ndarray:
-    """Y with Ac^T Y + Y Ac = rhs (adjoint) or Ac Y + Y Ac^T = rhs, from Ac's Schur form: one triangular solve."""
-    c = u.T @ rhs @ u
+def _schur_lyapunov(t: np.ndarray, c: np.ndarray, adjoint: bool) -> np.ndarray:
+    """Y with T^T Y + Y T = c (adjoint) or T Y + Y T^T = c: Ac's Lyapunov equation in its Schur basis, one trsyl."""
     y, scale, info = lapack.dtrsyl(t, t, c, trana="T" if adjoint else "N", tranb="N" if adjoint else "T")
     if info < 0:
         raise NumericalError("LAPACK trsyl rejected its arguments")
     if info == 1:  # Ac and -Ac (nearly) share an eigenvalue: trsyl perturbed it to get any answer
         raise NumericalError("Lyapunov equation nearly singular (a closed-loop pole is close to undamped)")
-    y = u @ (y / scale) @ u.T
+    return y / scale if scale != 1.0 else y  # trsyl scales the solution down where it would overflow
+
+
+def _lyapunov_solve(t: np.ndarray, u: np.ndarray, rhs: np.ndarray, adjoint: bool) -> np.ndarray:
+    """Y with Ac^T Y + Y Ac = rhs (adjoint) or Ac Y + Y Ac^T = rhs, from Ac's Schur form: one triangular solve."""
+    y = u @ _schur_lyapunov(t, u.T @ rhs @ u, adjoint) @ u.T
     return 0.5 * (y + y.T)
 
 
@@ -227,9 +255,12 @@ def evaluate(problem: Problem, K, check_tol: float = AGREEMENT_RTOL) -> Evaluati
             f"two routes to J disagree: tr(PX)/2 = {j_p:.6g} vs tr(S Qbar)/2 = {j_s:.6g} "
             "(closed loop too close to undamped?)"
         )
-    ps_ct = P @ S @ C.T
-    gradient = R @ K @ (C @ S @ C.T) - B.T @ ps_ct
-    return Evaluation(K=K, J=j_p, gradient=gradient, P=P, S=S, abscissa=abscissa, schur=(t, u))
+    s_ct = S @ C.T
+    target = B.T @ (P @ s_ct)  # B^T P S C^T, the term eq (40) balances
+    gradient = R @ K @ (C @ s_ct) - target
+    stationarity = float(np.linalg.norm(gradient) / max(np.linalg.norm(target), 1e-300))
+    return Evaluation(K=K, J=j_p, gradient=gradient, P=P, S=S, abscissa=abscissa, schur=(t, u),
+                      stationarity=stationarity)
 
 
 def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
@@ -249,33 +280,36 @@ def cost_hessian(problem: Problem, ev: Evaluation) -> np.ndarray:
 
     Notes
     -----
+    With dAc = -B E C along a gain direction E, differentiating eq (39) gives dS,
 
-    Differentiating dJ/dK = R K C S C^T - B^T P S C^T along a gain direction E:
-    dAc = -B E C, and dP, dS solve the Lyapunov equations of eqs (38)-(39)
-    differentiated, with Ac's Schur form reused (two triangular solves each):
+        Ac dS + dS Ac^T = -(dAc S + S dAc^T)          (one triangular solve, Ac's Schur form reused)
 
-        Ac^T dP + dP Ac = -(dAc^T P + P dAc + C^T (E^T R K + K^T R E) C)
-        Ac dS + dS Ac^T = -(dAc S + S dAc^T)
-        d(dJ/dK) = R E C S C^T + R K C dS C^T - B^T dP S C^T - B^T P dS C^T
+    and differentiating dJ[E] = tr(P dAc S) + 1/2 tr(S dQbar) once more along F,
+
+        d2J[E, F] = <g(dS_E), F> + <g(dS_F), E> + tr(E^T R F C S C^T),   g(Y) = R K C Y C^T - B^T P Y C^T,
+
+    where g is the gradient formula with S replaced by Y. The term with dP_F that the product rule also
+    produces, tr(dP_F dAc_E S), is turned into tr(P dAc_F dS_E) + 1/2 tr(dQbar_F dS_E) by the adjoint
+    identity of the two Lyapunov operators (eqs 38 and 39), so dP is never solved for: one triangular
+    solve per gain entry instead of two, the same Hessian.
     """
     B, C, R = problem.B, problem.C, problem.R
     t, u = ev.schur if ev.schur is not None else _schur(problem.A - B @ ev.K @ C, problem.stability_margin)[:2]
     P, S, K = ev.P, ev.S, ev.K
-    scs = C @ S @ C.T
-    rkc = R @ K @ C
-    hessian = np.empty((K.size, K.size))
+    # In Ac's Schur basis (dS = U Y U^T) the right-hand sides are rank two and g(dS) = L Y (C U)^T with
+    # L = R K C U - B^T P U: no n x n products per column, only the triangular solve.
+    cu, ub, usc = C @ u, u.T @ B, u.T @ (S @ C.T)
+    left = R @ K @ cu - (B.T @ P) @ u
+    columns = np.empty((K.size, K.size))
     for j in range(K.size):
-        e = np.zeros(K.shape)
-        e.flat[j] = 1.0
-        d_ac = -B @ e @ C
-        p_dac = P @ d_ac
-        ec = e @ C
-        d_qbar = ec.T @ rkc + rkc.T @ ec
-        s_dac = d_ac @ S
-        dp = _lyapunov_solve(t, u, -(p_dac.T + p_dac + d_qbar), adjoint=True)
-        ds = _lyapunov_solve(t, u, -(s_dac + s_dac.T), adjoint=False)
-        dg = R @ e @ scs + rkc @ ds @ C.T - B.T @ (dp @ S + P @ ds) @ C.T
-        hessian[:, j] = dg.reshape(-1)
+        a, b = divmod(j, K.shape[1])  # the unit direction E = e_a e_b^T: dAc = -B[:, a] C[b, :]
+        dac_s = np.outer(ub[:, a], usc[:, b])  # -U^T dAc S U
+        y = _schur_lyapunov(t, dac_s + dac_s.T, adjoint=False)  # U^T dS U
+        columns[:, j] = (left @ (0.5 * (y + y.T)) @ cu.T).reshape(-1)  # g(dS_j)
+    scs = C @ S @ C.T
+    m, p = R.shape[0], scs.shape[0]
+    # kron(R, C S C^T) by broadcasting: np.kron's generality costs ~14 us, ten times the product
+    hessian = columns + columns.T + (R[:, None, :, None] * scs[None, :, None, :]).reshape(m * p, m * p)
     return 0.5 * (hessian + hessian.T)
 
 
@@ -283,9 +317,13 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
     """Second opinions on a final design, where the fast path could fool itself.
 
     * Each closed-loop pole must lie further left than its own rounding
-      uncertainty, eps ||Ac|| times its eigenvalue condition number (with a
+      uncertainty, eps ||Ac||_1 times its eigenvalue condition number (with a
       factor 100): a nearly undamped but ill-conditioned pole passes the cheap
-      margin yet may really be on the axis.
+      margin yet may really be on the axis. To first order that is: no
+      perturbation E of Ac with ||E||_2 <= 100 eps ||Ac||_1 moves a pole onto
+      the axis. Where P proves ten times that (``lyapunov_stability_radius``:
+      every Ac + E with ||E||_2 below the radius is stable, without a first-order
+      approximation) the eigenvectors are not computed; elsewhere they are.
     * J from an independent Lyapunov solve (scipy's solve_continuous_lyapunov,
       its own Schur form) must agree with the Schur-pair J to ``rtol``: the
       tr(PX) = tr(S Qbar) check cannot see errors of the shared Schur form.
@@ -310,19 +348,9 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
     """
     A, B, C = problem.A, problem.B, problem.C
     ac = A - B @ ev.K @ C
-    # eigenvectors of the quasi-triangular Schur factor T (U^T Ac U) cost half those of Ac, and an
-    # orthogonal similarity leaves every eigenvalue's condition number unchanged
-    poles, left, right = sla.eig(ev.schur[0] if ev.schur is not None else ac, left=True, right=True)
-    overlap = np.abs(np.sum(left.conj() * right, axis=0))
-    condition = np.linalg.norm(left, axis=0) * np.linalg.norm(right, axis=0) / np.maximum(overlap, 1e-300)
-    uncertainty = 100 * np.finfo(float).eps * np.linalg.norm(ac, 1) * condition
-    doubtful = -poles.real <= uncertainty
-    if np.any(doubtful):
-        i = int(np.argmax(doubtful))
-        raise NumericalError(
-            f"closed-loop pole {poles[i]:.4g} is within its rounding uncertainty {uncertainty[i]:.2g} of the "
-            "imaginary axis: J cannot be trusted (the loop is as good as undamped)"
-        )
+    rounding_scale = 100 * np.finfo(float).eps * np.linalg.norm(ac, 1)
+    if lyapunov_stability_radius(problem, ev.K, ev.P) <= 10 * rounding_scale:
+        _check_poles_clear_their_rounding(ev.schur[0] if ev.schur is not None else ac, rounding_scale)
     kc = ev.K @ C
     p = sla.solve_continuous_lyapunov(ac.T, -(problem.Q + kc.T @ problem.R @ kc))  # eq (38), second route
     j_independent = 0.5 * float(np.sum(p * problem.X))
@@ -330,6 +358,74 @@ def verify(problem: Problem, ev: Evaluation, rtol: float = AGREEMENT_RTOL) -> No
         raise NumericalError(
             f"J = {ev.J:.8g} from the Schur pair but {j_independent:.8g} from an independent Lyapunov solve: "
             "the closed loop is too ill-conditioned to trust"
+        )
+
+
+def lyapunov_stability_radius(problem: Problem, K, P) -> float:
+    """A radius r such that A - B K C + E is asymptotically stable for every (complex) E with ||E||_2 < r, proven
+    by the Lyapunov function x^H P x; 0 where P proves nothing.
+
+    With Res = Ac^T P + P Ac + Qbar computed here (P need not be accurate, only symmetric positive definite), and
+    Qbar = Q + C^T K^T R K C >= Q,
+
+        (Ac + E)^H P + P (Ac + E) = -(Qbar - Res) + E^H P + P E,
+
+    negative definite when lambda_min(Q) - ||Res||_2 - 2 ||P||_2 ||E||_2 > 0; then every eigenvalue of Ac + E
+    has a negative real part (x its eigenvector: 2 Re(lambda) x^H P x < 0). So
+
+        r = (lambda_min(Q) - ||Res||_F) / (2 ||P||_F),
+
+    with the Frobenius norms bounding the 2-norms from above, lambda_min(Q) less its rounding
+    (``Problem.state_weight_floor``), Res plus the rounding of computing it (n eps (2 ||Ac|| ||P|| + ||Qbar||)),
+    and P positive definite by a Cholesky factorisation of P less n eps ||P||_F I. It is 0 when Q is singular
+    (the rig's FE models: only the first state's weight and the deflection's), or P not positive definite.
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    K : array_like
+        The gain.
+    P : numpy.ndarray
+        A symmetric matrix, e.g. the solution of eq (38) at K.
+
+    Returns
+    -------
+    float
+        The radius, >= 0.
+    """
+    eps = np.finfo(float).eps
+    K = np.asarray(K, dtype=float).reshape(problem.gain_shape())
+    ac = problem.A - problem.B @ K @ problem.C
+    kc = K @ problem.C
+    qbar = problem.Q + kc.T @ problem.R @ kc
+    pac = P @ ac
+    n, norm_p = P.shape[0], np.linalg.norm(P)
+    residual = np.linalg.norm(pac.T + pac + qbar) + n * eps * (2 * np.linalg.norm(ac) * norm_p + np.linalg.norm(qbar))
+    margin = problem.state_weight_floor - residual
+    if not (margin > 0 and norm_p > 0):
+        return 0.0
+    try:
+        np.linalg.cholesky(P - n * eps * norm_p * np.eye(n))
+    except np.linalg.LinAlgError:
+        return 0.0
+    return float(margin / (2 * norm_p))
+
+
+def _check_poles_clear_their_rounding(a: np.ndarray, rounding_scale: float) -> None:
+    """NumericalError unless every eigenvalue of ``a`` is left of -rounding_scale times its condition number."""
+    # eigenvectors of the quasi-triangular Schur factor T (U^T Ac U) cost half those of Ac, and an
+    # orthogonal similarity leaves every eigenvalue's condition number unchanged
+    poles, left, right = sla.eig(a, left=True, right=True)
+    overlap = np.abs(np.sum(left.conj() * right, axis=0))
+    condition = np.linalg.norm(left, axis=0) * np.linalg.norm(right, axis=0) / np.maximum(overlap, 1e-300)
+    uncertainty = rounding_scale * condition
+    doubtful = -poles.real <= uncertainty
+    if np.any(doubtful):
+        i = int(np.argmax(doubtful))
+        raise NumericalError(
+            f"closed-loop pole {poles[i]:.4g} is within its rounding uncertainty {uncertainty[i]:.2g} of the "
+            "imaginary axis: J cannot be trusted (the loop is as good as undamped)"
         )
 
 
@@ -348,6 +444,8 @@ def stationarity_residual(problem: Problem, ev: Evaluation) -> float:
     float
         Zero at a stationary gain; relative to the size of the term eq (40) balances.
     """
+    if ev.stationarity is not None:  # ``evaluate`` computed it with the gradient
+        return ev.stationarity
     target = problem.B.T @ ev.P @ ev.S @ problem.C.T
     return float(np.linalg.norm(ev.gradient) / max(np.linalg.norm(target), 1e-300))
 
@@ -515,12 +613,60 @@ def _accept(problem: Problem, ev: Evaluation, direction: np.ndarray, step: float
     return None, tries, step
 
 
+def cost_rounding(problem: Problem, ev: Evaluation) -> float:
+    """The rounding level of J at ``ev``: how far two evaluations of J at (nearly) one gain can disagree.
+
+    A Bartels-Stewart solve is backward stable: P is exact for some Ac + E with ||E|| a modest multiple of
+    eps ||Ac||, and dJ = tr(P E S) (eqs 38-39), so J is known to about eps ||Ac||_F ||P S||_F times that
+    multiple. On the rig (FD n = 4..20, FE n = 8..24) the difference of J at two gains 1e-9 apart, less the
+    gradient's share, was at most 13 such units; the factor 100 is above every one. It is capped at
+    ``AGREEMENT_RTOL`` J, beyond which J is refused as untrustworthy anyway (the bound is loose on FE models,
+    where it reaches 5e-3 J at n = 24 against a measured 3e-6).
+
+    Parameters
+    ----------
+    problem : Problem
+        The plant and weights.
+    ev : Evaluation
+        ``evaluate`` at the gain.
+
+    Returns
+    -------
+    float
+        The level, in the units of J.
+    """
+    ac = problem.A - problem.B @ ev.K @ problem.C
+    level = 100 * np.finfo(float).eps * np.linalg.norm(ac) * np.linalg.norm(ev.P @ ev.S)
+    return float(min(level, AGREEMENT_RTOL * abs(ev.J)))
+
+
+def _polish(problem: Problem, ev: Evaluation, direction: np.ndarray, rtol: float):
+    """An exact-Newton step that promises a decrease of J below J's rounding: one try, accepted when the loop stays
+    stable, the cost checks pass, the eq (40) residual falls and J rises by no more than its rounding (or rtol J).
+
+    An Armijo test on J would accept or refuse it at random (the last step of a warm start at FD n = 12 promises
+    ~4e-12 J against a rounding of ~1e-9 J; at FE n = 8 a step promising 3e-9 J was halved four times on noise and
+    the design stopped at a residual of 4e-4); the residual, which it cuts by orders of magnitude, is what it
+    improves.
+    """
+    try:
+        trial = evaluate(problem, ev.K + direction)
+    except DesignError:
+        return None
+    allowance = max(rtol * abs(ev.J), cost_rounding(problem, ev))
+    if stationarity_residual(problem, trial) < stationarity_residual(problem, ev) and trial.J <= ev.J + allowance:
+        return trial
+    return None
+
+
 def _exact_inverse_hessian(problem: Problem, ev: Evaluation):
-    """(d2J/dK2)^-1 where it is positive definite, else None; and the Lyapunov pairs spent (one per gain entry)."""
+    """(d2J/dK2)^-1 where it is positive definite, else None; and the evaluations spent (one per gain entry, each a
+    single triangular solve since ``cost_hessian`` needs no dP)."""
     hessian = cost_hessian(problem, ev)
     try:
-        inverse = sla.cho_solve(sla.cho_factor(hessian), np.eye(hessian.shape[0]))
-    except (np.linalg.LinAlgError, ValueError):
+        np.linalg.cholesky(hessian)  # the test of positive definiteness: fails unless it is
+        inverse = np.linalg.solve(hessian, np.eye(hessian.shape[0]))
+    except np.linalg.LinAlgError:
         return None, ev.K.size
     return (inverse if np.all(np.isfinite(inverse)) else None), ev.K.size
 
@@ -531,9 +677,9 @@ class Step:
 
     direction: np.ndarray
     length: float = 1.0
-    final: bool = False  # take this step if its one try is accepted, then stop
-    evaluations: int = 0  # Lyapunov pairs spent choosing it (the exact Hessian's columns)
-    halvings: int = 40  # backtracking steps allowed
+    final: bool = False  # stop after this step
+    evaluations: int = 0  # evaluations spent choosing it (the exact Hessian's columns, one triangular solve each)
+    polish: bool = False  # one try judged on the residual, J only to its rounding (``_polish``), not backtracked
 
 
 class MoerderCaliseStep:
@@ -575,6 +721,7 @@ class BFGSStep:
         self.problem = problem
         self.rtol = rtol
         self.inverse_hessian = None
+        self.pending = []  # accepted steps' (s, y) not yet folded into inverse_hessian
         self.restarted = False
         self.exact = False  # the last direction came from the exact Hessian
 
@@ -583,19 +730,25 @@ class BFGSStep:
         exact, spent = _exact_inverse_hessian(self.problem, ev)
         if exact is not None:
             self.inverse_hessian = exact
+            self.pending.clear()  # the exact Hessian replaces what the updates would have given
         elif self.inverse_hessian is None:
             self.inverse_hessian = (np.eye(ev.K.size) / max(np.linalg.norm(ev.gradient), 1e-300)
                                     * max(1.0, np.linalg.norm(ev.K)))
+        else:
+            self._fold_updates()
         direction = -(self.inverse_hessian @ ev.gradient.reshape(-1)).reshape(ev.K.shape)
         # Newton decrement: the quadratic model promises less than rtol. Take this last Newton step
-        # (quadratic convergence puts K at the rounding of J) unless J's rounding refuses it.
+        # (quadratic convergence puts K at the rounding of J), then stop.
         decrement = -0.5 * float(np.sum(ev.gradient * direction))
         final = exact is not None and decrement < self.rtol * ev.J
-        # within 100 rtol of J an exact Newton step either holds at once or is refused by J's rounding: a few
-        # halvings tell which, forty would be spent on noise
-        near = exact is not None and decrement < 100 * self.rtol * ev.J
+        # An exact Newton step that promises less than J's rounding (or 100 rtol J) would be accepted or refused
+        # by an Armijo test on rounding noise, and backtracked on it: the residual, which it cuts by orders of
+        # magnitude, judges it instead (one evaluation).
+        polish = exact is not None and (decrement < 100 * self.rtol * ev.J
+                                        or (decrement < AGREEMENT_RTOL * ev.J  # cost_rounding's cap
+                                            and decrement < cost_rounding(self.problem, ev)))
         self.exact = exact is not None
-        return Step(direction, 1.0, final, spent, halvings=4 if near else 40)
+        return Step(direction, 1.0, final, spent, polish=polish)
 
     def refused(self) -> bool:
         """No step along the direction lowered J: restart from a fresh first inverse Hessian, once (True); not
@@ -603,19 +756,25 @@ class BFGSStep:
         if self.restarted or self.exact:
             return False
         self.inverse_hessian, self.restarted = None, True
+        self.pending.clear()
         return True
 
     def accepted(self, ev: Evaluation, trial: Evaluation, length: float) -> None:
-        """The BFGS update of the inverse Hessian from the step ev -> trial (skipped unless s^T y > 0)."""
+        """The BFGS update of the inverse Hessian from the step ev -> trial, kept until a step needs it (the next
+        step usually has the exact Hessian, which replaces it)."""
         self.restarted = False
-        s = (trial.K - ev.K).reshape(-1)
-        yv = (trial.gradient - ev.gradient).reshape(-1)
-        sy = float(s @ yv)
-        if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
-            rho = 1.0 / sy
-            eye = np.eye(s.size)
-            self.inverse_hessian = ((eye - rho * np.outer(s, yv)) @ self.inverse_hessian
-                                    @ (eye - rho * np.outer(yv, s)) + rho * np.outer(s, s))
+        self.pending.append(((trial.K - ev.K).reshape(-1), (trial.gradient - ev.gradient).reshape(-1)))
+
+    def _fold_updates(self) -> None:
+        """Apply the pending BFGS updates in order (each skipped unless s^T y > 0)."""
+        for s, yv in self.pending:
+            sy = float(s @ yv)
+            if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):
+                rho = 1.0 / sy
+                eye = np.eye(s.size)
+                self.inverse_hessian = ((eye - rho * np.outer(s, yv)) @ self.inverse_hessian
+                                        @ (eye - rho * np.outer(yv, s)) + rho * np.outer(s, s))
+        self.pending.clear()
 
 
 STEPS = {step.name: step for step in (MoerderCaliseStep, BFGSStep)}
@@ -658,7 +817,7 @@ def output_feedback_lqr(problem: Problem, K0=None, method: str = "moerder-calise
     OutputFeedbackResult
         The gain K, J, P (eq 38), S (eq 39), the iterations and whether the run
         converged, the eq (40) residual, ``evaluations`` (cost evaluations plus
-        one per Hessian column, each a Lyapunov pair), the method and the
+        one per Hessian column, each one triangular solve), the method and the
         closed loop's spectral abscissa.
 
     Raises
@@ -684,8 +843,10 @@ def output_feedback_lqr(problem: Problem, K0=None, method: str = "moerder-calise
             converged = True
             break
         step = stepper.step(ev)
-        trial, tries, length = _accept(problem, ev, step.direction, step=step.length,
-                                       max_halvings=1 if step.final else step.halvings)
+        if step.polish:
+            trial, tries, length = _polish(problem, ev, step.length * step.direction, rtol), 1, step.length
+        else:
+            trial, tries, length = _accept(problem, ev, step.direction, step=step.length)
         evaluations += step.evaluations + tries
         if step.final:
             ev = trial if trial is not None else ev
@@ -700,7 +861,7 @@ def output_feedback_lqr(problem: Problem, K0=None, method: str = "moerder-calise
         stepper.accepted(ev, trial, length)
         improvement = (ev.J - trial.J) / ev.J
         ev = trial
-        if improvement < rtol:
+        if improvement < rtol and not step.polish:  # a polished step's change of J is rounding: not a criterion
             converged = True
             break
     verify(problem, ev)

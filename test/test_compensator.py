@@ -142,26 +142,34 @@ def _rig_decay(config, model, comp):
                                         config.camera.latency_s).decay_rate_per_s(law))
 
 
-def _order_4_stage_from_04(rig, limits, decay_rate_per_s):
-    """The order-4 stage at ``decay_rate_per_s`` started from the 0.4 /s stage, designed here stage by stage."""
-    config, model, k_static = rig
-    q, r = weights.bryson_weights(model, limits)
-    stage = dict(compensator_weight=cp.COMPENSATOR_WEIGHT, output_delay_s=cp.camera_delay_s(config),
-                 max_iterations=cp.ITERATIONS)
-    low = cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=0.4, **stage)
-    return cp.design_compensator(model, q, r, 4, k_static, decay_rate_per_s=decay_rate_per_s, start=low, **stage)
-
-
-def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_the_kept_stage_is_one_it_takes(rig_n12):
-    # Given the rig's uniform beam (n = 12), whose order-4 compensator at the recipe's 0.6 /s stage, started from its
-    # 0.4 /s stage, the controller's sampled-loop check refuses (a mode grows without the camera's delay)
+def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_the_kept_stage_is_one_it_takes(
+        rig_n12, monkeypatch):
+    # Given the rig's uniform beam (n = 12) and a controller whose check refuses the recipe's order-4 stage at
+    # 0.6 /s (started from its 0.4 /s stage), as the real check did on the designs of commit d90442f (a mode grew
+    # at 0.15 /s without the camera's delay). The refusal is made here, not found: that stage's compensator is
+    # where a descent stopped after its 100 iterations far from stationary (eq 40 residual ~1, J flat along the
+    # compensator's similarity transforms), and its rig decay moves with the last bits of that descent (1e-14
+    # relative perturbations of the Hessian gave -3.2 .. +0.42 /s on d90442f's code), so whether the real check
+    # refuses it is rounding.
     config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
-    high = _order_4_stage_from_04(rig_n12, limits, 0.6)
-    assert _rig_decay(config, model, high) < 0.05
+    stages = []
+    designer, judge = cp.design_compensator, cp.rig_decay_rate_per_s
+
+    def recording(*args, decay_rate_per_s=0.0, **kwargs):
+        stages.append(decay_rate_per_s)
+        return designer(*args, decay_rate_per_s=decay_rate_per_s, **kwargs)
+
+    def refusing_the_stage_at_0_6(model, config, law, rate_hz):
+        return -1.0 if stages[-1] == 0.6 else judge(model, config, law, rate_hz)
+
+    monkeypatch.setattr(cp, "design_compensator", recording)
+    monkeypatch.setattr(cp, "rig_decay_rate_per_s", refusing_the_stage_at_0_6)
     # When the recipe designs order 4 for it
     comp, law = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.6))
-    # Then it keeps a stage between the two, and the law passes the controller's check with its margin
+    # Then the 0.6 stage was designed and refused, the recipe keeps a stage between the two, and the law passes the
+    # controller's real check with its margin
+    assert 0.6 in stages
     assert 0.4 <= comp.decay_rate_per_s < 0.6
     assert _rig_decay(config, model, comp) >= 0.05
     gain_check.check_compensator(gain_check.SampledLoop(model.physical, RATE_HZ, 0.05), law)
@@ -180,23 +188,41 @@ def test_given_a_first_stage_without_a_design_when_the_recipe_runs_then_it_start
     assert comp.decay_rate_per_s < 1.0 and _rig_decay(config, model, comp) >= 0.05
 
 
-def test_given_a_stage_that_limit_cycles_at_the_voltage_limit_when_the_recipe_runs_then_it_is_not_kept(rig_n12):
-    # Given the rig's uniform beam, whose order-4 stage at 0.5 /s (from the 0.4 /s one) passes both linear checks
-    # and, run on the emulated loop with the 12 V limit, never settles the 0.5 rad step (a limit cycle)
-    from flexarm_ros import move_evaluation, shaping
-    from flexarm_ros.control_law import ControlLaw as Law
+def test_given_a_law_that_settles_and_one_that_does_not_when_judged_at_the_voltage_limit_then_only_the_first_passes(
+        rig_n12):
+    # Given the rig's static design gain (it settles the 0.5 rad step in ~9 s) and a twentieth of it, which the
+    # sampled loop still takes as stable but which is nowhere near settled 12 s after the step
+    from flexarm_ros.control_law import Compensator as Law
 
     config, model, k_static = rig_n12
+    slow = Law.static(0.05 * np.asarray(k_static))
+    assert gain_check.SampledLoop(model.physical, RATE_HZ, 0.0).decay_rate_per_s(slow) > 0
+    # Then the saturated-step judge passes the first and refuses the second
+    assert cp.settles_saturated_step(model, config, Law.static(k_static), RATE_HZ, 0.5)
+    assert not cp.settles_saturated_step(model, config, slow, RATE_HZ, 0.5)
+
+
+def test_given_a_stage_whose_step_does_not_settle_at_the_voltage_limit_when_the_recipe_runs_then_it_is_not_kept(
+        rig_n12, monkeypatch):
+    # Given the rig's uniform beam and a saturated-step judge that refuses the order-4 stage at 0.5 /s (as the real
+    # one did on a588951's code, where that stage fell into a +-12 V limit cycle; whether it does moves with the last
+    # bits of a descent stopped far from stationary, so the refusal is made here; the judge itself is tested above)
+    config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
-    high = _order_4_stage_from_04(rig_n12, limits, 0.5)
-    assert _rig_decay(config, model, high) >= 0.05
+    stages = []
+    designer, judge = cp.design_compensator, cp.settles_saturated_step
 
-    def settling_s(comp):
-        run = move_evaluation.simulate_move(model, config, Law(cp.to_discrete(comp, RATE_HZ), max_voltage_v=12.0),
-                                            shaping.step_reference(0.5, RATE_HZ, 12.0))
-        return move_evaluation.move_metrics(run, 0.5).settling_time_s
+    def recording(*args, decay_rate_per_s=0.0, **kwargs):
+        stages.append(decay_rate_per_s)
+        return designer(*args, decay_rate_per_s=decay_rate_per_s, **kwargs)
 
-    assert np.isnan(settling_s(high))
-    # When the recipe is run over those two stages, then it keeps the 0.4 /s one, which settles the step
-    comp, _ = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.5))
-    assert comp.decay_rate_per_s == 0.4 and np.isfinite(settling_s(comp))
+    def refusing_the_stage_at_0_5(*args, **kwargs):
+        return False if stages[-1] == 0.5 else judge(*args, **kwargs)
+
+    monkeypatch.setattr(cp, "design_compensator", recording)
+    monkeypatch.setattr(cp, "settles_saturated_step", refusing_the_stage_at_0_5)
+    # When the recipe runs over the stages 0.4 and 0.5 /s
+    comp, law = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.5))
+    # Then the 0.5 stage was designed and refused, and the 0.4 one is kept, its step settling on the saturated loop
+    assert stages == [0.4, 0.5] and comp.decay_rate_per_s == 0.4
+    assert judge(model, config, law, RATE_HZ, 0.5)

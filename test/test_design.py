@@ -8,8 +8,10 @@ earlier output.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import types
+import warnings
 
 import numpy as np
 import pytest
@@ -400,6 +402,64 @@ def test_exact_hessian_matches_differences_of_the_gradient_and_the_hand_derived_
             (Q1 + Q2) / k**3, rel=1e-9)
 
 
+def two_solve_hessian(problem, ev, solve):
+    """d2J/dK2 at ``ev`` by the product rule with both dP and dS solved, ``solve(rhs, adjoint)`` giving Y with
+    Ac^T Y + Y Ac = rhs (adjoint) or Ac Y + Y Ac^T = rhs: the formula that the one-solve ``cost_hessian``
+    rewrites by the adjoint identity."""
+    B, C, Q, R, X = problem.B, problem.C, problem.Q, problem.R, problem.X
+    K = ev.K
+    kc = K @ C
+    P, S = solve(-(Q + kc.T @ R @ kc), True), solve(-X, False)
+    hessian = np.empty((K.size, K.size))
+    for j in range(K.size):
+        e = np.zeros(K.shape)
+        e.flat[j] = 1.0
+        d_ac, ec = -B @ e @ C, e @ C
+        d_qbar = ec.T @ R @ kc + kc.T @ R @ ec
+        dp = solve(-(d_ac.T @ P + P @ d_ac + d_qbar), True)
+        ds = solve(-(d_ac @ S + S @ d_ac.T), False)
+        dg = R @ e @ C @ S @ C.T + R @ K @ C @ ds @ C.T - B.T @ (dp @ S + P @ ds) @ C.T
+        hessian[:, j] = dg.ravel()
+    return hessian
+
+
+def hessian_problem(case):
+    """(problem, gains): a random plant with a 2x3 gain and a non-diagonal R, or the rig (26 or 34 states,
+    ||A|| ~ 3e5 or ~1e8) at its optimum and 10 % away."""
+    if case == "random 2x3 gain":
+        rng = np.random.default_rng(1)
+        n = 6
+        A = rng.standard_normal((n, n)) - 3.0 * np.eye(n)
+        L = rng.standard_normal((n, n))
+        problem = design.Problem.of(A, rng.standard_normal((n, 2)), rng.standard_normal((3, n)), np.eye(n),
+                                    [[1.0, 0.3], [0.3, 2.0]], L @ L.T + np.eye(n))
+        return problem, [0.1 * rng.standard_normal((2, 3))]
+    n, disc = (12, "fd") if case == "rig FD n = 12" else (8, "fe")
+    objective = codesign.ShapeObjective(rig(n, discretization=disc))
+    problem = objective.problem(objective.model(np.ones(n)))
+    optimum = design.output_feedback_lqr(problem, method="bfgs").K
+    return problem, [optimum, 1.1 * optimum]
+
+
+@pytest.mark.parametrize("case", ["random 2x3 gain", "rig FD n = 12", "rig FE n = 8"])
+def test_given_one_lyapunov_solve_per_gain_entry_then_the_hessian_is_the_product_rules_with_dp_and_ds_solved(case):
+    """cost_hessian solves only for dS (the dP term is rewritten by the adjoint identity of eqs 38-39). Given the
+    same Schur form of Ac, it equals the product rule with dP and dS both solved to 1e-12 relative (the identity is
+    exact: rounding only); and on the well-conditioned random plant it equals the product rule solved by scipy
+    (its own Schur forms) to 1e-10. (On the rig, scipy's route itself differs by ~2e-11 at FD n = 12 and ~2e-8 at
+    FE n = 8: the conditioning of the Lyapunov equations, the same for either formula.)"""
+    problem, gains = hessian_problem(case)
+    for K in gains:
+        ev = design.evaluate(problem, K)
+        hessian = design.cost_hessian(problem, ev)
+        expected = two_solve_hessian(problem, ev, lambda rhs, adjoint: design._lyapunov_solve(*ev.schur, rhs, adjoint))
+        assert np.abs(hessian - expected).max() <= 1e-12 * np.abs(expected).max()
+        if case == "random 2x3 gain":
+            ac = problem.A - problem.B @ K @ problem.C
+            expected = two_solve_hessian(
+                problem, ev, lambda rhs, adjoint: sla.solve_continuous_lyapunov(ac.T if adjoint else ac, rhs))
+            assert np.abs(hessian - expected).max() <= 1e-10 * np.abs(expected).max()
+
 def test_the_stabilising_search_finds_a_gain_for_a_full_state_plant_from_zero():
     """Given the open-loop unstable 4-state, 2-input plant with C = I (stabilisable by LQR),
     when no K0 is given, then the search finds a stabilising gain and the Riccati optimum is reached."""
@@ -533,10 +593,25 @@ def test_given_a_lyapunov_solution_near_the_overflow_limit_then_trsyls_rescaling
 def test_given_trsyl_refusing_its_arguments_then_the_refusal_is_a_numerical_error(monkeypatch):
     """LAPACK reports a bad argument as info < 0 (the arguments here are always conforming, so a stand-in
     trsyl reports it)."""
-    monkeypatch.setattr(design, "lapack", types.SimpleNamespace(dtrsyl=lambda *args, **kwargs: (args[2], 1.0, -3)))
+    monkeypatch.setattr(design, "lapack", types.SimpleNamespace(dtrsyl=lambda *args, **kwargs: (args[2], 1.0, -3),
+                                                                dgees=design.lapack.dgees))
     with pytest.raises(design.NumericalError, match=r"^LAPACK trsyl rejected its arguments$"):
         design.evaluate(scalar_problem(), [[0.0]])
 
+
+
+def test_given_gees_not_converging_then_evaluate_refuses_with_a_numerical_error(monkeypatch):
+    """The Schur form is LAPACK's dgees called directly: its info > 0 (the QR iteration did not converge) is a
+    NumericalError, not a Schur form used anyway; and its factors are sla.schur's, bit for bit."""
+    a = np.array([[-1.0, 2.0, 0.0], [-3.0, -1.0, 1.0], [0.5, 0.0, -2.0]])
+    t, u = design._schur(a, 0.0)[:2]
+    t_scipy, u_scipy = sla.schur(a, output="real")
+    assert np.array_equal(t, t_scipy) and np.array_equal(u, u_scipy)
+    gees = design.lapack.dgees
+    monkeypatch.setattr(design, "lapack", types.SimpleNamespace(
+        dgees=lambda *args, **kwargs: gees(*args, **kwargs)[:-1] + (2,), dtrsyl=design.lapack.dtrsyl))
+    with pytest.raises(design.NumericalError, match=r"^LAPACK gees failed \(info = 2\)"):
+        design.evaluate(scalar_problem(), [[0.0]])
 
 def ill_conditioned_evaluation(schur: bool):
     """Ac = [[-1e-6, 1e4], [0, -2e-6]]: poles left of the cheap margin (~2e-9), condition ~1e10, so their
@@ -707,3 +782,165 @@ def test_given_a_cold_start_near_the_optimum_then_no_backtracking_is_spent_on_th
     bfgs = design.output_feedback_lqr(problem, method="bfgs")
     assert bfgs.evaluations < 40
     assert bfgs.J == pytest.approx(design.output_feedback_lqr(problem, method="moerder-calise").J, rel=1e-8)
+
+
+# --------------------------------------------------------------------------- the last Newton steps, below J's rounding
+
+
+def refined_cost(problem, K):
+    """J(K) to ~1e-14 relative, independently of ``evaluate``: scipy's Lyapunov solve refined with residuals in long
+    double (80-bit on x86), so the rounding of J in double (up to ~1e-9 J on the rig at FD n = 12) does not hide
+    which of two gains is better."""
+    A, B, C, Q, R, X = (np.asarray(m, dtype=np.longdouble) for m in
+                        (problem.A, problem.B, problem.C, problem.Q, problem.R, problem.X))
+    K = np.asarray(K, dtype=np.longdouble)
+    ac, kc = A - B @ (K @ C), K @ C
+    qbar = Q + kc.T @ (R @ kc)
+    P = np.zeros_like(ac)
+    for _ in range(6):
+        residual = ac.T @ P + P @ ac + qbar
+        P = P + sla.solve_continuous_lyapunov(ac.T.astype(float), -residual.astype(float)).astype(np.longdouble)
+    return float(0.5 * np.sum(P * X))
+
+
+def rig_shapes(n, disc="fd"):
+    """The rig's uniform beam and a shape 2 % away (bench/bench_design.py's warm case)."""
+    objective = codesign.ShapeObjective(rig(n, discretization=disc))
+    widths = 1 + 0.02 * np.sin(np.arange(n))
+    widths *= n / widths.sum()
+    return objective.problem(objective.model(np.ones(n))), objective.problem(objective.model(widths))
+
+
+def test_given_a_warm_start_then_the_last_newton_step_is_taken_though_j_cannot_see_it():
+    """Given the rig at FD n = 12 and, as K0, the uniform beam's optimum for a shape 2 % away (the outer loop's warm
+    start), when BFGS designs the gain, then the last exact-Newton step, which promises ~4e-12 J where J rounds at
+    ~1e-9 J, is taken on the residual: eq (40) residual below 1e-8, in 7 evaluations (two Newton steps, two Hessian
+    columns each, three costs), and the gain's refined J is the cold design's to 1e-12."""
+    uniform, shaped = rig_shapes(12)
+    warm = design.output_feedback_lqr(shaped, K0=design.output_feedback_lqr(uniform, method="bfgs").K, method="bfgs")
+    cold = design.output_feedback_lqr(shaped, method="bfgs")
+    assert warm.converged and warm.residual < 1e-8 and warm.evaluations == 7
+    assert refined_cost(shaped, warm.K) == pytest.approx(refined_cost(shaped, cold.K), rel=1e-12)
+
+
+def test_given_a_start_that_is_not_stationary_then_it_is_descended_to_the_optimum():
+    """Given K0 10 % off the optimum (eq 40 residual ~0.85, far from the polishing region), when BFGS designs the
+    gain, then it converges below gtol and its refined J is the cold design's to 1e-12."""
+    _, shaped = rig_shapes(12)
+    cold = design.output_feedback_lqr(shaped, method="bfgs")
+    start = design.evaluate(shaped, 1.1 * cold.K)
+    assert design.stationarity_residual(shaped, start) > 0.5
+    far = design.output_feedback_lqr(shaped, K0=start.K, method="bfgs")
+    assert far.converged and far.residual < 1e-7
+    assert refined_cost(shaped, far.K) == pytest.approx(refined_cost(shaped, cold.K), rel=1e-12)
+
+
+def test_given_fe_where_j_rounds_at_1e_8_then_a_newton_step_below_that_is_not_halved_on_the_noise():
+    """Given the rig's FE n = 8 model (J rounds at ~1e-8 J), when BFGS designs it cold, then its third Newton step,
+    promising 3e-9 J, is judged on the residual, not halved four times on J's rounding and refused (which stopped
+    the design at a residual of 4e-4, unconverged, in 13 evaluations): converged below gtol in at most 13 (10, or
+    one more Newton step where the residual's own rounding, ~1e-7 here, lands just above gtol)."""
+    uniform, _ = rig_shapes(8, "fe")
+    cold = design.output_feedback_lqr(uniform, method="bfgs")
+    assert cold.converged and cold.residual < 1e-7 and cold.evaluations <= 13
+
+
+def test_given_a_polishing_step_then_it_is_taken_when_the_residual_falls_and_j_rises_no_more_than_its_rounding(
+        monkeypatch):
+    """Given the oscillator 1e-4 off k* and its exact Newton step d, then _polish takes K + d (the residual falls
+    by orders); not when the trial's J is raised by twice the allowance (max(rtol J, cost_rounding)), yes at half
+    of it; and not K + 3 d, which overshoots k* to a larger residual though J barely moves."""
+    problem = design.Problem.of(*velocity_feedback_problem())
+    ev = design.evaluate(problem, [[K_STAR * (1 + 1e-4)]])
+    newton = -ev.gradient / design.cost_hessian(problem, ev)[0, 0]
+    rtol = 1e-10
+    trial = design._polish(problem, ev, newton, rtol)
+    assert trial is not None and design.stationarity_residual(problem, trial) < 1e-3 * design.stationarity_residual(
+        problem, ev)
+    assert design._polish(problem, ev, 3 * newton, rtol) is None
+    allowance = max(rtol * ev.J, design.cost_rounding(problem, ev))
+    evaluate = design.evaluate
+    for raised, taken in ((2.0, False), (0.5, True)):  # the trial's J set to ev.J + raised * allowance
+        monkeypatch.setattr(design, "evaluate", lambda p, K, rise=raised * allowance: dataclasses.replace(
+            evaluate(p, K), J=ev.J + rise))
+        assert (design._polish(problem, ev, newton, rtol) is not None) == taken
+
+
+# --------------------------------------------------------------------------- verify's Lyapunov certificate
+
+
+def complex_stability_radius(a, frequencies=400):
+    """min over w of sigma_min(a - i w I), sampled: the smallest complex E that puts a pole on the axis."""
+    ws = np.concatenate([[0.0], np.logspace(-18, 4, frequencies) * np.linalg.norm(a)])
+    return min(np.linalg.svd(a - 1j * w * np.eye(a.shape[0]), compute_uv=False)[-1] for w in ws)
+
+
+def zero_gain_problem(a, q):
+    n = a.shape[0]
+    return design.Problem.of(a, np.zeros((n, 1)), np.zeros((1, n)), q, [[1.0]], np.eye(n))
+
+
+def test_given_a_normal_loop_then_the_lyapunov_radius_is_a_lower_bound_close_to_the_distance_to_the_axis():
+    """Ac = diag(-1, -3), Q = I: P = diag(1/2, 1/6) by hand, r = 1 / (2 ||P||_F) = 0.949 against the exact complex
+    stability radius 1 (the slow pole's distance); a singular Q, a P that is not positive definite and a P that does
+    not solve eq (38) prove nothing (0)."""
+    problem = zero_gain_problem(np.diag([-1.0, -3.0]), np.eye(2))
+    P = np.diag([0.5, 1 / 6])
+    r = design.lyapunov_stability_radius(problem, np.zeros((1, 1)), P)
+    assert r == pytest.approx(1 / (2 * math.sqrt(0.25 + 1 / 36)), rel=1e-12)
+    assert r <= complex_stability_radius(problem.A)
+    singular = zero_gain_problem(np.diag([-1.0, -3.0]), np.diag([1.0, 0.0]))
+    assert design.lyapunov_stability_radius(singular, np.zeros((1, 1)), np.diag([0.5, 0.0])) == 0.0
+    assert design.lyapunov_stability_radius(problem, np.zeros((1, 1)), -P) == 0.0
+    assert design.lyapunov_stability_radius(problem, np.zeros((1, 1)), np.eye(2)) == 0.0
+
+
+def test_given_random_stable_loops_then_where_the_certificate_passes_the_eigenvalue_test_passes_too():
+    """300 random stable Ac (2..7 states, eigenvector matrices up to very ill-conditioned, poles from 1e-15 to 1e2
+    times a scale up to 1e3) with Q = q I: the radius never exceeds the (sampled) complex stability radius, and
+    wherever it exceeds ten times verify's rounding scale (100 eps ||Ac||_1) the per-pole eigenvalue test passes too,
+    so skipping it there refuses nothing it would have refused. Both outcomes of the eigenvalue test occur."""
+    rng = np.random.default_rng(0)
+    outcomes = set()
+    for _ in range(300):
+        n = int(rng.integers(2, 8))
+        v = rng.standard_normal((n, n)) + rng.uniform(0, 3) * 10 ** rng.uniform(-3, 0) * np.eye(n)
+        lam = -(10 ** rng.uniform(-15, 0, n)) * 10 ** rng.uniform(0, 2)
+        a = np.linalg.solve(v.T, (v @ np.diag(lam)).T).T * 10 ** rng.uniform(0, 3)  # V diag(lam) V^-1
+        problem = zero_gain_problem(a, np.eye(n) * 10 ** rng.uniform(-2, 2))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            P = sla.solve_continuous_lyapunov(a.T, -problem.Q)
+        if np.max(np.linalg.eigvals(a).real) >= 0 or not np.all(np.isfinite(P)):
+            continue
+        r = design.lyapunov_stability_radius(problem, np.zeros((1, 1)), 0.5 * (P + P.T))
+        scale = 100 * EPS * np.linalg.norm(a, 1)
+        try:
+            design._check_poles_clear_their_rounding(a, scale)
+            clear = True
+        except design.NumericalError:
+            clear = False
+        outcomes.add(clear)
+        assert r <= complex_stability_radius(a, 100) * (1 + 1e-9)
+        if r > 10 * scale:
+            assert clear
+    assert outcomes == {True, False}
+
+
+def test_given_the_rig_then_verify_certifies_fd_by_the_lyapunov_radius_and_fe_by_the_eigenvalues(monkeypatch):
+    """FD n = 12 (Q positive definite): verify passes without the eigenvector test (its radius ~1e-6 against ten
+    times the rounding scale, ~7e-8). FE n = 8 (Q weights only some states, so P proves nothing): it runs the
+    eigenvector test. And a radius exactly at ten times the scale is not enough (the comparison is strict)."""
+    calls = []
+    check = design._check_poles_clear_their_rounding
+    monkeypatch.setattr(design, "_check_poles_clear_their_rounding", lambda a, s: calls.append(s) or check(a, s))
+    fd, fe = rig_problem(12), rig_shapes(8, "fe")[0]
+    design.output_feedback_lqr(fd, method="bfgs")
+    assert calls == []
+    design.output_feedback_lqr(fe, method="bfgs")
+    assert len(calls) == 1
+    ev = design.evaluate(fd, design.output_feedback_lqr(fd, method="bfgs").K)
+    scale = 100 * EPS * np.linalg.norm(fd.A - fd.B @ ev.K @ fd.C, 1)
+    monkeypatch.setattr(design, "lyapunov_stability_radius", lambda problem, K, P: 10 * scale)
+    design.verify(fd, ev)
+    assert len(calls) == 2
