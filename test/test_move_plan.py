@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from flexarm_ros import arm_model, design_record, emulated_loop, move_evaluation, move_plan, parameters
+from flexarm_ros import arm_model, design_record, emulated_loop, move_evaluation, move_plan, parameters, shaping
 from flexarm_ros.control_law import Compensator, ControlLaw
 from flexarm_ros.shaping import Shaper
 
@@ -155,6 +155,7 @@ def test_given_a_law_with_plans_when_it_leaves_the_safe_state_then_the_voltage_s
     (lambda e: e.update(max_voltage_v=0.0), "max_voltage_v must be a positive"),
     (lambda e: e.pop("plans"), "lacks 'plans'"),
     (lambda e: e.update(plans=[]), "at least one plan"),
+    (lambda e: e.update(plans="abc"), "move_plans is malformed"),
 ])
 def test_given_a_malformed_move_plans_entry_when_a_design_file_is_loaded_then_the_error_names_it(
         tmp_path, plans, edit, words):
@@ -167,6 +168,11 @@ def test_given_a_malformed_move_plans_entry_when_a_design_file_is_loaded_then_th
         design_record.load(path)
 
 
+def test_given_move_plans_that_are_not_a_mapping_when_read_then_the_error_says_so():
+    with pytest.raises(move_plan.MovePlanError, match="move_plans must be a mapping, got list"):
+        move_plan.from_record([1, 2])
+
+
 def test_given_plans_at_another_rate_when_the_controller_takes_them_then_it_refuses_naming_both(tmp_path, plans):
     record = {"format": design_record.FORMAT, "gain_si": [1.0, -5.0], "widths": [1.0] * 4}
     path = tmp_path / "design.json"
@@ -175,3 +181,65 @@ def test_given_plans_at_another_rate_when_the_controller_takes_them_then_it_refu
     with pytest.raises(design_record.DesignFileError, match="sampled at 200 Hz, the controller checks at 500 Hz"):
         design_record.move_plans_in(path, 500.0)
     assert design_record.move_plans_in("", RATE_HZ) is None
+
+
+def test_given_a_plan_when_read_before_during_and_after_then_it_is_rest_the_plan_and_the_end(plans):
+    plan = plans.plans[0]
+    assert plan.at(-1) == (0.0, 0.0, 0.0)  # before the move: at rest where it started, no feedforward
+    k = plan.steps // 2
+    assert plan.at(k) == (plan.theta_rad[k], plan.tip_m[k], plan.voltage_v[k])
+    assert plan.at(plan.steps) == (1.0, 0.0, 0.0) and plan.at(10 * plan.steps) == (1.0, 0.0, 0.0)
+
+
+def test_given_a_frame_captured_before_a_move_started_when_its_tip_reference_is_taken_then_the_move_adds_nothing(
+        plans):
+    ref = move_plan.PlannedReference(plans)
+    for k in range(10):
+        ref.on_sample(k * STEP_NS)
+    ref.move_to(0.3)
+    ref.on_sample(10 * STEP_NS)  # the move starts at sample 10
+    for k in range(11, 60):
+        ref.on_sample(k * STEP_NS)
+    plan = ref.last_plan
+    assert ref.tip_at(5 * STEP_NS) == 0.0  # captured before the start: the move's reference is not in it
+    assert ref.tip_at(40 * STEP_NS) == pytest.approx(0.3 * plan.tip_m[30], abs=1e-15)
+
+
+def test_given_a_shaper_when_taken_as_a_plan_then_its_hub_reference_is_the_shaped_step_at_each_sample():
+    shaper = Shaper((0.0, 0.1525), (0.4, 0.6))  # the second impulse between two samples
+    plan = move_plan.MovePlan.shaped_step(shaper, RATE_HZ)
+    expected = [shaper.fraction(k / RATE_HZ) for k in range(plan.steps + 1)]
+    assert plan.theta_rad.tolist() == expected and expected[-1] == 1.0
+    assert plan.steps == 32 and not plan.tip_m.any() and not plan.voltage_v.any()
+
+
+def test_given_a_law_with_plans_when_the_setpoint_changes_then_the_move_starts_at_the_next_sample(plans):
+    law = ControlLaw(Compensator.static([5.0, 0.0]), max_voltage_v=12.0, plans=plans)
+    law.restart(0.0, 0)  # at rest at 0 rad, the setpoint 0
+    law.on_sample(0.0, 0.0, 0)
+    law.set_setpoint(0.5, STEP_NS // 2)  # between samples
+    assert law.reference_rad(STEP_NS // 2) == 0.0  # nothing moves before the next sample
+    v = law.on_sample(0.0, 0.0, STEP_NS)
+    plan = plans.choose(0.5)
+    assert v == pytest.approx(0.5 * plan.voltage_v[0]) and law.planned.last_plan is plan
+    law.on_sample(0.0, 0.0, 2 * STEP_NS)
+    assert law.reference_rad(2 * STEP_NS) == pytest.approx(0.5 * plan.theta_rad[1])
+
+
+def test_given_a_law_without_plans_then_it_has_no_tip_reference():
+    law = ControlLaw(Compensator.static([5.0, -2.0]))
+    assert law.tip_reference_m(123) == 0.0 and law.planned is None
+
+
+def test_given_the_rig_when_plans_are_made_for_a_design_then_the_bounds_are_the_motors_and_the_cameras_share(model):
+    from flexarm_ros.vision import CameraModel, marker_distance_m
+
+    plans = move_plan.plan_for_design(CONFIG, model, RATE_HZ, 0.5, durations_s=(2.0, 3.0))
+    trackable = CameraModel.from_config(CONFIG.camera, marker_distance_m(CONFIG)).trackable_deflection_m
+    assert plans.max_voltage_v == pytest.approx(5 / 6 * CONFIG.motor.max_voltage_v)
+    assert plans.max_tip_m == pytest.approx(0.5 * min(abs(w) for w in trackable))
+    for plan in plans.plans:  # every plan serves the design's step within them
+        assert 0.5 * plan.peak_voltage_v <= plans.max_voltage_v * (1 + 1e-9)
+        assert 0.5 * plan.peak_tip_m <= plans.max_tip_m * (1 + 1e-9)
+    with pytest.raises(shaping.InfeasibleMove, match="no move of 0.5 rad in 0.05 s"):
+        move_plan.plan_for_design(CONFIG, model, RATE_HZ, 0.5, durations_s=(0.05,))
