@@ -117,7 +117,6 @@ class ControlLaw:
     def __init__(self, compensator: Compensator, shaper: Shaper = Shaper(), max_voltage_v: float = np.inf,
                  tracking: float = TRACKING_PER_SAMPLE, plans: MovePlans | None = None):
         self.compensator, self.shaper, self.max_voltage_v = compensator, shaper, max_voltage_v
-        self.plans = plans
         self._planned = PlannedReference(plans, shaper) if plans is not None else None
         c = compensator.c[0]
         cc = float(c @ c)

@@ -243,3 +243,63 @@ def test_given_the_rig_when_plans_are_made_for_a_design_then_the_bounds_are_the_
         assert 0.5 * plan.peak_tip_m <= plans.max_tip_m * (1 + 1e-9)
     with pytest.raises(shaping.InfeasibleMove, match="no move of 0.5 rad in 0.05 s"):
         move_plan.plan_for_design(CONFIG, model, RATE_HZ, 0.5, durations_s=(0.05,))
+
+
+def _plan(steps: int, peak_v: float, peak_tip: float) -> move_plan.MovePlan:
+    """A made-up plan per radian of ``steps`` samples with the given peaks (a ramp; the chooser reads the peaks)."""
+    theta = np.linspace(0.0, 1.0, steps + 1)
+    tip = np.zeros(steps + 1)
+    tip[steps // 2] = peak_tip
+    volt = np.zeros(steps)
+    volt[0] = peak_v
+    return move_plan.MovePlan(RATE_HZ, theta, tip, volt)
+
+
+def test_given_a_made_up_table_when_steps_are_chosen_then_each_bound_decides_where_it_binds():
+    # Given a short plan that needs 20 V and 0.1 m per rad, and a long one that needs 5 V and 0.8 m per rad, listed
+    # long first; a budget of 10 V and 0.5 m
+    short, long = _plan(200, 20.0, 0.1), _plan(600, 5.0, 0.8)
+    table = move_plan.MovePlans((long, short), max_voltage_v=10.0, max_tip_m=0.5)
+    assert table.plans == (short, long)  # shortest first, whatever the order given
+    assert table.choose(0.5) is short  # 10 V exactly: within the budget
+    assert table.choose(-0.5) is short  # the bounds are on magnitudes
+    assert table.choose(0.55) is long  # the short one would need 11 V; the long one 2.75 V, 0.44 m
+    assert table.choose(0.625) is long  # 0.5 m of tip exactly
+    assert table.choose(0.65) is None  # the long one would deflect the tip 0.52 m: neither fits
+
+
+def test_given_a_made_up_table_when_moves_are_followed_then_steps_fold_in_and_old_frames_keep_their_reference():
+    short = _plan(200, 2.0, 0.1)
+    ref = move_plan.PlannedReference(move_plan.MovePlans((short,), max_voltage_v=10.0, max_tip_m=0.5))
+    ref.move_to(1.0)  # a step of exactly 1 rad is a move
+    assert ref.target_rad == 1.0 and ref.last_plan is short
+    for k in range(0, 300):  # the move's 200 samples and half a second more
+        ref.on_sample(k * STEP_NS)
+    assert ref.current() == (1.0, 0.0, 0.0)
+    # a frame captured mid-move, read after the move ended: its reference is the plan's there
+    assert ref.tip_at(100 * STEP_NS) == pytest.approx(short.tip_m[100])
+
+
+def test_given_a_law_with_plans_and_a_shaper_when_a_step_no_plan_fits_then_it_takes_the_shaper(plans):
+    shaper = Shaper((0.0, 0.25), (0.5, 0.5))
+    law = ControlLaw(Compensator.static([5.0, 0.0]), shaper, max_voltage_v=12.0, plans=plans)
+    law.restart(0.0, 0)
+    law.set_setpoint(20.0, 0)  # beyond every plan
+    law.on_sample(0.0, 0.0, STEP_NS)
+    assert law.planned.last_plan is None and law.reference_rad(STEP_NS) == pytest.approx(10.0)
+
+
+def test_given_a_law_following_a_plan_when_the_hub_lags_then_the_feedback_adds_to_the_feedforward(plans):
+    law = ControlLaw(Compensator.static([5.0, 0.0]), max_voltage_v=100.0, plans=plans)
+    law.restart(0.0, 0)
+    law.set_setpoint(0.5, 0)
+    law.on_sample(0.0, 0.0, STEP_NS)
+    plan = plans.choose(0.5)
+    k = plan.steps // 2
+    v = law.on_sample(0.0, 0.0, (1 + k) * STEP_NS)  # the hub still at 0 rad, k samples into the move
+    assert v == pytest.approx(0.5 * plan.voltage_v[k] - 5.0 * (0.0 - 0.5 * plan.theta_rad[k]))
+
+
+def test_given_a_zero_design_step_when_planning_then_it_is_refused(model):
+    with pytest.raises(ValueError, match="design_step_rad must be positive"):
+        move_plan.plan_moves(model, RATE_HZ, (2.0,), 0.0, VMAX_FF, TIP_MAX)
