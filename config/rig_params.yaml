@@ -36,6 +36,7 @@
     gain_v_per_m: .nan
     shaper_times_s: [0.0]               # input shaper impulse times after a setpoint step ([0.0]: none)
     shaper_amplitudes: [1.0]            # ... and the step's fraction at each (sum 1)
+    planned_moves: true                 # follow the design_file's planned moves (move_plans) when it has them
     latency_window: 500
     mode: feedback                      # excitation: the open-loop excitation_* signal instead (commissioning)
     excitation_signal: chirp            # chirp | prbs
@@ -55,6 +56,7 @@
     physics_rate_hz: 500.0
     lockstep: false                     # true: own /clock, step when the loop has answered (others use_sim_time)
     paused: false                       # lockstep: hold simulated time
+    pause_at_s: -1.0                    # lockstep: pause once simulated time reaches this, s (-1: never)
     clock_rate_hz: 50.0                 # lockstep: /clock on the physics steps that fall on this rate
     lockstep_timeout_s: 2.0             # lockstep: wall-clock wait for a step's answers before going on
     max_step_s: 0.1
