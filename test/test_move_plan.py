@@ -303,3 +303,36 @@ def test_given_a_law_following_a_plan_when_the_hub_lags_then_the_feedback_adds_t
 def test_given_a_zero_design_step_when_planning_then_it_is_refused(model):
     with pytest.raises(ValueError, match="design_step_rad must be positive"):
         move_plan.plan_moves(model, RATE_HZ, (2.0,), 0.0, VMAX_FF, TIP_MAX)
+
+
+RAMP = dict(theta_rad=[0.0, 0.5, 1.0], tip_m=[0.0, 0.1, 0.0], voltage_v=[1.0, -1.0])
+
+
+@pytest.mark.parametrize("change, words", [
+    (dict(rate_hz=0.0), "rate_hz must be a positive number, got 0.0"),
+    (dict(rate_hz=float("inf")), "rate_hz must be a positive number"),
+    (dict(theta_rad=[[0.0, 0.5, 1.0]], tip_m=[[0.0, 0.1, 0.0]]), "got (1, 3), (1, 3), (2,)"),
+    (dict(voltage_v=[[1.0, -1.0]]), "got (3,), (3,), (1, 2)"),
+    (dict(tip_m=[0.0, 0.0]), "got (3,), (2,), (2,)"),
+    (dict(voltage_v=[1.0]), "got (3,), (3,), (1,)"),
+    (dict(theta_rad=[float("nan"), 0.5, 1.0]), "theta_rad has non-finite"),
+    (dict(tip_m=[0.0, float("inf"), 0.0]), "tip_m has non-finite"),
+    (dict(voltage_v=[1.0, float("nan")]), "voltage_v has non-finite"),
+    (dict(theta_rad=[0.0, 0.5, 0.9]), "got theta 0.9, tip 0 m"),
+    (dict(tip_m=[0.0, 0.1, 0.25]), "got theta 1, tip 0.25 m"),
+])
+def test_given_a_malformed_plan_when_built_then_the_error_names_what_is_wrong(change, words):
+    with pytest.raises(move_plan.MovePlanError, match=re.escape(words)):
+        move_plan.MovePlan(**{"rate_hz": RATE_HZ, **RAMP, **change})
+
+
+def test_given_a_plan_at_its_limits_when_built_then_it_is_taken_with_arrays_of_its_own():
+    edge = move_plan.END_TOLERANCE
+    plan = move_plan.MovePlan(0.5, [0.0, 0.5, 1.0 + edge], [0.0, 0.1, edge], [1.0, -1.0])  # slow rate, ends at tol
+    assert all(isinstance(a, np.ndarray) and a.dtype == float for a in (plan.theta_rad, plan.tip_m, plan.voltage_v))
+    assert plan.steps == 2 and plan.duration_s == 4.0
+    longest = move_plan.MAX_PLAN_STEPS
+    big = move_plan.MovePlan(RATE_HZ, np.linspace(0.0, 1.0, longest + 1), np.zeros(longest + 1), np.zeros(longest))
+    assert big.steps == longest
+    with pytest.raises(move_plan.MovePlanError, match="1 <= N <= 100000"):
+        move_plan.MovePlan(RATE_HZ, np.linspace(0.0, 1.0, longest + 2), np.zeros(longest + 2), np.zeros(longest + 1))
