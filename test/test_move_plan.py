@@ -74,6 +74,10 @@ def test_given_a_plan_per_radian_when_scaled_then_it_is_the_plan_of_the_larger_s
     half = move_plan.plan_moves(model, RATE_HZ, duration, 0.5, VMAX_FF, TIP_MAX).plans[0]
     unit = move_plan.plan_moves(model, RATE_HZ, duration, 1.0, 2 * VMAX_FF, 2 * TIP_MAX).plans[0]
     assert np.allclose(half.voltage_v, unit.voltage_v, atol=1e-6 * np.abs(unit.voltage_v).max())
+    # and it is the planner's own move of the design's step within the bounds as given, divided by the step
+    direct = shaping.feedforward_reference(model, 0.5, duration[0], RATE_HZ, duration[0] + 1.0 / RATE_HZ,
+                                           max_voltage_v=VMAX_FF, max_tip_m=TIP_MAX)
+    assert np.allclose(half.voltage_v, direct.voltage_v[:half.steps] / 0.5, atol=1e-6 * np.abs(half.voltage_v).max())
 
 
 def _follow(plans, events, steps):
@@ -241,8 +245,10 @@ def test_given_the_rig_when_plans_are_made_for_a_design_then_the_bounds_are_the_
     for plan in plans.plans:  # every plan serves the design's step within them
         assert 0.5 * plan.peak_voltage_v <= plans.max_voltage_v * (1 + 1e-9)
         assert 0.5 * plan.peak_tip_m <= plans.max_tip_m * (1 + 1e-9)
-    with pytest.raises(shaping.InfeasibleMove, match="no move of 0.5 rad in 0.05 s"):
-        move_plan.plan_for_design(CONFIG, model, RATE_HZ, 0.5, durations_s=(0.05,))
+    with pytest.raises(shaping.InfeasibleMove, match="no move of 0.5 rad in 0.05, 0.06 s within"):
+        move_plan.plan_for_design(CONFIG, model, RATE_HZ, 0.5, durations_s=(0.05, 0.06))
+    with pytest.raises(ValueError, match="give max_tip_m, the config has no camera"):
+        move_plan.plan_for_design(parameters.preset("paper"), model, RATE_HZ, 0.5)
 
 
 def _plan(steps: int, peak_v: float, peak_tip: float) -> move_plan.MovePlan:
@@ -336,3 +342,26 @@ def test_given_a_plan_at_its_limits_when_built_then_it_is_taken_with_arrays_of_i
     assert big.steps == longest
     with pytest.raises(move_plan.MovePlanError, match="1 <= N <= 100000"):
         move_plan.MovePlan(RATE_HZ, np.linspace(0.0, 1.0, longest + 2), np.zeros(longest + 2), np.zeros(longest + 1))
+
+
+def test_given_plans_at_two_rates_when_tabled_then_the_error_names_both():
+    with pytest.raises(move_plan.MovePlanError, match=re.escape("must share one rate, got [100.0, 200.0] Hz")):
+        move_plan.MovePlans((_plan(10, 1.0, 0.1), move_plan.MovePlan(100.0, **RAMP)), 10.0, 0.5)
+
+
+def test_given_a_table_when_recorded_then_the_record_says_what_each_plan_is_for(plans):
+    entry = move_plan.to_record(plans, 0.5)
+    assert entry["design_step_rad"] == 0.5 and entry["per"] == "radian of step" and entry["rate_hz"] == RATE_HZ
+    assert [p["duration_s"] for p in entry["plans"]] == [p.duration_s for p in plans.plans]
+    again = move_plan.from_record(entry)
+    assert [p.voltage_v.tolist() for p in again.plans] == [p.voltage_v.tolist() for p in plans.plans]
+    assert move_plan.PlannedReference(plans).last_plan is None  # no move yet
+
+
+def test_given_a_voltage_budget_below_what_the_free_plan_uses_then_the_plan_uses_exactly_the_budget(model):
+    # Given the 3 s move of 0.5 rad planned within 10 V and 0.29 m, and a budget of 80 % of the voltage it used
+    free = move_plan.plan_moves(model, RATE_HZ, (3.0,), 0.5, VMAX_FF, TIP_MAX).plans[0]
+    budget = 0.8 * 0.5 * free.peak_voltage_v
+    # When it is planned again within that budget, then the design's step takes the whole budget, and no more
+    tight = move_plan.plan_moves(model, RATE_HZ, (3.0,), 0.5, budget, TIP_MAX).plans[0]
+    assert 0.5 * tight.peak_voltage_v == pytest.approx(budget, rel=1e-6)
