@@ -195,6 +195,12 @@ class ControlLaw:
         return saturated
 
 
+def tip_reference_m(law, capture_ns: int) -> float:
+    """The law's w_ref for a frame captured at ``capture_ns`` (a law without planned moves, or none: 0)."""
+    reference = getattr(law, "tip_reference_m", None)
+    return reference(capture_ns) if reference is not None else 0.0
+
+
 def safe_command(law: "ControlLaw | None", monitor, theta_rad: float, w_m: float, now_ns: int, from_encoder: bool,
                  was_safe: bool, feedforward_v: float = 0.0):
     """The controller's command for its newest readings: the law under the safety rules.

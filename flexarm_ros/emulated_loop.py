@@ -23,7 +23,7 @@ import numpy as np
 
 from . import vision
 from .arm_model import ArmModel
-from .control_law import Compensator, ControlLaw, safe_command
+from .control_law import Compensator, ControlLaw, safe_command, tip_reference_m
 from .emulation import STEP_GRID_NS, CameraSchedule, EmulatedArm
 from .move_plan import MovePlans
 from .parameters import ArmConfig
@@ -131,12 +131,6 @@ class ControllerNode:
             self.monitor.tip(capture_ns)
             v = self._command(reading, t_ns, False)  # the controller re-commands on a fresh deflection
         return min(max(v, -self.vmax), self.vmax)
-
-
-def tip_reference_m(law, capture_ns: int) -> float:
-    """The law's w_ref for a frame captured at ``capture_ns`` (a law without planned moves, or none: 0)."""
-    reference = getattr(law, "tip_reference_m", None)
-    return reference(capture_ns) if reference is not None else 0.0
 
 
 def simulate_lockstep(model: ArmModel, config: ArmConfig, gain_si, setpoint_rad: float, duration_s: float,

@@ -43,8 +43,11 @@ class SetCompensator:
     converged: bool  # the last stage's Newton descent met its tolerance
 
 
-def _problems(models, configs, order, static_gain_si, limits, decay, start):
-    """Each arm's augmented problem with the camera's delay (the rig's loop) and without (the controller's check)."""
+def arm_problems(models, configs, order, static_gain_si, limits, decay, start):
+    """Each arm's augmented problem with the camera's delay (the rig's loop) and without (the controller's check).
+
+    A list of (design.Problem, start K_a) pairs, two per arm, in the arms' order (``compensator.augmented_problem``).
+    """
     out = []
     for model, config in zip(models, configs):
         q, r = bryson_weights(model, limits)
@@ -64,7 +67,8 @@ def _own_designs(stage):
             continue
 
 
-def _stabilises_all(problems, k) -> bool:
+def stabilises_all(problems, k) -> bool:
+    """Whether gain ``k`` puts every problem's closed-loop poles left of its stability margin."""
     return all(design.spectral_abscissa(p, k) < -p.stability_margin for p in problems)
 
 
@@ -111,17 +115,17 @@ def design_for_set(models, configs, order: int, static_gain_si, limits, rate_hz:
     pending = list(compensator.DECAYS_PER_S[order])
     while pending:
         decay = pending[0]
-        stage = _problems(models, configs, order, static_gain_si, limits, decay, comp)
+        stage = arm_problems(models, configs, order, static_gain_si, limits, decay, comp)
         problems = [p for p, _ in stage]
         if comp is not None:
             k0 = comp.augmented_gain()
-            if not _stabilises_all(problems, k0):  # the set's continuation needs smaller steps than one arm's
+            if not stabilises_all(problems, k0):  # the set's continuation needs smaller steps than one arm's
                 if decay - reached < 0.02:
                     break  # keep the compensator of the highest decay reached
                 pending.insert(0, 0.5 * (reached + decay))
                 continue
         else:
-            k0 = next((k for k in _own_designs(stage) if _stabilises_all(problems, k)), None)
+            k0 = next((k for k in _own_designs(stage) if stabilises_all(problems, k)), None)
             if k0 is None and decay >= 0.02:
                 pending.insert(0, 0.5 * decay if decay >= 0.04 else 0.0)  # start lower, continue up
                 continue
@@ -132,7 +136,7 @@ def design_for_set(models, configs, order: int, static_gain_si, limits, rate_hz:
         evs, f, _, converged, _, _ = common_gain(problems, k0, mode, temperature,
                                                  max_iterations=compensator.ITERATIONS)
         candidate = compensator.Compensator.from_augmented_gain(evs[0].K, order, J=f)
-        if _sampled_failure(models, candidate, rate_hz, min_decay_rate_per_s, labels):
+        if sampled_failure(models, candidate, rate_hz, min_decay_rate_per_s, labels):
             if comp is not None:
                 break  # this stage's law the controller would refuse: keep the last stage's, which it takes
             if decay >= 0.02:  # the first stage's: start lower, continue up, as when no start stabilises
@@ -141,13 +145,13 @@ def design_for_set(models, configs, order: int, static_gain_si, limits, rate_hz:
         comp = candidate
         costs, reached = np.array([ev.J for ev in evs]).reshape(len(models), 2), decay
         pending.pop(0)
-    failure = _sampled_failure(models, comp, rate_hz, min_decay_rate_per_s, labels)
+    failure = sampled_failure(models, comp, rate_hz, min_decay_rate_per_s, labels)
     if failure:
         raise gain_check.GainError(failure)
     return SetCompensator(comp, compensator.to_discrete(comp, rate_hz), costs, reached, converged)
 
 
-def _sampled_failure(models, comp, rate_hz: float, min_decay_rate_per_s: float, labels) -> str | None:
+def sampled_failure(models, comp, rate_hz: float, min_decay_rate_per_s: float, labels) -> str | None:
     """Why the controller's check refuses ``comp`` discrete at ``rate_hz`` on some arm of the set, or None.
 
     A stage can stabilise every arm's continuous augmented problem and still not the sampled loop (seen: a

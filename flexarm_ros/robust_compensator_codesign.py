@@ -2,7 +2,7 @@
 
 ``robust_compensator`` designs one compensator common to every arm on a given beam; this module
 moves the beam too. f*(w) = min over the common augmented gain K_a of the set's f (mean J, or the
-smooth max) over its problems at widths w (``robust_compensator._problems``: each arm's augmented
+smooth max) over its problems at widths w (``robust_compensator.arm_problems``: each arm's augmented
 problem with the Pade model of the camera's delay and without), minimised over w at constant
 volume by ``codesign.gradient_descent`` with this module's objective.
 
@@ -94,8 +94,8 @@ class SetCompensatorShapeObjective(codesign.SolvesOrNone):
                 for c in self.configs]
 
     def problems(self, models) -> list:
-        """Each arm's augmented problem with the camera's delay and without (``robust_compensator._problems``)."""
-        stage = robust_compensator._problems(models, self.configs, self.order, np.zeros(2), self.limits,
+        """Each arm's augmented problem with the camera's delay and without (``robust_compensator.arm_problems``)."""
+        stage = robust_compensator.arm_problems(models, self.configs, self.order, np.zeros(2), self.limits,
                                              self.decay_rate_per_s, self.start)
         return [p for p, _ in stage]
 
@@ -112,7 +112,7 @@ class SetCompensatorShapeObjective(codesign.SolvesOrNone):
         models = self.models(widths)
         problems = self.problems(models)
         k0 = self._last_gain if self._last_gain is not None else self.start.augmented_gain()
-        if not robust_compensator._stabilises_all(problems, k0):
+        if not robust_compensator.stabilises_all(problems, k0):
             raise design.UnstableGain("the last gain does not stabilise every arm's augmented loop at this beam")
         evs, f, p, converged, residual, spent = common_gain(problems, k0, self.mode, self.temperature,
                                                            max_iterations=self.max_iterations)
@@ -133,7 +133,7 @@ class SetCompensatorShapeObjective(codesign.SolvesOrNone):
 
     def _refused(self, models, gain) -> bool:
         comp = compensator.Compensator.from_augmented_gain(gain, self.order)
-        return robust_compensator._sampled_failure(models, comp, self.rate_hz, self.min_decay_rate_per_s,
+        return robust_compensator.sampled_failure(models, comp, self.rate_hz, self.min_decay_rate_per_s,
                                                    self.labels) is not None
 
     def shape_gradient(self, solution: SetCompensatorSolution, step: float = 1e-6) -> np.ndarray:
@@ -183,7 +183,7 @@ def codesign_set_compensator(models_start, configs, order: int, static_gain_si, 
     """
     start = robust_compensator.design_for_set(models_start, configs, order, static_gain_si, limits, rate_hz, mode,
                                               softness, labels=labels)
-    problems = [p for p, _ in robust_compensator._problems(models_start, configs, order, static_gain_si, limits,
+    problems = [p for p, _ in robust_compensator.arm_problems(models_start, configs, order, static_gain_si, limits,
                                                            start.decay_rate_per_s, start.design)]
     temperature = softness * float(np.mean([design.evaluate(p, start.design.augmented_gain()).J for p in problems]))
     objective = SetCompensatorShapeObjective(tuple(configs), order, limits, start.design, start.decay_rate_per_s,

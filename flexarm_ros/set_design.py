@@ -164,7 +164,7 @@ def with_set_compensator(rec: dict, objective: robust.SetObjective, result: code
             comp = compensator.Compensator.from_augmented_gain(
                 joint.solution.result.K, order, decay_rate_per_s=start.decay_rate_per_s)
             models = joint_objective.models(joint.widths)
-            failure = robust_compensator._sampled_failure(models, comp, rate_hz, min_decay_rate_per_s, arm_set.labels)
+            failure = robust_compensator.sampled_failure(models, comp, rate_hz, min_decay_rate_per_s, arm_set.labels)
             if failure:
                 raise gain_check.GainError(failure)
             law = compensator.to_discrete(comp, rate_hz)

@@ -142,6 +142,18 @@ def _rig_decay(config, model, comp):
                                         config.camera.latency_s).decay_rate_per_s(law))
 
 
+def _recorded_stages(monkeypatch) -> list:
+    """The prescribed decays the recipe designs a stage at, in order (design_compensator wrapped to record them)."""
+    stages, designer = [], cp.design_compensator
+
+    def recording(*args, decay_rate_per_s=0.0, **kwargs):
+        stages.append(decay_rate_per_s)
+        return designer(*args, decay_rate_per_s=decay_rate_per_s, **kwargs)
+
+    monkeypatch.setattr(cp, "design_compensator", recording)
+    return stages
+
+
 def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_the_kept_stage_is_one_it_takes(
         rig_n12, monkeypatch):
     # Given the rig's uniform beam (n = 12) and a controller whose check refuses the recipe's order-4 stage at
@@ -153,17 +165,12 @@ def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_t
     # refuses it is rounding.
     config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
-    stages = []
-    designer, judge = cp.design_compensator, cp.rig_decay_rate_per_s
-
-    def recording(*args, decay_rate_per_s=0.0, **kwargs):
-        stages.append(decay_rate_per_s)
-        return designer(*args, decay_rate_per_s=decay_rate_per_s, **kwargs)
+    stages = _recorded_stages(monkeypatch)
+    judge = cp.rig_decay_rate_per_s
 
     def refusing_the_stage_at_0_6(model, config, law, rate_hz):
         return -1.0 if stages[-1] == 0.6 else judge(model, config, law, rate_hz)
 
-    monkeypatch.setattr(cp, "design_compensator", recording)
     monkeypatch.setattr(cp, "rig_decay_rate_per_s", refusing_the_stage_at_0_6)
     # When the recipe designs order 4 for it
     comp, law = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.6))
@@ -209,17 +216,12 @@ def test_given_a_stage_whose_step_does_not_settle_at_the_voltage_limit_when_the_
     # bits of a descent stopped far from stationary, so the refusal is made here; the judge itself is tested above)
     config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
-    stages = []
-    designer, judge = cp.design_compensator, cp.settles_saturated_step
-
-    def recording(*args, decay_rate_per_s=0.0, **kwargs):
-        stages.append(decay_rate_per_s)
-        return designer(*args, decay_rate_per_s=decay_rate_per_s, **kwargs)
+    stages = _recorded_stages(monkeypatch)
+    judge = cp.settles_saturated_step
 
     def refusing_the_stage_at_0_5(*args, **kwargs):
         return False if stages[-1] == 0.5 else judge(*args, **kwargs)
 
-    monkeypatch.setattr(cp, "design_compensator", recording)
     monkeypatch.setattr(cp, "settles_saturated_step", refusing_the_stage_at_0_5)
     # When the recipe runs over the stages 0.4 and 0.5 /s
     comp, law = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.5))

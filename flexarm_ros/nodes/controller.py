@@ -44,8 +44,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .. import design_record, excitation, excitation_guard, excitation_preflight, gain_check, safety
-from ..control_law import Compensator, ControlLaw, safe_command
-from ..emulated_loop import tip_reference_m
+from ..control_law import Compensator, ControlLaw, safe_command, tip_reference_m
 from ..shaping import Shaper, ShaperError
 from ..safety import NOT_ACTIVE, SafetyLimits, SafetyMonitor
 from . import common
