@@ -77,6 +77,7 @@ import scipy.linalg  # noqa: E402
 from flexarm_ros import codesign, design  # noqa: E402
 from flexarm_ros.discretization import ModelError  # noqa: E402
 from flexarm_ros.parameters import preset  # noqa: E402
+from flexarm_ros.refined_cost import refined_cost  # noqa: E402
 
 INNER_CASES = [(n, "fd") for n in (4, 6, 8, 12, 16, 20)] + [(n, "fe") for n in (8, 12, 24, 32, 48)]
 
@@ -135,23 +136,6 @@ def _inner_case(modules, config, uniform, perturbed, method, repeat):
 
 def _side(values, fmt):
     return " / ".join(format(v, fmt) for v in values)
-
-
-def refined_cost(problem, K):
-    """J(K) to ~1e-13 relative: scipy's Lyapunov solve of eq (38) refined by six residual corrections computed in
-    long double (80-bit on x86). J's own rounding in double (~1e-9 J at FD n = 12, ~1e-6 J at FE n = 24) would
-    otherwise hide which of two nearly equal gains is the better."""
-    A, B, C, Q, R, X = (np.asarray(m, dtype=np.longdouble) for m in
-                        (problem.A, problem.B, problem.C, problem.Q, problem.R, problem.X))
-    K = np.asarray(K, dtype=np.longdouble)
-    ac, kc = A - B @ (K @ C), K @ C
-    qbar = Q + kc.T @ (R @ kc)
-    P = np.zeros_like(ac)
-    for _ in range(6):
-        residual = ac.T @ P + P @ ac + qbar
-        P = P + scipy.linalg.solve_continuous_lyapunov(ac.T.astype(float), -residual.astype(float)).astype(
-            np.longdouble)
-    return float(0.5 * np.sum(P * X))
 
 
 def j_agreement(cases):

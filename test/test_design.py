@@ -20,6 +20,7 @@ from scipy.integrate import solve_ivp
 
 from flexarm_ros import codesign, design
 from flexarm_ros.parameters import preset
+from flexarm_ros.refined_cost import refined_cost
 
 METHODS = design.METHODS
 
@@ -785,22 +786,6 @@ def test_given_a_cold_start_near_the_optimum_then_no_backtracking_is_spent_on_th
 
 
 # --------------------------------------------------------------------------- the last Newton steps, below J's rounding
-
-
-def refined_cost(problem, K):
-    """J(K) to ~1e-14 relative, independently of ``evaluate``: scipy's Lyapunov solve refined with residuals in long
-    double (80-bit on x86), so the rounding of J in double (up to ~1e-9 J on the rig at FD n = 12) does not hide
-    which of two gains is better."""
-    A, B, C, Q, R, X = (np.asarray(m, dtype=np.longdouble) for m in
-                        (problem.A, problem.B, problem.C, problem.Q, problem.R, problem.X))
-    K = np.asarray(K, dtype=np.longdouble)
-    ac, kc = A - B @ (K @ C), K @ C
-    qbar = Q + kc.T @ (R @ kc)
-    P = np.zeros_like(ac)
-    for _ in range(6):
-        residual = ac.T @ P + P @ ac + qbar
-        P = P + sla.solve_continuous_lyapunov(ac.T.astype(float), -residual.astype(float)).astype(np.longdouble)
-    return float(0.5 * np.sum(P * X))
 
 
 def rig_shapes(n, disc="fd"):
