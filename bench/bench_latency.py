@@ -43,6 +43,9 @@ import numpy as np  # noqa: E402
 
 from flexarm_ros import rig  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import latency_variants  # noqa: E402
+
 CODE_STEP_RAD = 1e-3  # sample k is sent at theta = (k % CODES + 1) * CODE_STEP_RAD
 CODES = 1000  # 2 s of samples at 500 Hz: far longer than any latency, so a command names its sample uniquely
 GAIN = (1.0, 0.0)  # K_theta V/rad, K_w V/m -> v = -theta: a valid gain (the rig's model is stable under it)
@@ -51,8 +54,11 @@ GAIN_WITH_TIP = (1.0, -1.0)  # K_w != 0 so the controller also needs (and checks
 
 # --------------------------------------------------------------------------- the echo node (a child process)
 
-def echo_main() -> int:
-    """Subscribe hub/joint_states, publish Float64(-theta) on motor/voltage at once; the nodes' QoS and spin."""
+def echo_main(stages=None) -> int:
+    """Subscribe hub/joint_states, publish Float64(-theta) on motor/voltage at once; the nodes' QoS and spin.
+
+    ``stages`` (latency_variants.Stages): also time each sample's way through this process.
+    """
     import rclpy
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from rclpy.signals import SignalHandlerOptions
@@ -75,7 +81,13 @@ def echo_main() -> int:
         out.data = -msg.position[0]
         pub.publish(out)
 
-    node.create_subscription(JointState, "hub/joint_states", on_sample, qos_profile_sensor_data)
+    def on_sample_timed(msg):
+        stages.entered(msg)
+        on_sample(msg)
+        stages.published()
+
+    node.create_subscription(JointState, "hub/joint_states", on_sample if stages is None else on_sample_timed,
+                             qos_profile_sensor_data)
     from flexarm_ros.nodes.common import _executor_for
 
     executor = _executor_for(node, context)  # as the nodes spin
@@ -90,7 +102,7 @@ def echo_main() -> int:
 # --------------------------------------------------------------------------- the probe (this process)
 
 class Probe:
-    def __init__(self, domain_id: int):
+    def __init__(self, domain_id: int, tip_hz: float = 100.0):
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
         from geometry_msgs.msg import PointStamped
         from sensor_msgs.msg import JointState
@@ -107,7 +119,8 @@ class Probe:
         self.gain_pub = self.node.create_publisher(Float64MultiArray, "controller/gain", latched)
         self.node.create_subscription(Float64, "motor/voltage", self._on_command,
                                       QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        self.node.create_timer(0.01, self._feed_tip)
+        if tip_hz > 0:
+            self.node.create_timer(1.0 / tip_hz, self._feed_tip)
         self._JointState, self._PointStamped = JointState, PointStamped
         self.lock = threading.Lock()
         self.received: list[tuple[int, float]] = []  # (perf_counter_ns, data)
@@ -183,11 +196,15 @@ def analyse(sent: np.ndarray, received, first: int, scale: float, rate_hz: float
     expected = sent.size - first
     if not lat_ms:
         return {"answered": 0, "expected": expected}
-    lat = np.asarray(lat_ms)
-    gaps = np.diff(np.asarray(arrivals)) * 1e-6
-    send_gaps = np.diff(sent[first:]) * 1e-6
+    return statistics(np.asarray(lat_ms), np.diff(np.asarray(arrivals)) * 1e-6, expected, rate_hz, seconds,
+                      np.diff(sent[first:]) * 1e-6)
+
+
+def statistics(lat, gaps, expected: int, rate_hz: float, seconds: float, send_gaps) -> dict:
+    """The printed figures of latencies ``lat`` [ms] and command inter-arrival ``gaps`` [ms] (raw arrays kept)."""
     return {
-        "answered": len(lat), "expected": expected,
+        "answered": len(lat), "expected": expected, "latencies_ms": lat, "gaps_ms": gaps, "send_gaps_ms": send_gaps,
+        "seconds": seconds,
         "median_ms": float(np.median(lat)), "p95_ms": float(np.percentile(lat, 95)),
         "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max()),
         "rate_hz": len(lat) / seconds, "rate_fraction": len(lat) / expected,
@@ -195,6 +212,24 @@ def analyse(sent: np.ndarray, received, first: int, scale: float, rate_hz: float
         "jitter_p99_ms": float(np.percentile(np.abs(gaps - 1e3 / rate_hz), 99)) if gaps.size else math.nan,
         "send_jitter_std_ms": float(np.std(send_gaps)),
     }
+
+
+def pooled(rounds: list[dict], rate_hz: float) -> dict:
+    """One target's rounds as one run: every round's latencies and gaps together (gaps never span two rounds)."""
+    answered = [r for r in rounds if r.get("answered")]
+    expected = sum(r["expected"] for r in rounds)
+    if not answered:
+        return {"answered": 0, "expected": expected}
+    cat = lambda key: np.concatenate([r[key] for r in answered])  # noqa: E731
+    return statistics(cat("latencies_ms"), cat("gaps_ms"), expected, rate_hz, sum(r["seconds"] for r in rounds),
+                      cat("send_gaps_ms"))
+
+
+def paired_differences(per_round: dict, rate: float, target: str, reference: str = "echo") -> list[float]:
+    """target's median minus reference's [us], round by round (each pair measured minutes apart at most)."""
+    return [(t["median_ms"] - e["median_ms"]) * 1e3
+            for t, e in zip(per_round.get((rate, target), []), per_round.get((rate, reference), []))
+            if t.get("answered") and e.get("answered")]
 
 
 SINGLE_THREADED_CONTROLLER = """\
@@ -206,7 +241,7 @@ print("bench_latency: this controller spins SingleThreadedExecutor", file=sys.st
 from flexarm_ros.nodes import controller
 sys.exit(controller.main())
 """
-TARGETS = ("echo", "controller", "controller-single")
+TARGETS = ("echo", "controller", "controller-single", *latency_variants.VARIANTS)
 
 
 def target_command(target: str, install_dir, config: str, controller_command: str | None = None) -> list[str]:
@@ -214,6 +249,9 @@ def target_command(target: str, install_dir, config: str, controller_command: st
         return [sys.executable, str(Path(__file__).resolve()), "--echo"]
     if target == "controller-single":  # the package as the environment has it (the install's, if given)
         return [sys.executable, "-c", SINGLE_THREADED_CONTROLLER, "--ros-args", "-p", f"config_file:={config}"]
+    if target in latency_variants.VARIANTS:  # the checkout's package, patched in that process
+        return [sys.executable, str(Path(latency_variants.__file__).resolve()), target, "--ros-args", "-p",
+                f"config_file:={config}"]
     if controller_command:
         return shlex.split(controller_command)
     return rig.node_command("controller", install_dir, {"config_file": config})
@@ -266,14 +304,21 @@ def table(rows) -> str:
     return "\n".join(lines)
 
 
-def verdict(rows) -> list[str]:
+def verdict(rows, per_round=None) -> list[str]:
     by = {(rate, target): r for rate, target, r in rows}
+    per_round = per_round or {}
     out = []
     for rate in sorted({rate for rate, _, _ in rows}):
         c, e = by.get((rate, "controller"), {}), by.get((rate, "echo"), {})
         if c.get("answered") and e.get("answered"):
             added = c["median_ms"] - e["median_ms"]
+            rounds = paired_differences(per_round, rate, "controller")
+            by_round = ""
+            if len(rounds) > 1:
+                by_round = (f"; round by round {', '.join(f'{d:+.0f}' for d in rounds)} us, "
+                            f"under 100 us in {sum(d < 100 for d in rounds)} of {len(rounds)}")
             out.append(f"{rate:g} Hz: the controller adds {added * 1e3:+.0f} us to the echo's median "
+                       f"(all rounds pooled{by_round}) "
                        f"(target < 100 us: {'met' if added < 0.1 else 'NOT met'}); holds "
                        f"{100 * c['rate_fraction']:.1f} % of the rate"
                        + (f" (target >= 95 % at 500 Hz: {'met' if c['rate_fraction'] >= 0.95 else 'NOT met'})"
@@ -284,13 +329,23 @@ def verdict(rows) -> list[str]:
                        f"{(st['median_ms'] - e['median_ms']) * 1e3:+.0f} us to the echo's median "
                        f"({(st['median_ms'] - c['median_ms']) * 1e3:+.0f} us against the controller on "
                        f"EventsExecutor); holds {100 * st['rate_fraction']:.1f} % of the rate")
+        for target in latency_variants.VARIANTS:
+            v = by.get((rate, target), {})
+            if v.get("answered") and c.get("answered") and e.get("answered"):
+                rounds = paired_differences(per_round, rate, target, "controller")
+                out.append(f"{rate:g} Hz: {target} adds {(v['median_ms'] - e['median_ms']) * 1e3:+.0f} us to the "
+                           f"echo's median, {(v['median_ms'] - c['median_ms']) * 1e3:+.0f} us against the "
+                           f"controller (round by round {', '.join(f'{d:+.0f}' for d in rounds)} us)")
     return out
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
-    p.add_argument("--seconds", type=float, default=8.0, help="measured seconds per target and rate")
+    p.add_argument("--seconds", type=float, default=8.0, help="measured seconds per target, rate and round")
+    p.add_argument("--rounds", type=int, default=1, help="run the targets this many times, interleaved, each "
+                   "round in the reverse order of the one before (ABBA): a drift of the host's speed hits all alike")
+    p.add_argument("--tip-hz", type=float, default=100.0, help="rate of the probe's tip/deflection feed (0: none)")
     p.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0])
     p.add_argument("--targets", nargs="+", choices=TARGETS, default=list(TARGETS))
     p.add_argument("--install-dir", default=rig.default_install_dir(),
@@ -317,32 +372,33 @@ def main(argv=None) -> int:
     env = rig.ros_environment(domain, args.install_dir)
     children = []
     shm = rig.ShmGuard(pids=lambda: [os.getpid(), *(c.popen.pid for c in children if c.alive)])
-    probe = Probe(domain)
+    probe = Probe(domain, args.tip_hz)
     gain = GAIN_WITH_TIP if args.tip_feedback else GAIN
-    rows = []
+    rows, per_round = [], {}
     try:
         probe.publish_gain(gain)
-        for rate in args.rates:
-            for target in args.targets:
-                child = rig.start_process(f"{target}_{rate:g}hz", target_command(target, args.install_dir, args.config,
-                                                                         args.controller_command),
-                                          env, Path(args.out) / "logs")
-                children.append(child)
-                try:
-                    wait_answering(probe, child)
-                    result = probe.run(rate, args.seconds, scale=gain[0] if target.startswith("controller") else 1.0)
-                finally:
-                    shm.track()
-                    rig.stop_processes([child])
-                rows.append((rate, target, result))
-                print(f"  {rate:g} Hz {target:17s}: median {result.get('median_ms', math.nan):.3f} ms, "
-                      f"{result.get('answered')}/{result.get('expected')} answered; "
-                      f"load average {os.getloadavg()[0]:.2f}", flush=True)
+        for rate, round_, target in schedule(args.rates, args.targets, args.rounds):
+            command = target_command(target, args.install_dir, args.config, args.controller_command)
+            child = rig.start_process(f"{target}_{rate:g}hz_{round_ + 1}", command, env, Path(args.out) / "logs")
+            children.append(child)
+            try:
+                wait_answering(probe, child)
+                result = probe.run(rate, args.seconds, scale=gain[0] if "controller" in target else 1.0)
+            finally:
+                shm.track()
+                rig.stop_processes([child])
+            per_round.setdefault((rate, target), []).append(result)
+            print(f"  {rate:g} Hz round {round_ + 1} {target:27s}: "
+                  f"median {result.get('median_ms', math.nan):.3f} ms, "
+                  f"{result.get('answered')}/{result.get('expected')} answered; "
+                  f"load average {os.getloadavg()[0]:.2f}", flush=True)
     finally:
         probe.close()
         cleanup = shm.cleanup()
+    rows = [(rate, target, pooled(per_round[(rate, target)], rate)) for rate in args.rates for target in args.targets
+            if (rate, target) in per_round]
     text = table(rows)
-    notes = verdict(rows)
+    notes = verdict(rows, per_round)
     elapsed = time.monotonic() - started
     print(text)
     print("\n".join(notes))
@@ -354,6 +410,14 @@ def main(argv=None) -> int:
     if args.markdown:
         append_section(Path(args.markdown), command, text, notes + args.note, args, elapsed)
     return 0
+
+
+def schedule(rates, targets, rounds: int):
+    """(rate, round, target) in the order run: per rate, the targets in turn, every other round reversed."""
+    for rate in rates:
+        for round_ in range(rounds):
+            for target in (targets if round_ % 2 == 0 else list(reversed(targets))):
+                yield rate, round_, target
 
 
 SECTION = "## Latency and rate"

@@ -122,6 +122,9 @@ class ControlLaw:
         cc = float(c @ c)
         # back-calculation: x += pull (v_sat - v) moves C x by -tracking (v_sat - v), u toward v_sat
         self._pull = -c / cc * tracking if cc > 0 else np.zeros(compensator.order)
+        # D as Python floats: the sample's arithmetic without numpy's scalar machinery, which on each wakeup of a
+        # 500 Hz loop runs from cold caches (docs/benchmarks.md, Latency and rate); the same IEEE products
+        self._d_theta, self._d_w = float(compensator.d[0, 0]), float(compensator.d[0, 1])
         self.setpoint_rad = 0.0
         self._excess = 0.0  # v_sat - v of the output in force since the last sample
         self.restart(0.0, 0)
@@ -178,13 +181,12 @@ class ControlLaw:
         ``w_m`` is the deflection's error from its reference (``tip_reference_m``; the deflection itself without
         planned moves).
         """
+        theta_error = theta_rad - self.reference_rad(now_ns)
+        v = -(self._d_theta * theta_error + self._d_w * w_m)
         comp = self.compensator
-        error = (theta_rad - self.reference_rad(now_ns), w_m)
-        d = comp.d[0]
-        v = -(d[0] * error[0] + d[1] * error[1])
         if comp.order:
             v -= float(comp.c[0] @ self._x)
-            self._error = np.array(error)
+            self._error = np.array((theta_error, w_m))
         if self._planned is not None:
             v += self._planned.current()[2]
         if feedforward_v:

@@ -58,6 +58,9 @@ class Decision:
         return self.reasons[0] if self.reasons else None
 
 
+RUN = Decision(safe=False, reasons=())  # the common decision, made once (decide runs at every sample)
+
+
 class SafetyMonitor:
     """The safe-state rules over the samples it is given; ``decide`` for a command, ``check`` for the watchdog."""
 
@@ -151,4 +154,4 @@ class SafetyMonitor:
                 self._push_ns = None
                 return Decision(safe=True, reasons=(RESUMING,))
             self.running = True
-        return Decision(safe=False, reasons=())
+        return RUN

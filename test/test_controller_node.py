@@ -592,6 +592,24 @@ def test_given_simulated_time_then_the_report_gives_no_latency_rather_than_a_mea
     assert math.isnan(float(values["latency_median_ms"])) and math.isnan(float(values["latency_p95_ms"]))
 
 
+def test_given_a_controller_on_the_wall_clock_when_use_sim_time_is_switched_on_then_it_judges_at_the_simulated_clock(
+        rig):
+    """Off simulated time the controller reads the system clock directly (cheaper per sample than Clock.now()):
+    switching use_sim_time on at run time must bring the node's ROS clock back. A sample stamped at simulated
+    1 s is decades stale on the wall clock (0 V) and fresh at /clock 1 s (-K y)."""
+    bench = ControllerBench(rig, GOOD_GAIN, encoder_timeout_s=0.05, tip_timeout_s=0.05)
+    t0 = bench.t_ns
+    bench.send_tip(0.0, stamp_ns=t0)
+    assert set(bench.send_encoder(0.3, stamp_ns=t0)) == {0.0}
+    assert "encoder sample stale" in bench.report()["reason"]
+    # When: use_sim_time on, /clock at the samples' time
+    assert bench.node.set_parameters([Parameter("use_sim_time", value=True)])[0].successful
+    bench.set_clock(t0 + 5_000_000)
+    bench.send_tip(0.0, stamp_ns=t0 + 5_000_000)
+    # Then: judged at the simulated clock, the sample is fresh and commanded
+    assert pytest.approx(-0.6) in bench.send_encoder(0.3, stamp_ns=t0 + 5_000_000)
+
+
 def test_given_a_running_loop_then_diagnostics_on_the_topic_report_rate_latency_and_the_gain(rig):
     """Given a running loop, then the periodic report on /diagnostics (flexarm/controller) says running, the gain, a
     rate and a latency median <= p95."""

@@ -31,6 +31,7 @@ or any safe state interrupts it. Gains and setpoints are not taken in that mode.
 from __future__ import annotations
 
 import math
+import time
 from functools import partial
 
 import numpy as np
@@ -159,6 +160,7 @@ class Controller(LifecycleNode):
         # on simulated time a sample's age at its command says nothing (a lockstep plant's clock stands still while
         # the loop answers, and /clock lags the stamps): no latency then (nan), rather than a negative one
         self._measures_latency = not self.get_parameter("use_sim_time").value
+        self._on_wall_clock = not self.get_parameter("use_sim_time").value
         self._rate_mark = (0, None)  # (commands, ns) at the last diagnostics report
         self._rate_hz = 0.0
 
@@ -169,7 +171,9 @@ class Controller(LifecycleNode):
 
     def _on_parameters_set(self, parameters):
         for p in parameters:
-            if p.name in self._LIVE_PARAMETERS:
+            if p.name == "use_sim_time":
+                self._on_wall_clock = not p.value
+            elif p.name in self._LIVE_PARAMETERS:
                 setattr(self, self._LIVE_PARAMETERS[p.name], p.value)
             elif p.name in self._LIVE_LIMITS:
                 setattr(self._limits, p.name, p.value)
@@ -393,6 +397,10 @@ class Controller(LifecycleNode):
     # ------------------------------------------------------------------ output
 
     def _now_ns(self) -> int:
+        # off simulated time the node's ROS clock is the system clock (CLOCK_REALTIME, as time.time_ns reads it):
+        # read directly, since Clock.now() builds a Time per call, on every sample (docs/benchmarks.md, Latency)
+        if self._on_wall_clock:
+            return time.time_ns()
         return self.get_clock().now().nanoseconds
 
     def _command(self, from_encoder: bool):

@@ -1,0 +1,253 @@
+#!/usr/bin/env python3
+"""Variants of the controller and of the echo for bench_latency.py: where the controller's latency goes.
+
+Each variant removes or adds one thing, so the difference from its neighbour in one interleaved run
+(``bench_latency.py --targets echo controller <variant> ...``) is that thing's cost:
+
+* ``controller-answer-first``: the controller publishes the echo's answer (-theta) on entering its encoder
+  callback, then runs as it does (its own voltage not published): what the controller's process costs a
+  sample beyond the echo's, without the law's and the safety rules' code before the publish;
+* ``controller-no-command-echo``: the controller without its ``controller/command`` echo publish (it comes
+  after the voltage is published, so it can only cost the next sample);
+* ``controller-no-watchdog``: the controller with its 50 Hz watchdog timer replaced by a 1000 s one;
+* ``controller-no-tip-command``: a fresh tip deflection does not re-command at once (the probe's 100 Hz tip
+  feed then costs the controller a callback, not a command);
+* ``lifecycle-echo``: the echo's callback in a lifecycle node (lifecycle and parameter services, as the
+  controller has), spun the same way;
+* ``timed-echo``, ``timed-controller``: the echo and the controller as they are, their encoder callback
+  timing each sample's way through the process on the system clock (the probe's too): from the sample's
+  header stamp (the probe stamps it just before publishing) to the callback's entry (the DDS hop and the
+  wait for the executor), and from there to the voltage published. Printed to the log at exit
+  (``Stages``). (Not from the MessageInfo's received timestamp: rclpy 7.1.5's EventsExecutor fails a
+  callback that takes it, ``SystemError: null argument to internal routine``.)
+
+Each is the package's own code patched in this process only (nothing in the package changes); run as
+``python bench/latency_variants.py NAME --ros-args ...``.
+"""
+
+from __future__ import annotations
+
+import atexit
+import sys
+import time
+from functools import partial
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
+
+VARIANTS = ("controller-answer-first", "controller-no-command-echo", "controller-no-watchdog",
+            "controller-no-tip-command", "lifecycle-echo", "timed-echo", "timed-controller")
+
+
+class _NoPublish:
+    """Stands in for a publisher whose messages this variant drops (destroy_publisher still gets the real one)."""
+
+    def __init__(self, real):
+        self.real = real
+
+    def publish(self, msg):
+        pass
+
+
+def _patched_controller(variant: str):
+    from flexarm_ros.nodes import controller
+
+    original_configure = controller.Controller.on_configure
+
+    def on_configure(self, state):
+        result = original_configure(self, state)
+        if variant == "controller-no-command-echo":
+            self._echo_pub = _NoPublish(self._echo_pub)
+        elif variant == "controller-no-watchdog":
+            self.destroy_timer(self._watchdog)
+            self._watchdog = self.create_timer(1000.0, self._on_watchdog)
+        return result
+
+    controller.Controller.on_configure = on_configure
+    if variant == "controller-answer-first":
+        _answer_first(controller)
+    if variant == "controller-no-command-echo":
+        original_teardown = controller.Controller._teardown
+
+        def _teardown(self):
+            if isinstance(getattr(self, "_echo_pub", None), _NoPublish):
+                self._echo_pub = self._echo_pub.real
+            original_teardown(self)
+
+        controller.Controller._teardown = _teardown
+    if variant == "controller-no-tip-command":
+        original_on_tip = controller.Controller._on_tip
+
+        def _on_tip(self, msg):
+            encoder_ns, self._encoder_ns = self._encoder_ns, None  # _on_tip commands only after a sample
+            try:
+                original_on_tip(self, msg)
+            finally:
+                self._encoder_ns = encoder_ns
+
+        controller.Controller._on_tip = _on_tip
+    return controller.main
+
+
+class _SkipNextPublish:
+    """The voltage publisher of controller-answer-first: drops the command of the sample already answered."""
+
+    def __init__(self, real):
+        self.real, self.skip = real, False
+
+    def publish(self, msg):
+        if self.skip:
+            self.skip = False
+            return
+        self.real.publish(msg)
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+
+def _answer_first(controller):
+    from std_msgs.msg import Float64
+
+    answer = Float64()
+    original_configure, original_encoder = controller.Controller.on_configure, controller.Controller._on_encoder
+    original_teardown = controller.Controller._teardown
+
+    def on_configure(self, state):
+        result = original_configure(self, state)
+        self._pub = _SkipNextPublish(self._pub)
+        return result
+
+    def _on_encoder(self, msg):
+        answer.data = -msg.position[0]
+        self._pub.real.publish(answer)
+        self._pub.skip = True
+        try:
+            original_encoder(self, msg)
+        finally:
+            self._pub.skip = False
+
+    def _teardown(self):
+        if isinstance(getattr(self, "_pub", None), _SkipNextPublish):
+            self._pub = self._pub.real
+        original_teardown(self)
+
+    controller.Controller.on_configure = on_configure
+    controller.Controller._on_encoder = _on_encoder
+    controller.Controller._teardown = _teardown
+
+
+def _lifecycle_echo():
+    from rclpy.lifecycle import Node as LifecycleNode
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from flexarm_ros.nodes import common
+
+    class LifecycleEcho(LifecycleNode):
+        def __init__(self, **kwargs):
+            super().__init__("lifecycle_echo", **kwargs)
+            self._pub = self.create_publisher(Float64, "motor/voltage", QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE))
+            self._out = Float64()
+            self.create_subscription(JointState, "hub/joint_states", self._on_sample, qos_profile_sensor_data)
+
+        def _on_sample(self, msg):
+            self._out.data = -msg.position[0]
+            self._pub.publish(self._out)
+
+    return partial(common.run, LifecycleEcho)
+
+
+class Stages:
+    """Per encoder sample: its header stamp, the callback's entry and the voltage published [ns, system clock]."""
+
+    def __init__(self):
+        self.rows = []
+        self._entry = None
+        atexit.register(self.report)
+
+    def entered(self, msg):
+        self._entry = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, time.time_ns())
+
+    def published(self):
+        if self._entry is not None:
+            self.rows.append((*self._entry, time.time_ns()))
+            self._entry = None
+
+    def report(self):
+        import numpy as np
+
+        if not self.rows:
+            print("Stages: no samples", file=sys.stderr)
+            return
+        t = np.asarray(self.rows[len(self.rows) // 10:], dtype=np.int64)  # without the warm-up
+        arrival, callback = (np.diff(t, axis=1) * 1e-3).T
+        print(f"Stages ({len(t)} samples, median / p95 us): stamp to callback {np.median(arrival):.1f} / "
+              f"{np.percentile(arrival, 95):.1f}; callback to published {np.median(callback):.1f} / "
+              f"{np.percentile(callback, 95):.1f}", file=sys.stderr, flush=True)
+
+
+class _TimedPublish:
+    def __init__(self, real, stages: Stages):
+        self.real, self._stages = real, stages
+
+    def publish(self, msg):
+        self.real.publish(msg)
+        self._stages.published()
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+
+def _timed_controller():
+    from flexarm_ros.nodes import controller
+
+    stages = Stages()
+    original_configure, original_encoder = controller.Controller.on_configure, controller.Controller._on_encoder
+    original_teardown = controller.Controller._teardown
+
+    def on_configure(self, state):
+        result = original_configure(self, state)
+        self._pub = _TimedPublish(self._pub, stages)
+        return result
+
+    def _on_encoder(self, msg):
+        stages.entered(msg)
+        original_encoder(self, msg)
+
+    def _teardown(self):
+        if isinstance(getattr(self, "_pub", None), _TimedPublish):
+            self._pub = self._pub.real
+        original_teardown(self)
+
+    controller.Controller.on_configure = on_configure
+    controller.Controller._on_encoder = _on_encoder
+    controller.Controller._teardown = _teardown
+    return controller.main
+
+
+def _timed_echo():
+    import bench_latency
+
+    stages = Stages()
+    return partial(bench_latency.echo_main, stages=stages)
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in VARIANTS:
+        print(f"usage: latency_variants.py {{{','.join(VARIANTS)}}} [--ros-args ...]", file=sys.stderr)
+        return 2
+    variant = argv.pop(0)
+    print(f"latency_variants: {variant}", file=sys.stderr)
+    if variant == "timed-echo":
+        sys.argv = [sys.argv[0], *argv]
+        return _timed_echo()()
+    run = {"lifecycle-echo": _lifecycle_echo, "timed-controller": _timed_controller}.get(
+        variant, partial(_patched_controller, variant))()
+    return run(args=[sys.argv[0], *argv])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
