@@ -125,6 +125,7 @@ class ControlLaw:
         # D as Python floats: the sample's arithmetic without numpy's scalar machinery, which on each wakeup of a
         # 500 Hz loop runs from cold caches (docs/benchmarks.md, Latency and rate); the same IEEE products
         self._d_theta, self._d_w = float(compensator.d[0, 0]), float(compensator.d[0, 1])
+        self._order = compensator.order
         self.setpoint_rad = 0.0
         self._excess = 0.0  # v_sat - v of the output in force since the last sample
         self.restart(0.0, 0)
@@ -166,8 +167,8 @@ class ControlLaw:
 
     def on_sample(self, theta_rad: float, w_m: float, now_ns: int, feedforward_v: float = 0.0) -> float:
         """An encoder sample: advance the state over the interval that ended, then the voltage (saturated)."""
-        comp = self.compensator
-        if comp.order and self._error is not None:
+        if self._order and self._error is not None:
+            comp = self.compensator
             self._x = comp.a @ self._x + comp.b @ self._error
             if self._excess:
                 self._x = self._x + self._pull * self._excess
@@ -183,9 +184,8 @@ class ControlLaw:
         """
         theta_error = theta_rad - self.reference_rad(now_ns)
         v = -(self._d_theta * theta_error + self._d_w * w_m)
-        comp = self.compensator
-        if comp.order:
-            v -= float(comp.c[0] @ self._x)
+        if self._order:
+            v -= float(self.compensator.c[0] @ self._x)
             self._error = np.array((theta_error, w_m))
         if self._planned is not None:
             v += self._planned.current()[2]
