@@ -17,8 +17,11 @@ on ``controller/command`` (what the lockstep plant waits for). All times are the
 node's clock: simulated time under ``use_sim_time``.
 
 A gain is taken only if the model's loop sampled at ``check_rate_hz`` decays at
-least at ``min_decay_rate_per_s`` (gain_check.SampledLoop); among several publishers of
-``controller/gain`` the newest valid message (source timestamp) wins. A setpoint is
+least at ``min_decay_rate_per_s`` (gain_check.SampledLoop); the last valid gain delivered is in force
+(with several publishers, the order of delivery decides: a callback cannot have the message's source
+timestamp, since rclpy 7.1.5's EventsExecutor fails one that takes the MessageInfo with ``SystemError:
+null argument to internal routine``; until 2026-12-15 this said "the newest (source timestamp) wins",
+which no executor did: a callback with an optional info parameter is given none). A setpoint is
 taken only if it is finite and within +-``max_setpoint_rad``. Otherwise the previous
 one is kept.
 
@@ -142,7 +145,6 @@ class Controller(LifecycleNode):
         self._gain = None  # its D = (K_theta, K_w), floats
         self._law = None  # ControlLaw running the compensator (or the excitation)
         self._excitation = None  # mode excitation: the ExcitationLaw (also self._law)
-        self._gain_source_ns = -1  # source timestamp of the message it came in (0: the parameters)
         self._setpoint = 0.0
         self._theta = 0.0
         self._encoder_ns = None
@@ -231,7 +233,7 @@ class Controller(LifecycleNode):
             except gain_check.GainError as err:
                 self._reject_gain(f"{err} (from parameters gain_v_per_rad/gain_v_per_m)")
             else:
-                self._offer_gain(initial, "parameters gain_v_per_rad/gain_v_per_m", 0)
+                self._offer_gain(initial, "parameters gain_v_per_rad/gain_v_per_m")
         self._publish_zero()
         return TransitionCallbackReturn.SUCCESS
 
@@ -349,8 +351,7 @@ class Controller(LifecycleNode):
             self._law.set_setpoint(msg.data, max(self._now_ns(), self._encoder_ns or 0))
         self._diagnostics.publish()
 
-    def _on_gain(self, msg: Float64MultiArray, info=None):
-        source_ns = info["source_timestamp"] if info is not None else 0
+    def _on_gain(self, msg: Float64MultiArray):
         if self._excitation is not None:
             self.get_logger().info("excitation mode: controller/gain not taken", throttle_duration_sec=LOG_THROTTLE_S)
             return
@@ -359,13 +360,9 @@ class Controller(LifecycleNode):
         except gain_check.GainError as err:
             self._reject_gain(str(err))
             return
-        if source_ns < self._gain_source_ns:
-            self.get_logger().info(f"{_describe(compensator)} on controller/gain is older than the one in force "
-                                   f"(source stamps): not taken")
-            return
-        self._offer_gain(compensator, "controller/gain", source_ns)
+        self._offer_gain(compensator, "controller/gain")
 
-    def _offer_gain(self, compensator: Compensator, source: str, source_ns: int) -> bool:
+    def _offer_gain(self, compensator: Compensator, source: str) -> bool:
         try:
             gain_check.check_compensator(self._loop, compensator)
         except gain_check.GainError as err:
@@ -373,7 +370,6 @@ class Controller(LifecycleNode):
             return False
         self._compensator = compensator
         self._gain = (float(compensator.d[0, 0]), float(compensator.d[0, 1]))
-        self._gain_source_ns = source_ns
         # a new law starts from the measurements, as after the safe state
         self._law = ControlLaw(compensator, self._shaper, self._vmax, plans=self._plans)
         self._law.setpoint_rad = self._setpoint
