@@ -101,12 +101,20 @@ def echo_main(stages=None) -> int:
 
 # --------------------------------------------------------------------------- the probe (this process)
 
+def _topic(namespace: str, name: str) -> str:
+    return f"{namespace}/{name}" if namespace else name
+
+
 class Probe:
-    def __init__(self, domain_id: int, tip_hz: float = 100.0):
+    """Feeds and times one target at a time: the ``active`` one of its namespaces (each a target's topics)."""
+
+    def __init__(self, domain_id: int, tip_hz: float = 100.0, namespaces=("",)):
+        from functools import partial
+
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
         from geometry_msgs.msg import PointStamped
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64, Float64MultiArray  # noqa: F401
+        from std_msgs.msg import Float64, Float64MultiArray
 
         import rclpy
 
@@ -114,33 +122,43 @@ class Probe:
         self.node = rclpy.create_node("latency_probe", context=self.context)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.sample_pub = self.node.create_publisher(JointState, "hub/joint_states", qos_profile_sensor_data)
-        self.tip_pub = self.node.create_publisher(PointStamped, "tip/deflection", qos_profile_sensor_data)
-        self.gain_pub = self.node.create_publisher(Float64MultiArray, "controller/gain", latched)
-        self.node.create_subscription(Float64, "motor/voltage", self._on_command,
-                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.endpoints = {}
+        for ns in namespaces:
+            self.endpoints[ns] = (
+                self.node.create_publisher(JointState, _topic(ns, "hub/joint_states"), qos_profile_sensor_data),
+                self.node.create_publisher(PointStamped, _topic(ns, "tip/deflection"), qos_profile_sensor_data),
+                self.node.create_publisher(Float64MultiArray, _topic(ns, "controller/gain"), latched))
+            self.node.create_subscription(Float64, _topic(ns, "motor/voltage"), partial(self._on_command, ns),
+                                          QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.active = namespaces[0]
         if tip_hz > 0:
             self.node.create_timer(1.0 / tip_hz, self._feed_tip)
         self._JointState, self._PointStamped = JointState, PointStamped
         self.lock = threading.Lock()
-        self.received: list[tuple[int, float]] = []  # (perf_counter_ns, data)
+        self.received: list[tuple[int, float]] = []  # (perf_counter_ns, data) from the active target
         self.spinner = rig.SpinThread(self.node, self.context)
+
+    @property
+    def sample_pub(self):
+        return self.endpoints[self.active][0]
 
     def _feed_tip(self):
         msg = self._PointStamped()
         msg.header.stamp = self.node.get_clock().now().to_msg()
         msg.header.frame_id = "hub"
-        self.tip_pub.publish(msg)
+        self.endpoints[self.active][1].publish(msg)
 
-    def _on_command(self, msg):
+    def _on_command(self, ns, msg):
         now = time.perf_counter_ns()
-        with self.lock:
-            self.received.append((now, msg.data))
+        if ns == self.active:
+            with self.lock:
+                self.received.append((now, msg.data))
 
     def publish_gain(self, gain):
         from flexarm_ros.nodes.common import gain_to_msg
 
-        self.gain_pub.publish(gain_to_msg(gain))
+        for _, _, gain_pub in self.endpoints.values():
+            gain_pub.publish(gain_to_msg(gain))
 
     def run(self, rate_hz: float, seconds: float, scale: float, warmup_s: float = 1.0) -> dict:
         """Publish samples for warmup + seconds; latencies of the samples sent after the warm-up."""
@@ -304,6 +322,14 @@ def table(rows) -> str:
     return "\n".join(lines)
 
 
+def median_interval(values, level: float = 0.95, resamples: int = 10000, seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap interval of the median of ``values`` (fixed seed: the same figures on a rerun)."""
+    values = np.asarray(values, dtype=float)
+    draws = np.random.default_rng(seed).choice(values, size=(resamples, values.size), replace=True)
+    medians = np.median(draws, axis=1)
+    return tuple(np.percentile(medians, [50 * (1 - level), 50 * (1 + level)]))
+
+
 def verdict(rows, per_round=None) -> list[str]:
     by = {(rate, target): r for rate, target, r in rows}
     per_round = per_round or {}
@@ -315,8 +341,10 @@ def verdict(rows, per_round=None) -> list[str]:
             rounds = paired_differences(per_round, rate, "controller")
             by_round = ""
             if len(rounds) > 1:
+                low, high = median_interval(rounds)
                 by_round = (f"; round by round {', '.join(f'{d:+.0f}' for d in rounds)} us, "
-                            f"under 100 us in {sum(d < 100 for d in rounds)} of {len(rounds)}")
+                            f"under 100 us in {sum(d < 100 for d in rounds)} of {len(rounds)}; their median "
+                            f"{np.median(rounds):+.0f} us, 95 % bootstrap interval {low:+.0f} to {high:+.0f} us")
             out.append(f"{rate:g} Hz: the controller adds {added * 1e3:+.0f} us to the echo's median "
                        f"(all rounds pooled{by_round}) "
                        f"(target < 100 us: {'met' if added < 0.1 else 'NOT met'}); holds "
@@ -345,6 +373,11 @@ def main(argv=None) -> int:
     p.add_argument("--seconds", type=float, default=8.0, help="measured seconds per target, rate and round")
     p.add_argument("--rounds", type=int, default=1, help="run the targets this many times, interleaved, each "
                    "round in the reverse order of the one before (ABBA): a drift of the host's speed hits all alike")
+    p.add_argument("--together", action="store_true", help="start every target at once, each on topics under a "
+                   "namespace of its own, and feed them in turn (rounds of --seconds): no process start between two "
+                   "targets' rounds, so a round's pair is seconds apart")
+    p.add_argument("--warmup-s", type=float, default=1.0, help="samples of each round not counted, s (longer than "
+                   "the controller's resume hold: with --together it is idle between its rounds)")
     p.add_argument("--tip-hz", type=float, default=100.0, help="rate of the probe's tip/deflection feed (0: none)")
     p.add_argument("--rates", type=float, nargs="+", default=[200.0, 500.0])
     p.add_argument("--targets", nargs="+", choices=TARGETS, default=list(TARGETS))
@@ -372,26 +405,48 @@ def main(argv=None) -> int:
     env = rig.ros_environment(domain, args.install_dir)
     children = []
     shm = rig.ShmGuard(pids=lambda: [os.getpid(), *(c.popen.pid for c in children if c.alive)])
-    probe = Probe(domain, args.tip_hz)
+    namespaces = {t: (f"/latency_{i}" if args.together else "") for i, t in enumerate(args.targets)}
+    probe = Probe(domain, args.tip_hz, tuple(dict.fromkeys(namespaces.values())))
     gain = GAIN_WITH_TIP if args.tip_feedback else GAIN
-    rows, per_round = [], {}
+    per_round = {}
+    log_dir = Path(args.out) / "logs"
+
+    def start(target, name):
+        command = target_command(target, args.install_dir, args.config, args.controller_command)
+        child = rig.start_process(name, with_namespace(command, namespaces[target]), env, log_dir)
+        children.append(child)
+        probe.active = namespaces[target]
+        wait_answering(probe, child)
+        return child
+
+    def measure(rate, round_, target):
+        probe.active = namespaces[target]
+        result = probe.run(rate, args.seconds, scale=gain[0] if "controller" in target else 1.0,
+                           warmup_s=args.warmup_s)
+        per_round.setdefault((rate, target), []).append(result)
+        print(f"  {rate:g} Hz round {round_ + 1} {target:27s}: median {result.get('median_ms', math.nan):.3f} ms, "
+              f"{result.get('answered')}/{result.get('expected')} answered; load average {os.getloadavg()[0]:.2f}",
+              flush=True)
+
     try:
         probe.publish_gain(gain)
-        for rate, round_, target in schedule(args.rates, args.targets, args.rounds):
-            command = target_command(target, args.install_dir, args.config, args.controller_command)
-            child = rig.start_process(f"{target}_{rate:g}hz_{round_ + 1}", command, env, Path(args.out) / "logs")
-            children.append(child)
+        if args.together:  # every target up at once, each on its namespace's topics; fed in turn
             try:
-                wait_answering(probe, child)
-                result = probe.run(rate, args.seconds, scale=gain[0] if "controller" in target else 1.0)
+                for target in args.targets:
+                    start(target, f"{target}_together")
+                for rate, round_, target in schedule(args.rates, args.targets, args.rounds):
+                    measure(rate, round_, target)
             finally:
                 shm.track()
-                rig.stop_processes([child])
-            per_round.setdefault((rate, target), []).append(result)
-            print(f"  {rate:g} Hz round {round_ + 1} {target:27s}: "
-                  f"median {result.get('median_ms', math.nan):.3f} ms, "
-                  f"{result.get('answered')}/{result.get('expected')} answered; "
-                  f"load average {os.getloadavg()[0]:.2f}", flush=True)
+                rig.stop_processes(children)
+        else:
+            for rate, round_, target in schedule(args.rates, args.targets, args.rounds):
+                child = start(target, f"{target}_{rate:g}hz_{round_ + 1}")
+                try:
+                    measure(rate, round_, target)
+                finally:
+                    shm.track()
+                    rig.stop_processes([child])
     finally:
         probe.close()
         cleanup = shm.cleanup()
@@ -410,6 +465,13 @@ def main(argv=None) -> int:
     if args.markdown:
         append_section(Path(args.markdown), command, text, notes + args.note, args, elapsed)
     return 0
+
+
+def with_namespace(command: list[str], namespace: str) -> list[str]:
+    """``command`` with its node under ``namespace`` (a remapping in its --ros-args); unchanged for ''."""
+    if not namespace:
+        return command
+    return command + ([] if "--ros-args" in command else ["--ros-args"]) + ["-r", f"__ns:={namespace}"]
 
 
 def schedule(rates, targets, rounds: int):

@@ -7,6 +7,8 @@ Each variant removes or adds one thing, so the difference from its neighbour in 
 * ``controller-answer-first``: the controller publishes the echo's answer (-theta) on entering its encoder
   callback, then runs as it does (its own voltage not published): what the controller's process costs a
   sample beyond the echo's, without the law's and the safety rules' code before the publish;
+* ``controller-answer-only``: the same answer, and nothing else on an encoder sample (not a controller: the
+  controller's process, its other subscriptions and timers, with the echo's callback);
 * ``controller-no-command-echo``: the controller without its ``controller/command`` echo publish (it comes
   after the voltage is published, so it can only cost the next sample);
 * ``controller-no-watchdog``: the controller with its 50 Hz watchdog timer replaced by a 1000 s one;
@@ -35,7 +37,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
 
-VARIANTS = ("controller-answer-first", "controller-no-command-echo", "controller-no-watchdog",
+VARIANTS = ("controller-answer-first", "controller-answer-only", "controller-no-command-echo", "controller-no-watchdog",
             "controller-no-tip-command", "lifecycle-echo", "timed-echo", "timed-controller")
 
 
@@ -64,8 +66,8 @@ def _patched_controller(variant: str):
         return result
 
     controller.Controller.on_configure = on_configure
-    if variant == "controller-answer-first":
-        _answer_first(controller)
+    if variant in ("controller-answer-first", "controller-answer-only"):
+        _answer_first(controller, then_run=variant == "controller-answer-first")
     if variant == "controller-no-command-echo":
         original_teardown = controller.Controller._teardown
 
@@ -105,7 +107,7 @@ class _SkipNextPublish:
         return getattr(self.real, name)
 
 
-def _answer_first(controller):
+def _answer_first(controller, then_run: bool):
     from std_msgs.msg import Float64
 
     answer = Float64()
@@ -120,6 +122,8 @@ def _answer_first(controller):
     def _on_encoder(self, msg):
         answer.data = -msg.position[0]
         self._pub.real.publish(answer)
+        if not then_run:
+            return
         self._pub.skip = True
         try:
             original_encoder(self, msg)

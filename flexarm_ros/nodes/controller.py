@@ -42,7 +42,6 @@ from geometry_msgs.msg import PointStamped
 from rclpy.duration import Duration
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
-from rclpy.time import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -420,10 +419,13 @@ class Controller(LifecycleNode):
             self._msg.data = v
             self._pub.publish(self._msg)
             self._commands += from_encoder
+        # in place: the message's setters validate whole lists and rclpy's Time builds objects, per sample (2.9 ->
+        # 0.5 us warm; each microsecond here competes with the sample's consumer for the CPU, docs/benchmarks.md)
         echo = self._echo
-        echo.header.stamp = Time(nanoseconds=self._encoder_ns).to_msg()
-        echo.position = [self._theta, self._w]
-        echo.effort = [v, 0.0]
+        stamp, position = echo.header.stamp, echo.position
+        stamp.sec, stamp.nanosec = divmod(self._encoder_ns, safety.NS_PER_S)
+        position[0], position[1] = self._theta, self._w
+        echo.effort[0] = v
         self._echo_pub.publish(echo)
         if from_encoder and not decision.safe and self._measures_latency:
             self._latency_s[self._latency_i % self._latency_s.size] = (self._now_ns() - self._encoder_ns) * 1e-9
