@@ -17,11 +17,22 @@ Targets, in turn and alone on the CPU, in one run:
   ``flexarm_ros.nodes.common._executor_for``, then the node's ``main()``; the package is unchanged):
   what the executor costs in latency, side by side with the other two (docs/benchmarks.md, Executors).
 
+* the variants of ``latency_variants.py`` (each removes or adds one thing: where the time goes).
+
 Reported per target and rate: median, p95, p99 and max latency, achieved rate and the
 jitter of command inter-arrival (std, p99). Targets: the controller adds < 0.1 ms to the
 echo's median and holds >= 95 % of 500 Hz.
+
+``--rounds N`` repeats the targets, every other round in reverse order; ``--together`` starts every target
+at once, each on the topics of a namespace of its own, and feeds them in turn, so that the two rounds of a
+pair are seconds apart. On this shared 2-core machine the host's speed drifts by more than 0.1 ms between
+minutes (one run per target, a minute apart, disagreed by up to 0.5 ms): the paired round-by-round
+differences, their median and its bootstrap interval, are what can decide the 0.1 ms target.
 Not a test: it measures, and prints the load average it ran under.
 Usage: bench/bench_latency.py [--seconds 8] [--rates 200 500] [--targets echo controller controller-single]
+       [--rounds 1] [--together] [--tip-hz 100]
+The figures of docs/benchmarks.md (Latency and rate, 2026-12-15 17:00):
+       bench/bench_latency.py --together --seconds 3 --rates 200 500 --rounds 40 --targets echo controller
 """
 
 from __future__ import annotations
@@ -359,11 +370,16 @@ def verdict(rows, per_round=None) -> list[str]:
                        f"EventsExecutor); holds {100 * st['rate_fraction']:.1f} % of the rate")
         for target in latency_variants.VARIANTS:
             v = by.get((rate, target), {})
-            if v.get("answered") and c.get("answered") and e.get("answered"):
-                rounds = paired_differences(per_round, rate, target, "controller")
-                out.append(f"{rate:g} Hz: {target} adds {(v['median_ms'] - e['median_ms']) * 1e3:+.0f} us to the "
-                           f"echo's median, {(v['median_ms'] - c['median_ms']) * 1e3:+.0f} us against the "
-                           f"controller (round by round {', '.join(f'{d:+.0f}' for d in rounds)} us)")
+            if not (v.get("answered") and e.get("answered")):
+                continue
+            line = f"{rate:g} Hz: {target} adds {(v['median_ms'] - e['median_ms']) * 1e3:+.0f} us to the echo's median"
+            for reference, r in (("echo", e), ("controller", c)):
+                rounds = paired_differences(per_round, rate, target, reference)
+                if r.get("answered") and len(rounds) > 1:
+                    low, high = median_interval(rounds)
+                    line += (f"; against the {reference} round by round: median {np.median(rounds):+.0f} us, 95 % "
+                             f"bootstrap interval {low:+.0f} to {high:+.0f} us")
+            out.append(line)
     return out
 
 

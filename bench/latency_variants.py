@@ -19,7 +19,8 @@ Each variant removes or adds one thing, so the difference from its neighbour in 
 * ``timed-echo``, ``timed-controller``: the echo and the controller as they are, their encoder callback
   timing each sample's way through the process on the system clock (the probe's too): from the sample's
   header stamp (the probe stamps it just before publishing) to the callback's entry (the DDS hop and the
-  wait for the executor), and from there to the voltage published. Printed to the log at exit
+  wait for the executor), and from there to the voltage published (the controller: also before and after
+  its law and safety rules, ``control_law.safe_command``). Printed to the log at exit
   (``Stages``). (Not from the MessageInfo's received timestamp: rclpy 7.1.5's EventsExecutor fails a
   callback that takes it, ``SystemError: null argument to internal routine``.)
 
@@ -164,20 +165,27 @@ def _lifecycle_echo():
 
 
 class Stages:
-    """Per encoder sample: its header stamp, the callback's entry and the voltage published [ns, system clock]."""
+    """Per encoder sample: its header stamp, then the system clock at each mark up to the voltage published.
 
-    def __init__(self):
-        self.rows = []
-        self._entry = None
+    ``names``: the stages between consecutive times (the first from the stamp to the callback's entry).
+    """
+
+    def __init__(self, names):
+        self.names, self.rows, self._row = tuple(names), [], None
         atexit.register(self.report)
 
     def entered(self, msg):
-        self._entry = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, time.time_ns())
+        self._row = [msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, time.time_ns()]
+
+    def mark(self):
+        if self._row is not None:
+            self._row.append(time.time_ns())
 
     def published(self):
-        if self._entry is not None:
-            self.rows.append((*self._entry, time.time_ns()))
-            self._entry = None
+        row, self._row = self._row, None
+        if row is not None and len(row) == len(self.names):  # a sample the callback answered, every mark passed
+            row.append(time.time_ns())
+            self.rows.append(row)
 
     def report(self):
         import numpy as np
@@ -186,10 +194,10 @@ class Stages:
             print("Stages: no samples", file=sys.stderr)
             return
         t = np.asarray(self.rows[len(self.rows) // 10:], dtype=np.int64)  # without the warm-up
-        arrival, callback = (np.diff(t, axis=1) * 1e-3).T
-        print(f"Stages ({len(t)} samples, median / p95 us): stamp to callback {np.median(arrival):.1f} / "
-              f"{np.percentile(arrival, 95):.1f}; callback to published {np.median(callback):.1f} / "
-              f"{np.percentile(callback, 95):.1f}", file=sys.stderr, flush=True)
+        spans = np.diff(t, axis=1) * 1e-3
+        parts = "; ".join(f"{name} {np.median(span):.1f} / {np.percentile(span, 95):.1f}"
+                          for name, span in zip(self.names, spans.T))
+        print(f"Stages ({len(t)} samples, median / p95 us): {parts}", file=sys.stderr, flush=True)
 
 
 class _TimedPublish:
@@ -198,7 +206,8 @@ class _TimedPublish:
 
     def publish(self, msg):
         self.real.publish(msg)
-        self._stages.published()
+        if msg.data != 0.0:  # not the safe state's 0 V (the probe's samples all command a voltage)
+            self._stages.published()
 
     def __getattr__(self, name):
         return getattr(self.real, name)
@@ -207,9 +216,17 @@ class _TimedPublish:
 def _timed_controller():
     from flexarm_ros.nodes import controller
 
-    stages = Stages()
+    stages = Stages(("stamp to callback", "to the law", "the law and the safety rules (safe_command)",
+                     "to published (the publish itself included)"))
     original_configure, original_encoder = controller.Controller.on_configure, controller.Controller._on_encoder
-    original_teardown = controller.Controller._teardown
+    original_teardown, original_safe_command = controller.Controller._teardown, controller.safe_command
+
+    def safe_command(*args, **kwargs):
+        stages.mark()
+        try:
+            return original_safe_command(*args, **kwargs)
+        finally:
+            stages.mark()
 
     def on_configure(self, state):
         result = original_configure(self, state)
@@ -228,13 +245,14 @@ def _timed_controller():
     controller.Controller.on_configure = on_configure
     controller.Controller._on_encoder = _on_encoder
     controller.Controller._teardown = _teardown
+    controller.safe_command = safe_command
     return controller.main
 
 
 def _timed_echo():
     import bench_latency
 
-    stages = Stages()
+    stages = Stages(("stamp to callback", "to published (the publish itself included)"))
     return partial(bench_latency.echo_main, stages=stages)
 
 
