@@ -233,7 +233,10 @@ def _executor_for(node, context):
     held; the controller's sensor-to-command latency (bench/bench_latency.py, 20 s per target, load 7.6-8.6)
     a median 0.27-0.56 ms lower. The one measure that went the other way, the longest single timer gap (its
     in 5 of 12 comparisons, up to 61.6 ms against 14.8 ms), is what the watchdog's timeouts already allow
-    for: a loaded machine stalls any process for 100+ ms now and then, whatever its executor.
+    for: a loaded machine stalls any process for 100+ ms now and then, whatever its executor. On
+    EventsExecutor a node's services and other entities cost a sample nothing measurable (a lifecycle echo
+    +1 us, the controller's process answering at once +13 us over a bare echo; docs/benchmarks.md, Latency and
+    rate, 2026-12-15 17:14), so the controller's hot path shares this executor with its services.
     """
     from rclpy.experimental import EventsExecutor
 
