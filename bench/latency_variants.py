@@ -42,43 +42,75 @@ VARIANTS = ("controller-answer-first", "controller-answer-only", "controller-no-
             "controller-no-tip-command", "lifecycle-echo", "timed-echo", "timed-controller")
 
 
-class _NoPublish:
-    """Stands in for a publisher whose messages this variant drops (destroy_publisher still gets the real one)."""
+class _Wrapped:
+    """A stand-in for one of the controller's publishers; ``real`` is the publisher (teardown destroys that)."""
 
     def __init__(self, real):
         self.real = real
 
     def publish(self, msg):
+        self.real.publish(msg)
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+
+class _NoPublish(_Wrapped):
+    """Drops every message (controller-no-command-echo's command echo)."""
+
+    def publish(self, msg):
         pass
+
+
+class _SkipNextPublish(_Wrapped):
+    """The voltage publisher of controller-answer-first: drops the command of the sample already answered."""
+
+    skip = False
+
+    def publish(self, msg):
+        if self.skip:
+            self.skip = False
+            return
+        self.real.publish(msg)
+
+
+def _wrap_publisher(controller, attribute: str, wrap):
+    """From configure on, the controller's publisher ``attribute`` is ``wrap(publisher)``; the real one at teardown."""
+    original_configure, original_teardown = controller.Controller.on_configure, controller.Controller._teardown
+
+    def on_configure(self, state):
+        result = original_configure(self, state)
+        setattr(self, attribute, wrap(getattr(self, attribute)))
+        return result
+
+    def _teardown(self):
+        wrapped = getattr(self, attribute, None)
+        if isinstance(wrapped, _Wrapped):
+            setattr(self, attribute, wrapped.real)
+        original_teardown(self)
+
+    controller.Controller.on_configure = on_configure
+    controller.Controller._teardown = _teardown
 
 
 def _patched_controller(variant: str):
     from flexarm_ros.nodes import controller
 
-    original_configure = controller.Controller.on_configure
-
-    def on_configure(self, state):
-        result = original_configure(self, state)
-        if variant == "controller-no-command-echo":
-            self._echo_pub = _NoPublish(self._echo_pub)
-        elif variant == "controller-no-watchdog":
-            self.destroy_timer(self._watchdog)
-            self._watchdog = self.create_timer(1000.0, self._on_watchdog)
-        return result
-
-    controller.Controller.on_configure = on_configure
     if variant in ("controller-answer-first", "controller-answer-only"):
         _answer_first(controller, then_run=variant == "controller-answer-first")
-    if variant == "controller-no-command-echo":
-        original_teardown = controller.Controller._teardown
+    elif variant == "controller-no-command-echo":
+        _wrap_publisher(controller, "_echo_pub", _NoPublish)
+    elif variant == "controller-no-watchdog":
+        original_configure = controller.Controller.on_configure
 
-        def _teardown(self):
-            if isinstance(getattr(self, "_echo_pub", None), _NoPublish):
-                self._echo_pub = self._echo_pub.real
-            original_teardown(self)
+        def on_configure(self, state):
+            result = original_configure(self, state)
+            self.destroy_timer(self._watchdog)
+            self._watchdog = self.create_timer(1000.0, self._on_watchdog)
+            return result
 
-        controller.Controller._teardown = _teardown
-    if variant == "controller-no-tip-command":
+        controller.Controller.on_configure = on_configure
+    elif variant == "controller-no-tip-command":
         original_on_tip = controller.Controller._on_tip
 
         def _on_tip(self, msg):
@@ -92,33 +124,12 @@ def _patched_controller(variant: str):
     return controller.main
 
 
-class _SkipNextPublish:
-    """The voltage publisher of controller-answer-first: drops the command of the sample already answered."""
-
-    def __init__(self, real):
-        self.real, self.skip = real, False
-
-    def publish(self, msg):
-        if self.skip:
-            self.skip = False
-            return
-        self.real.publish(msg)
-
-    def __getattr__(self, name):
-        return getattr(self.real, name)
-
-
 def _answer_first(controller, then_run: bool):
     from std_msgs.msg import Float64
 
     answer = Float64()
-    original_configure, original_encoder = controller.Controller.on_configure, controller.Controller._on_encoder
-    original_teardown = controller.Controller._teardown
-
-    def on_configure(self, state):
-        result = original_configure(self, state)
-        self._pub = _SkipNextPublish(self._pub)
-        return result
+    original_encoder = controller.Controller._on_encoder
+    _wrap_publisher(controller, "_pub", _SkipNextPublish)
 
     def _on_encoder(self, msg):
         answer.data = -msg.position[0]
@@ -131,14 +142,7 @@ def _answer_first(controller, then_run: bool):
         finally:
             self._pub.skip = False
 
-    def _teardown(self):
-        if isinstance(getattr(self, "_pub", None), _SkipNextPublish):
-            self._pub = self._pub.real
-        original_teardown(self)
-
-    controller.Controller.on_configure = on_configure
     controller.Controller._on_encoder = _on_encoder
-    controller.Controller._teardown = _teardown
 
 
 def _lifecycle_echo():
@@ -200,17 +204,15 @@ class Stages:
         print(f"Stages ({len(t)} samples, median / p95 us): {parts}", file=sys.stderr, flush=True)
 
 
-class _TimedPublish:
+class _TimedPublish(_Wrapped):
     def __init__(self, real, stages: Stages):
-        self.real, self._stages = real, stages
+        super().__init__(real)
+        self._stages = stages
 
     def publish(self, msg):
         self.real.publish(msg)
         if msg.data != 0.0:  # not the safe state's 0 V (the probe's samples all command a voltage)
             self._stages.published()
-
-    def __getattr__(self, name):
-        return getattr(self.real, name)
 
 
 def _timed_controller():
@@ -218,8 +220,8 @@ def _timed_controller():
 
     stages = Stages(("stamp to callback", "to the law", "the law and the safety rules (safe_command)",
                      "to published (the publish itself included)"))
-    original_configure, original_encoder = controller.Controller.on_configure, controller.Controller._on_encoder
-    original_teardown, original_safe_command = controller.Controller._teardown, controller.safe_command
+    original_encoder, original_safe_command = controller.Controller._on_encoder, controller.safe_command
+    _wrap_publisher(controller, "_pub", lambda real: _TimedPublish(real, stages))
 
     def safe_command(*args, **kwargs):
         stages.mark()
@@ -228,23 +230,11 @@ def _timed_controller():
         finally:
             stages.mark()
 
-    def on_configure(self, state):
-        result = original_configure(self, state)
-        self._pub = _TimedPublish(self._pub, stages)
-        return result
-
     def _on_encoder(self, msg):
         stages.entered(msg)
         original_encoder(self, msg)
 
-    def _teardown(self):
-        if isinstance(getattr(self, "_pub", None), _TimedPublish):
-            self._pub = self._pub.real
-        original_teardown(self)
-
-    controller.Controller.on_configure = on_configure
     controller.Controller._on_encoder = _on_encoder
-    controller.Controller._teardown = _teardown
     controller.safe_command = safe_command
     return controller.main
 
