@@ -341,6 +341,25 @@ def median_interval(values, level: float = 0.95, resamples: int = 10000, seed: i
     return tuple(np.percentile(medians, [50 * (1 - level), 50 * (1 + level)]))
 
 
+def pooled_difference_interval(per_round: dict, rate: float, target: str, reference: str = "echo",
+                               level: float = 0.95, resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
+    """Bootstrap interval [us] of target's pooled median minus reference's, resampling whole round pairs.
+
+    The statistic of the target (the controller's median over all its samples against the echo's); a round's
+    samples are not independent of each other (the host's speed drifts), so the rounds are what is resampled.
+    """
+    pairs = [(t["latencies_ms"], e["latencies_ms"])
+             for t, e in zip(per_round.get((rate, target), []), per_round.get((rate, reference), []))
+             if t.get("answered") and e.get("answered")]
+    rng = np.random.default_rng(seed)
+    draws = []
+    for _ in range(resamples):
+        chosen = rng.integers(0, len(pairs), len(pairs))
+        draws.append(np.median(np.concatenate([pairs[i][0] for i in chosen]))
+                     - np.median(np.concatenate([pairs[i][1] for i in chosen])))
+    return tuple(np.percentile(np.asarray(draws) * 1e3, [50 * (1 - level), 50 * (1 + level)]))
+
+
 def verdict(rows, per_round=None) -> list[str]:
     by = {(rate, target): r for rate, target, r in rows}
     per_round = per_round or {}
@@ -350,15 +369,20 @@ def verdict(rows, per_round=None) -> list[str]:
         if c.get("answered") and e.get("answered"):
             added = c["median_ms"] - e["median_ms"]
             rounds = paired_differences(per_round, rate, "controller")
-            by_round = ""
+            by_round, judged = "", "met" if added < 0.1 else "NOT met"
             if len(rounds) > 1:
                 low, high = median_interval(rounds)
-                by_round = (f"; round by round {', '.join(f'{d:+.0f}' for d in rounds)} us, "
-                            f"under 100 us in {sum(d < 100 for d in rounds)} of {len(rounds)}; their median "
+                pooled_low, pooled_high = pooled_difference_interval(per_round, rate, "controller")
+                by_round = (f", 95 % interval over the rounds {pooled_low:+.0f} to {pooled_high:+.0f} us; round by "
+                            f"round {', '.join(f'{d:+.0f}' for d in rounds)} us, under 100 us in "
+                            f"{sum(d < 100 for d in rounds)} of {len(rounds)}; their median "
                             f"{np.median(rounds):+.0f} us, 95 % bootstrap interval {low:+.0f} to {high:+.0f} us")
+                if added < 0.1:
+                    judged = ("met, the interval's upper end too" if pooled_high < 100 else
+                              "met by the estimate, not by the interval's upper end")
             out.append(f"{rate:g} Hz: the controller adds {added * 1e3:+.0f} us to the echo's median "
                        f"(all rounds pooled{by_round}) "
-                       f"(target < 100 us: {'met' if added < 0.1 else 'NOT met'}); holds "
+                       f"(target < 100 us: {judged}); holds "
                        f"{100 * c['rate_fraction']:.1f} % of the rate"
                        + (f" (target >= 95 % at 500 Hz: {'met' if c['rate_fraction'] >= 0.95 else 'NOT met'})"
                           if rate == 500 else ""))
