@@ -198,3 +198,21 @@ def test_given_the_safety_rules_then_safe_command_gives_0_v_when_safe_and_restar
     v, _ = safe_command(law, monitor, 0.3, 0.0, 2 * DT_NS, False, was_safe=False)
     assert v == pytest.approx(-0.6)  # running: a re-evaluation keeps the state
     assert safe_command(None, SafetyMonitor(SafetyLimits()), 0.3, 0.0, 0, True, True)[0] == 0.0  # no law: 0 V
+
+
+@pytest.mark.parametrize("from_encoder, was_safe", [(True, False), (False, False), (True, True)])
+def test_given_a_feedforward_then_safe_command_hands_it_to_the_law_on_a_sample_a_deflection_and_a_resume(
+        from_encoder, was_safe):
+    """The offline evaluation's planned reference runs the law through safe_command with u_ff: the voltage is
+    u_ff - K y on an encoder sample, on a re-evaluation for a deflection, and on the sample that leaves the safe
+    state (the law restarted, then evaluated)."""
+    from flexarm_ros.control_law import safe_command
+    from flexarm_ros.safety import SafetyLimits, SafetyMonitor
+
+    law = ControlLaw(Compensator.static([2.0, 0.0]))
+    monitor = SafetyMonitor(SafetyLimits(resume_hold_s=0.0, frozen_encoder_timeout_s=0.0))
+    monitor.active = monitor.has_gain = True
+    monitor.encoder(0.3, DT_NS)
+    law.on_sample(0.3, 0.0, 0)
+    v, decision = safe_command(law, monitor, 0.3, 0.0, DT_NS, from_encoder, was_safe, feedforward_v=0.5)
+    assert not decision.safe and v == pytest.approx(0.5 - 2.0 * 0.3)

@@ -16,7 +16,7 @@ import pytest
 import scipy.signal as sig
 
 from flexarm_ros import arm_model, design_record, emulated_loop, move_evaluation, move_plan, parameters, shaping
-from flexarm_ros.control_law import Compensator, ControlLaw
+from flexarm_ros.control_law import Compensator, ControlLaw, tip_reference_m
 from flexarm_ros.shaping import Shaper
 
 RATE_HZ = 200.0
@@ -233,6 +233,14 @@ def test_given_a_law_with_plans_when_the_setpoint_changes_then_the_move_starts_a
 def test_given_a_law_without_plans_then_it_has_no_tip_reference():
     law = ControlLaw(Compensator.static([5.0, -2.0]))
     assert law.tip_reference_m(123) == 0.0 and law.planned is None
+
+
+def test_given_no_law_or_one_without_a_tip_reference_then_the_controller_s_tip_reference_is_zero():
+    """control_law.tip_reference_m, what the controller subtracts from the deflection: 0 m before a gain is taken
+    and for a law with no reference of its own (the excitation's)."""
+    assert tip_reference_m(None, 123) == 0.0
+    assert tip_reference_m(object(), 123) == 0.0
+    assert tip_reference_m(ControlLaw(Compensator.static([5.0, -2.0])), 123) == 0.0
 
 
 def test_given_the_rig_when_plans_are_made_for_a_design_then_the_bounds_are_the_motors_and_the_cameras_share(model):
