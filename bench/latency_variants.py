@@ -9,6 +9,8 @@ Each variant removes or adds one thing, so the difference from its neighbour in 
   sample beyond the echo's, without the law's and the safety rules' code before the publish;
 * ``controller-answer-only``: the same answer, and nothing else on an encoder sample (not a controller: the
   controller's process, its other subscriptions and timers, with the echo's callback);
+* ``controller-no-law``: ``safe_command`` replaced by v = -K_theta theta and the running decision, without
+  the law's or the safety rules' code (not a controller: no rule is judged): what the law and the rules cost;
 * ``controller-no-command-echo``: the controller without its ``controller/command`` echo publish (it comes
   after the voltage is published, so it can only cost the next sample);
 * ``controller-no-watchdog``: the controller with its 50 Hz watchdog timer replaced by a 1000 s one;
@@ -38,8 +40,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the package of this checkout
 
-VARIANTS = ("controller-answer-first", "controller-answer-only", "controller-no-command-echo", "controller-no-watchdog",
-            "controller-no-tip-command", "lifecycle-echo", "timed-echo", "timed-controller")
+VARIANTS = ("controller-answer-first", "controller-answer-only", "controller-no-law", "controller-no-command-echo",
+            "controller-no-watchdog", "controller-no-tip-command", "lifecycle-echo", "timed-echo", "timed-controller")
 
 
 class _Wrapped:
@@ -98,6 +100,15 @@ def _patched_controller(variant: str):
 
     if variant in ("controller-answer-first", "controller-answer-only"):
         _answer_first(controller, then_run=variant == "controller-answer-first")
+    elif variant == "controller-no-law":
+        from flexarm_ros import safety
+
+        def safe_command(law, monitor, theta_rad, w_m, now_ns, from_encoder, was_safe, feedforward_v=0.0):
+            if law is None or not monitor.active:
+                return 0.0, safety.Decision(safe=True, reasons=(safety.NOT_ACTIVE,))
+            return -law.compensator.d[0, 0] * theta_rad, safety.RUN
+
+        controller.safe_command = safe_command
     elif variant == "controller-no-command-echo":
         _wrap_publisher(controller, "_echo_pub", _NoPublish)
     elif variant == "controller-no-watchdog":
