@@ -20,8 +20,9 @@ A gain is taken only if the model's loop sampled at ``check_rate_hz`` decays at
 least at ``min_decay_rate_per_s`` (gain_check.SampledLoop); the last valid gain delivered is in force
 (with several publishers, the order of delivery decides: a callback cannot have the message's source
 timestamp, since rclpy 7.1.5's EventsExecutor fails one that takes the MessageInfo with ``SystemError:
-null argument to internal routine``; until 2026-12-15 this said "the newest (source timestamp) wins",
-which no executor did: a callback with an optional info parameter is given none). A setpoint is
+null argument to internal routine``, as scripts/events_executor_message_info.py shows; until 2026-12-15
+this said "the newest (source timestamp) wins", which no executor did: a callback with an optional info
+parameter is given none). A setpoint is
 taken only if it is finite and within +-``max_setpoint_rad``. Otherwise the previous
 one is kept.
 
