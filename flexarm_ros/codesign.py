@@ -73,6 +73,25 @@ class InnerSolution:
         return None if self.modal is None else self.modal.modes
 
 
+def width_steps(widths: np.ndarray, step: float):
+    """(widths + step e_k, widths - step e_k) for each segment k: where a shape gradient differences the model.
+
+    Parameters
+    ----------
+    widths : ndarray
+        The beam's segment widths.
+    step : float
+        The step along each width.
+
+    Returns
+    -------
+    iterator of (ndarray, ndarray)
+        One pair per segment, in order.
+    """
+    for e_k in step * np.eye(widths.size):
+        yield widths + e_k, widths - e_k
+
+
 class SolvesOrNone:
     """``try_solve`` of an outer loop's objective (``ShapeObjective`` and its counterparts for a compensator and a
     set of arms): its ``solve``, or None where that raises DesignError or ModelError (no J for the outer loop),
@@ -301,10 +320,8 @@ class ShapeObjective(SolvesOrNone):
         sp = result.S @ result.P
         kc = result.K @ c
         grad = np.zeros(solution.widths.size)
-        for k in range(solution.widths.size):
-            dw = np.zeros_like(solution.widths)
-            dw[k] = step
-            plus, minus = self.model(solution.widths + dw).dimensionless, self.model(solution.widths - dw).dimensionless
+        for k, (up, down) in enumerate(width_steps(solution.widths, step)):
+            plus, minus = self.model(up).dimensionless, self.model(down).dimensionless
             d_ac = ((plus.A - minus.A) - (plus.B - minus.B) @ kc) / (2 * step)
             grad[k] = float(np.sum(sp.T * d_ac))  # tr(S P dAc)
         return grad
@@ -330,10 +347,9 @@ class ShapeObjective(SolvesOrNone):
         basis, lam = solution.basis, solution.basis_eigenvalues
         mbar_basis = model_reduction.mass_with_motor(so, consts) @ basis
         grad = np.zeros(solution.widths.size)
-        for k in range(solution.widths.size):  # forward differences: O(step) ~ 1e-6 relative, half the cost
-            dw = np.zeros_like(solution.widths)
-            dw[k] = step
-            plus = discretize(solution.widths + dw, consts)
+        # forward differences: O(step) ~ 1e-6 relative, half the cost
+        for k, (up, _) in enumerate(width_steps(solution.widths, step)):
+            plus = discretize(up, consts)
             d_stiffness, d_mass = (plus.stiffness - so.stiffness) / step, (plus.mass - so.mass) / step
             d_basis = derivatives(d_stiffness, d_mass)
             # V'^T K' V' and V'^T Mbar' V' to first order, from K V = Mbar V diag(lam): no product with K's

@@ -160,13 +160,9 @@ class CompensatorShapeObjective(codesign.SolvesOrNone):
 
     def shape_gradient(self, solution: InnerSolution, step: float = 1e-6) -> np.ndarray:
         """dJ/dw_k at the solution's gain (``adjoint_shape_derivative``), one per segment."""
-        grad = np.zeros(solution.widths.size)
-        for k in range(grad.size):
-            dw = np.zeros_like(solution.widths)
-            dw[k] = step
-            plus, minus = (self.problem(self.model(solution.widths + sign * dw)) for sign in (1.0, -1.0))
-            grad[k] = adjoint_shape_derivative(solution.problem, plus, minus, step, solution.result)
-        return grad
+        return np.array([adjoint_shape_derivative(solution.problem, self.problem(self.model(up)),
+                                                  self.problem(self.model(down)), step, solution.result)
+                         for up, down in codesign.width_steps(solution.widths, step)])
 
     def certify(self, solution: InnerSolution) -> InnerSolution:
         """The solution as it is: designed on the full model (for an outer loop that certifies reduced ones)."""

@@ -139,13 +139,11 @@ class SetCompensatorShapeObjective(codesign.SolvesOrNone):
     def shape_gradient(self, solution: SetCompensatorSolution, step: float = 1e-6) -> np.ndarray:
         """df/dw_k = sum_i p_i dJ_i/dw_k at the solution's common gain (module docstring), one per segment."""
         grad = np.zeros(solution.widths.size)
-        for k in range(grad.size):
-            dw = np.zeros_like(solution.widths)
-            dw[k] = step
-            plus, minus = (self.problems(self.models(solution.widths + sign * dw)) for sign in (1.0, -1.0))
-            grad[k] = sum(p_i * adjoint_shape_derivative(base, up, down, step, ev)
-                          for p_i, base, up, down, ev in zip(solution.weights, solution.problems, plus, minus,
-                                                             solution.evaluations))
+        for k, (up, down) in enumerate(codesign.width_steps(solution.widths, step)):
+            plus, minus = self.problems(self.models(up)), self.problems(self.models(down))
+            grad[k] = sum(p_i * adjoint_shape_derivative(base, up_k, down_k, step, ev)
+                          for p_i, base, up_k, down_k, ev in zip(solution.weights, solution.problems, plus, minus,
+                                                                 solution.evaluations))
         return grad
 
     def certify(self, solution: SetCompensatorSolution) -> SetCompensatorSolution:

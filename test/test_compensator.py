@@ -142,6 +142,18 @@ def _rig_decay(config, model, comp):
                                         config.camera.latency_s).decay_rate_per_s(law))
 
 
+def _refuse_stage(monkeypatch, stages: list, judge_name: str, decay_rate_per_s: float, refusal):
+    """The recipe's judge ``judge_name`` answers ``refusal`` for the stage designed at ``decay_rate_per_s`` (the last
+    of ``stages``), and as itself otherwise; returns the real judge."""
+    judge = getattr(cp, judge_name)
+
+    def refusing(*args, **kwargs):
+        return refusal if stages[-1] == decay_rate_per_s else judge(*args, **kwargs)
+
+    monkeypatch.setattr(cp, judge_name, refusing)
+    return judge
+
+
 def _recorded_stages(monkeypatch) -> list:
     """The prescribed decays the recipe designs a stage at, in order (design_compensator wrapped to record them)."""
     stages, designer = [], cp.design_compensator
@@ -166,12 +178,7 @@ def test_given_a_recipe_stage_the_controller_refuses_when_the_recipe_runs_then_t
     config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
     stages = _recorded_stages(monkeypatch)
-    judge = cp.rig_decay_rate_per_s
-
-    def refusing_the_stage_at_0_6(model, config, law, rate_hz):
-        return -1.0 if stages[-1] == 0.6 else judge(model, config, law, rate_hz)
-
-    monkeypatch.setattr(cp, "rig_decay_rate_per_s", refusing_the_stage_at_0_6)
+    _refuse_stage(monkeypatch, stages, "rig_decay_rate_per_s", 0.6, refusal=-1.0)
     # When the recipe designs order 4 for it
     comp, law = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.6))
     # Then the 0.6 stage was designed and refused, the recipe keeps a stage between the two, and the law passes the
@@ -217,12 +224,7 @@ def test_given_a_stage_whose_step_does_not_settle_at_the_voltage_limit_when_the_
     config, model, k_static = rig_n12
     limits = weights.BrysonLimits(0.05, 0.2, 12.0)
     stages = _recorded_stages(monkeypatch)
-    judge = cp.settles_saturated_step
-
-    def refusing_the_stage_at_0_5(*args, **kwargs):
-        return False if stages[-1] == 0.5 else judge(*args, **kwargs)
-
-    monkeypatch.setattr(cp, "settles_saturated_step", refusing_the_stage_at_0_5)
+    judge = _refuse_stage(monkeypatch, stages, "settles_saturated_step", 0.5, refusal=False)
     # When the recipe runs over the stages 0.4 and 0.5 /s
     comp, law = cp.design_for(model, config, 4, k_static, limits, RATE_HZ, decays_per_s=(0.4, 0.5))
     # Then the 0.5 stage was designed and refused, and the 0.4 one is kept, its step settling on the saturated loop

@@ -161,7 +161,7 @@ class Controller(LifecycleNode):
         self._latency_i = 0
         # on simulated time a sample's age at its command says nothing (a lockstep plant's clock stands still while
         # the loop answers, and /clock lags the stamps): no latency then (nan), rather than a negative one
-        self._measures_latency = not self.get_parameter("use_sim_time").value
+        # off it, _now_ns reads the system clock directly and the latency is measured
         self._on_wall_clock = not self.get_parameter("use_sim_time").value
         self._rate_mark = (0, None)  # (commands, ns) at the last diagnostics report
         self._rate_hz = 0.0
@@ -420,15 +420,15 @@ class Controller(LifecycleNode):
             self._msg.data = v
             self._pub.publish(self._msg)
             self._commands += from_encoder
-        # in place: the message's setters validate whole lists and rclpy's Time builds objects, per sample (2.9 ->
-        # 0.5 us warm; each microsecond here competes with the sample's consumer for the CPU, docs/benchmarks.md)
+        # in place: the message's setters validate whole lists and rclpy's Time builds objects, per sample (each
+        # microsecond here competes with the sample's consumer for the CPU, docs/benchmarks.md, Latency and rate)
         echo = self._echo
         stamp, position = echo.header.stamp, echo.position
         stamp.sec, stamp.nanosec = divmod(self._encoder_ns, safety.NS_PER_S)
         position[0], position[1] = self._theta, self._w
         echo.effort[0] = v
         self._echo_pub.publish(echo)
-        if from_encoder and not decision.safe and self._measures_latency:
+        if from_encoder and not decision.safe and self._on_wall_clock:
             self._latency_s[self._latency_i % self._latency_s.size] = (self._now_ns() - self._encoder_ns) * 1e-9
             self._latency_i += 1
 
