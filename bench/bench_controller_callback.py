@@ -44,22 +44,34 @@ def main() -> int:
                                            Parameter("gain_v_per_m", value=-1.0)])
     sample, tip = JointState(name=["hub"], position=[0.0]), PointStamped()
 
-    def feed():
-        for k in range(args.samples):
+    safe_samples = [0]
+
+    def feed(samples):
+        for k in range(samples):
             stamp = node.get_clock().now().to_msg()
             sample.header.stamp = stamp
             sample.position = [1e-3 * (k % 100)]
             node._on_encoder(sample)
+            safe_samples[0] += node._decision.safe
             if k % args.tip_every == 0:
                 tip.header.stamp = stamp
                 node._on_tip(tip)
 
-    feed()  # warm: the first samples leave the safe state (resume hold)
+    # warm, until the controller has left the safe state (its resume hold is 0.2 s of the wall clock, longer than
+    # thousands of samples fed back to back: until 2026-12-15 18:20 a fixed warm-up left part of the timed samples
+    # in the hold)
+    deadline = time.monotonic() + 10.0
+    while node._decision.safe:
+        if time.monotonic() > deadline:
+            raise SystemExit(f"the controller did not leave the safe state: {node._decision.reasons}")
+        feed(100)
+    feed(args.samples)
+    safe_samples[0] = 0
     start = time.process_time()
-    feed()
+    feed(args.samples)
     per_sample_us = (time.process_time() - start) / args.samples * 1e6
     print(f"controller: {per_sample_us:.1f} us of CPU per encoder sample (a tip deflection every {args.tip_every} "
-          f"samples), {args.samples} samples; state {node._decision.safe and 'safe' or 'running'}; "
+          f"samples), {args.samples} samples, {safe_samples[0]} of them in the safe state; "
           f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     if args.profile:
         import cProfile
@@ -67,7 +79,7 @@ def main() -> int:
 
         profile = cProfile.Profile()
         profile.enable()
-        feed()
+        feed(args.samples)
         profile.disable()
         pstats.Stats(profile).sort_stats("tottime").print_stats(12)
     node.destroy_node()
